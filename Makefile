@@ -1,0 +1,39 @@
+# One entry point for a fresh machine: `make demo` installs everything (system libraries
+# included) and runs the demo; `make test` installs and runs the test suite (CI calls it).
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+# open3d needs libusb; Qt needs EGL/GL/xkbcommon/fontconfig/dbus; GDAL's python bindings
+# bring validate_gpkg.py, the GeoPackage validator the tests run.
+SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libxkbcommon0 libxkbcommon-x11-0 \
+	libfontconfig1 libdbus-1-3 libglib2.0-0 python3-gdal
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: demo test bench system install clean
+
+demo: install
+	$(BIN)/navgis demo -o navgis-demo
+
+test: install
+	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m "not slow" -q
+
+bench: install
+	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m slow -q
+	$(BIN)/python tests/benchmarks/bench_pipeline.py
+
+system:
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+		echo "installing system packages: $$missing"; \
+		$(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
+	fi
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+install: system $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test]"
+
+clean:
+	rm -rf $(VENV) navgis-demo build *.egg-info

@@ -1,0 +1,163 @@
+"""Configuration: validated pydantic models, read from TOML, every key documented.
+
+A misspelt key is an error that names it (extra="forbid"), so a typo never silently falls back
+to a default.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .errors import ConfigError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LocalisationConfig(_Section):
+    method: Literal["dead-reckoning"] = Field(
+        "dead-reckoning", description="How base_link poses are found: dead reckoning from wheel odometry (bicycle model)."
+    )
+    rate_hz: float = Field(40.0, gt=0, le=1000, description="Rate of the output trajectory when integrating odometry.")
+
+
+class AccumulationConfig(_Section):
+    min_range_m: float = Field(0.1, ge=0, description="Inclined-laser returns nearer than this are dropped (the car itself).")
+    max_range_m: float = Field(5.6, gt=0, description="Inclined-laser returns farther than this are dropped.")
+
+
+class VehicleConfig(_Section):
+    max_step_m: float = Field(0.15, gt=0, le=2, description="Highest step the vehicle can climb; higher (or deeper) is an obstacle.")
+    max_slope_deg: float = Field(15.0, gt=0, lt=90, description="Steepest slope the vehicle can drive.")
+    width_m: float = Field(0.5, gt=0, le=10, description="Vehicle width; obstacles are grown by half of it.")
+    clearance_m: float = Field(0.1, ge=0, le=2, description="Ground clearance of the vehicle body.")
+
+
+class TerrainConfig(_Section):
+    method: Literal["ransac"] = Field(
+        "ransac", description="Ground model. 'ransac': the thesis's single RANSAC plane (open3d segment_plane)."
+    )
+    plane_distance_m: float = Field(0.05, gt=0, le=1, description="RANSAC inlier distance when fitting the ground plane.")
+    plane_iterations: int = Field(1000, ge=10, le=100000, description="RANSAC iterations for the ground plane.")
+    seed: int = Field(0, ge=0, description="Seed of the RANSAC sampler, so runs are reproducible.")
+
+
+class PolygonConfig(_Section):
+    cluster_cell_m: float = Field(0.2, gt=0, le=5, description="Grid cell for Euclidean clustering of obstacle points.")
+    min_cluster_points: int = Field(8, ge=1, description="Clusters with fewer points are dropped as noise.")
+    hull: Literal["convex", "concave"] = Field("convex", description="Hull of each obstacle cluster.")
+    concave_ratio: float = Field(0.3, gt=0, le=1, description="shapely concave_hull ratio when hull = 'concave'.")
+    coverage_cell_m: float = Field(0.25, gt=0, le=5, description="Cell size of the laser-coverage raster.")
+    simplify_m: float = Field(0.05, ge=0, le=5, description="Douglas-Peucker tolerance applied to exported polygons.")
+
+
+class GeorefConfig(_Section):
+    gamma_deg: float | None = Field(
+        None, ge=-360, le=360,
+        description="Rotation from the local frame's x axis to east, counter-clockwise. Unset: estimated from the GPS track's overall heading.",
+    )
+    offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation.")
+    offset_n_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the north after rotation.")
+    min_fix_quality: int = Field(1, ge=1, le=5, description="GGA quality below this is not used for georeferencing.")
+
+
+class ExportConfig(_Section):
+    name: str = Field("navgis survey", description="Document name written into KML and GeoPackage metadata.")
+    decimals: int = Field(7, ge=5, le=12, description="Decimal places of exported longitudes/latitudes (7 = about 1 cm).")
+
+
+class NavgisConfig(_Section):
+    localisation: LocalisationConfig = LocalisationConfig()
+    accumulation: AccumulationConfig = AccumulationConfig()
+    vehicle: VehicleConfig = VehicleConfig()
+    terrain: TerrainConfig = TerrainConfig()
+    polygons: PolygonConfig = PolygonConfig()
+    georef: GeorefConfig = GeorefConfig()
+    export: ExportConfig = ExportConfig()
+
+
+def _explain(err: ValidationError, source: str, model: type[BaseModel]) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"])
+        if e["type"] == "extra_forbidden":
+            known = _keys_at(model, e["loc"][:-1])
+            hint = difflib.get_close_matches(str(e["loc"][-1]), known, n=1)
+            lines.append(f"{source}: unknown key '{loc}'" + (f" (did you mean '{hint[0]}'?)" if hint else f"; known keys: {', '.join(known)}"))
+        else:
+            lines.append(f"{source}: '{loc}' = {e.get('input')!r}: {e['msg']}")
+    return "; ".join(lines)
+
+
+def _keys_at(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    for part in loc:
+        field = model.model_fields.get(str(part))
+        if field is None or not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+            return []
+        model = field.annotation
+    return list(model.model_fields)
+
+
+def config_from_dict(data: dict[str, Any], source: str = "config") -> NavgisConfig:
+    try:
+        return NavgisConfig.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_explain(err, source, NavgisConfig)) from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> NavgisConfig:
+    """Read a TOML config (or the defaults) and apply `KEY=VALUE` overrides (VALUE is a TOML value)."""
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        p = Path(path)
+        source = str(p)
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(f"{p}: config file not found") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{p}: not valid TOML: {err}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{p}: not a text file; expected TOML") from None
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, for example terrain.plane_distance_m=0.04")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()  # a bare word such as `concave` is taken as a string
+        node = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: '{part}' is not a section")
+        node[parts[-1]] = value
+        source = f"{source} + --set" if "--set" not in source else source
+    return config_from_dict(data, source)
+
+
+def dump_config(config: NavgisConfig) -> str:
+    """TOML of `config` with each key's description as a comment (tomli-w writes no comments)."""
+    out = ["# navgis configuration. Every key is optional; these are the values in force.", ""]
+    for section_name, section_field in NavgisConfig.model_fields.items():
+        section = getattr(config, section_name)
+        out.append(f"[{section_name}]")
+        for key, field in type(section).model_fields.items():
+            out.append(f"# {field.description}")
+            value = getattr(section, key)
+            if value is None:
+                out.append(f"# {key} =   (unset)")
+            else:
+                out.append(tomli_w.dumps({key: value}).strip())
+        out.append("")
+    return "\n".join(out)

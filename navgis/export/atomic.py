@@ -1,0 +1,52 @@
+"""Write outputs atomically: to a temporary file beside the target, then rename over it.
+
+An interrupted or failed export leaves the previous file intact and no half-written file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from ..errors import OutputError
+
+
+@contextlib.contextmanager
+def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary path in the target's folder; on success rename it to `target`."""
+    target = Path(target)
+    if target.exists() and not overwrite:
+        raise OutputError(f"{target}: exists and won't be overwritten without --overwrite")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{target}: folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
+    except OSError as err:
+        raise OutputError(f"{target}: cannot write in {folder}: {err.strerror}") from None
+    os.close(fd)
+    tmp_path = Path(tmp)
+    tmp_path.unlink()  # writers such as GDAL refuse to open an existing empty file
+    try:
+        yield tmp_path
+        os.replace(tmp_path, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise
+
+
+def atomic_write_bytes(target: Path, data: bytes, overwrite: bool = True) -> Path:
+    with atomic_path(target, overwrite) as tmp:
+        try:
+            tmp.write_bytes(data)
+        except OSError as err:
+            raise OutputError(f"{target}: write failed: {err.strerror}") from None
+    return Path(target)
+
+
+def atomic_write_text(target: Path, text: str, overwrite: bool = True) -> Path:
+    return atomic_write_bytes(target, text.encode("utf-8"), overwrite)

@@ -1,0 +1,1 @@
+"""Survey files: navgis's own MCAP format, and (see the import issue) other recordings."""

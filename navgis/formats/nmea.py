@@ -1,0 +1,109 @@
+"""Decode NMEA 0183 sentences (pynmea2) into GPS fixes, one per receiver epoch.
+
+Checksum failures and unparsable lines are counted and skipped, never fatal. A position is
+emitted only where the receiver claims a fix: GGA quality 1-5 (not 0 invalid, 6 estimated,
+7 manual, 8 simulation), RMC/GLL status A, GNS mode not N/E/M/S.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pynmea2
+
+from ..model import GpsFixes, NmeaLog
+
+GOOD_GGA_QUALITY = frozenset({1, 2, 3, 4, 5})
+
+
+@dataclass
+class NmeaStats:
+    sentences: int = 0
+    bad_checksum: int = 0
+    unparsable: int = 0
+    ignored_types: dict[str, int] = field(default_factory=dict)
+    epochs: int = 0
+    epochs_without_fix: int = 0
+
+
+@dataclass
+class _Epoch:
+    stamp_ns: int
+    time_key: str
+    lat: float | None = None
+    lon: float | None = None
+    alt: float = float("nan")
+    quality: int | None = None
+    hdop: float = float("nan")
+    sats: int = 0
+    status_ok: bool | None = None
+
+
+def _float(v: str | None) -> float:
+    try:
+        return float(v) if v not in (None, "") else float("nan")
+    except ValueError:
+        return float("nan")
+
+
+def decode(log: NmeaLog) -> tuple[GpsFixes, NmeaStats]:
+    stats = NmeaStats()
+    epochs: list[_Epoch] = []
+    for stamp, line in zip(log.stamp_ns.tolist(), log.sentences):
+        line = line.strip()
+        if not line.startswith(("$", "!")):
+            stats.unparsable += 1
+            continue
+        stats.sentences += 1
+        try:
+            msg = pynmea2.parse(line, check=True)
+        except pynmea2.ChecksumError:
+            stats.bad_checksum += 1
+            continue
+        except (pynmea2.ParseError, ValueError, TypeError, AttributeError):
+            stats.unparsable += 1
+            continue
+        kind = type(msg).__name__
+        if kind not in ("GGA", "RMC", "GNS", "GLL"):
+            stats.ignored_types[msg.sentence_type] = stats.ignored_types.get(msg.sentence_type, 0) + 1
+            continue
+        key = str(getattr(msg, "data", [""])[0] if kind != "GLL" else msg.data[4])
+        if not epochs or epochs[-1].time_key != key:
+            epochs.append(_Epoch(stamp, key))
+        ep = epochs[-1]
+        try:
+            lat, lon = (msg.latitude, msg.longitude) if getattr(msg, "lat", "") and getattr(msg, "lon", "") else (None, None)
+        except (ValueError, TypeError):
+            lat, lon = None, None
+        if kind == "GGA":
+            ep.quality = int(msg.gps_qual) if str(msg.gps_qual).isdigit() else 0
+            ep.hdop = _float(msg.horizontal_dil)
+            ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
+            ep.alt = _float(msg.altitude)
+            if ep.quality in GOOD_GGA_QUALITY and lat is not None:
+                ep.lat, ep.lon = lat, lon
+        elif kind in ("RMC", "GLL"):
+            ok = msg.status == "A"
+            ep.status_ok = ok if ep.status_ok is None else (ep.status_ok and ok)
+            if ok and lat is not None and ep.lat is None and ep.quality is None:
+                ep.lat, ep.lon = lat, lon
+        elif kind == "GNS":
+            mode = str(msg.mode_indicator or "N")
+            if any(c in "ADFPR" for c in mode) and lat is not None:
+                ep.lat, ep.lon = lat, lon
+                ep.hdop = _float(msg.hdop)
+                ep.alt = _float(msg.altitude)
+                ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
+                ep.quality = ep.quality or 1
+    stats.epochs = len(epochs)
+    good = [e for e in epochs
+            if e.lat is not None and e.status_ok is not False and (e.quality is None or e.quality in GOOD_GGA_QUALITY)]
+    stats.epochs_without_fix = stats.epochs - len(good)
+    fixes = GpsFixes(
+        np.array([e.stamp_ns for e in good], dtype=np.int64),
+        np.array([e.lat for e in good]), np.array([e.lon for e in good]), np.array([e.alt for e in good]),
+        np.array([e.quality if e.quality is not None else 1 for e in good]),
+        np.array([e.hdop for e in good]), np.array([e.sats for e in good]),
+    )
+    return fixes, stats

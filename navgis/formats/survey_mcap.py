@@ -1,0 +1,215 @@
+"""navgis's survey format: one MCAP file of ROS 2 messages (CDR), plus the rig and provenance.
+
+Why this format: MCAP is an open, self-describing container (every schema is inside the file),
+Foxglove and `ros2 bag` open it directly, and it is append-only with chunks that are complete on
+their own, so a recording cut short still reads up to its last chunk. The streams:
+
+  /navgis/horizontal/scan, /navgis/inclined/scan  sensor_msgs/msg/LaserScan (REP 117 no-returns)
+  /gps/nmea_sentence                              nmea_msgs/msg/Sentence (raw, as received)
+  /vehicle/ackermann                              ackermann_msgs/msg/AckermannDriveStamped
+  /tf_static                                      tf2_msgs/msg/TFMessage (sensor mounts)
+
+and metadata records `navgis.rig` (the rig as JSON) and `navgis.provenance`, written first.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..errors import FormatError
+from ..model import GpsFixes, LaserScans, NmeaLog, Rig, Survey, WheelOdometry
+from ..model.rig import LaserMount, matrix_rpy
+from . import ros_types as rt
+from .nmea import decode
+
+FORMAT_VERSION = "1"
+TOPIC_SCAN = "/navgis/{sensor}/scan"
+TOPIC_NMEA = "/gps/nmea_sentence"
+TOPIC_ODOM = "/vehicle/ackermann"
+TOPIC_TF_STATIC = "/tf_static"
+
+
+def _quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
+    r, p, y = matrix_rpy(m)
+    cr, sr, cp, sp, cy, sy = np.cos(r / 2), np.sin(r / 2), np.cos(p / 2), np.sin(p / 2), np.cos(y / 2), np.sin(y / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+class SurveyWriter:
+    """Streams messages into a survey file; also what live capture writes through."""
+
+    def __init__(self, stream: IO[bytes], rig: Rig, provenance: dict[str, Any], chunk_size: int = 1 << 20) -> None:
+        self._ts = rt.typestore()
+        self._w = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._w.start(profile="ros2", library=f"navgis {__version__}")
+        self._w.add_metadata("navgis.format", {"version": FORMAT_VERSION})
+        self._w.add_metadata("navgis.rig", {"json": json.dumps(rig.to_dict(), sort_keys=True)})
+        self._w.add_metadata("navgis.provenance", {"json": json.dumps(provenance, sort_keys=True)})
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._rig = rig
+
+    def _channel(self, topic: str, typename: str) -> int:
+        if topic not in self._channels:
+            if typename not in self._schemas:
+                text, _ = self._ts.generate_msgdef(typename, ros_version=2)
+                self._schemas[typename] = self._w.register_schema(typename, "ros2msg", text.encode())
+            self._channels[topic] = self._w.register_channel(topic, "cdr", self._schemas[typename])
+        return self._channels[topic]
+
+    def _write(self, topic: str, typename: str, msg: Any, stamp_ns: int) -> None:
+        data = bytes(self._ts.serialize_cdr(msg, typename))
+        self._w.add_message(self._channel(topic, typename), log_time=stamp_ns, data=data, publish_time=stamp_ns)
+
+    def write_static_tf(self, stamp_ns: int) -> None:
+        T = self._ts.types
+        transforms = []
+        mounts = [m for m in (self._rig.horizontal, self._rig.inclined) if m is not None]
+        antenna = np.eye(4)
+        antenna[:3, 3] = self._rig.gps_antenna_m
+        for child, m in [(x.sensor, x.mount) for x in mounts] + [("gps", antenna)]:
+            qx, qy, qz, qw = _quaternion(m)
+            transforms.append(T["geometry_msgs/msg/TransformStamped"](
+                header=rt.header(stamp_ns, "base_link"), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=float(m[0, 3]), y=float(m[1, 3]), z=float(m[2, 3])),
+                    rotation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))))
+        self._write(TOPIC_TF_STATIC, rt.TF_MESSAGE, T[rt.TF_MESSAGE](transforms=transforms), stamp_ns)
+
+    def write_scan(self, mount: LaserMount, stamp_ns: int, ranges: np.ndarray, intensities: np.ndarray | None) -> None:
+        s = mount.spec
+        msg = self._ts.types[rt.LASER_SCAN](
+            header=rt.header(stamp_ns, mount.sensor), angle_min=s.angle_min_rad, angle_max=s.angle_max_rad,
+            angle_increment=s.angle_increment_rad, time_increment=s.time_increment_s, scan_time=s.scan_period_s,
+            range_min=s.range_min_m, range_max=s.range_max_m, ranges=np.asarray(ranges, dtype=np.float32),
+            intensities=np.asarray(intensities if intensities is not None else [], dtype=np.float32))
+        self._write(TOPIC_SCAN.format(sensor=mount.sensor), rt.LASER_SCAN, msg, stamp_ns)
+
+    def write_nmea(self, stamp_ns: int, sentence: str) -> None:
+        self._write(TOPIC_NMEA, rt.NMEA_SENTENCE,
+                    self._ts.types[rt.NMEA_SENTENCE](header=rt.header(stamp_ns, "gps"), sentence=sentence), stamp_ns)
+
+    def write_odometry(self, stamp_ns: int, speed_mps: float, steering_rad: float) -> None:
+        T = self._ts.types
+        drive = T["ackermann_msgs/msg/AckermannDrive"](steering_angle=float(steering_rad), steering_angle_velocity=0.0,
+                                                        speed=float(speed_mps), acceleration=0.0, jerk=0.0)
+        self._write(TOPIC_ODOM, rt.ACKERMANN, T[rt.ACKERMANN](header=rt.header(stamp_ns, "base_link"), drive=drive), stamp_ns)
+
+    def close(self) -> None:
+        self._w.finish()
+
+
+def write_survey(survey: Survey, path: str | Path, overwrite: bool = True) -> Path:
+    """Write `survey` to `path` atomically, all streams merged in time order."""
+    from ..export.atomic import atomic_path
+
+    target = Path(path)
+    with atomic_path(target, overwrite) as tmp, open(tmp, "wb") as f:
+        w = SurveyWriter(f, survey.rig, survey.provenance)
+        w.write_static_tf(survey.time_span_ns()[0])
+        def stream(stamps: np.ndarray, kind: int, payload: Any = None) -> Iterator[tuple[int, int, Any]]:
+            return ((int(t), kind, (payload, i)) for i, t in enumerate(stamps))
+
+        streams = []
+        for kind, (scans, mount) in enumerate(((survey.horizontal, survey.rig.horizontal), (survey.inclined, survey.rig.inclined))):
+            if scans is not None and mount is not None:
+                streams.append(stream(scans.stamp_ns, kind, (mount, scans)))
+        streams.append(stream(survey.nmea.stamp_ns, 2))
+        if survey.odometry is not None:
+            streams.append(stream(survey.odometry.stamp_ns, 3))
+        for stamp, kind, (payload, item) in heapq.merge(*streams, key=lambda e: (e[0], e[1])):
+            if kind < 2:
+                mount, scans = payload
+                i = item
+                w.write_scan(mount, stamp, scans.ranges_m[i], None if scans.intensities is None else scans.intensities[i])
+            elif kind == 2:
+                w.write_nmea(stamp, survey.nmea.sentences[item])
+            else:
+                o = survey.odometry
+                assert o is not None
+                w.write_odometry(stamp, float(o.speed_mps[item]), float(o.steering_rad[item]))
+        w.close()
+    return target
+
+
+def _records(path: Path) -> Iterator[Any]:
+    with open(path, "rb") as f:
+        try:
+            yield from StreamReader(f, skip_magic=False).records
+        except McapError as err:
+            if "magic" in str(err).lower():
+                raise FormatError(f"{path}: not an MCAP file (bad magic bytes)") from None
+            raise FormatError(f"{path}: corrupt MCAP record at byte {f.tell()}: {err}") from None
+        except (EOFError, ValueError, KeyError) as err:
+            # A file cut short (a crash while recording): everything before the last whole chunk is kept.
+            del err
+
+
+def read_survey(path: str | Path) -> Survey:
+    """Read a navgis survey file (exactly what write_survey or live capture wrote)."""
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(f"{p}: survey file not found")
+    if p.is_dir():
+        raise FormatError(f"{p}: is a folder; expected a navgis survey file (.mcap)")
+    ts = rt.typestore()
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    meta: dict[str, dict[str, str]] = {}
+    scans: dict[str, tuple[list[int], list[np.ndarray], list[np.ndarray]]] = {}
+    nmea_t: list[int] = []
+    nmea_s: list[str] = []
+    odo: list[tuple[int, float, float]] = []
+    for rec in _records(p):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec.name
+        elif isinstance(rec, Channel):
+            channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+        elif isinstance(rec, Metadata):
+            meta[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Message):
+            topic, typename = channels.get(rec.channel_id, ("", ""))
+            try:
+                msg = ts.deserialize_cdr(rec.data, typename) if typename in ts.types else None
+            except Exception as err:  # rosbags raises assorted errors on a bad payload
+                raise FormatError(f"{p}: message on {topic} at t={rec.log_time} ns does not decode as {typename}: {err}") from None
+            if typename == rt.LASER_SCAN:
+                entry = scans.setdefault(msg.header.frame_id, ([], [], []))
+                entry[0].append(rt.stamp_of(msg))
+                entry[1].append(msg.ranges)
+                entry[2].append(msg.intensities)
+            elif typename == rt.NMEA_SENTENCE:
+                nmea_t.append(rt.stamp_of(msg))
+                nmea_s.append(msg.sentence)
+            elif typename == rt.ACKERMANN:
+                odo.append((rt.stamp_of(msg), msg.drive.speed, msg.drive.steering_angle))
+    if "navgis.rig" not in meta:
+        raise FormatError(f"{p}: no navgis.rig metadata; not a navgis survey (import other recordings with the importers)")
+    rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
+    provenance = json.loads(meta.get("navgis.provenance", {}).get("json", "{}"))
+
+    def laser(mount: LaserMount | None) -> LaserScans | None:
+        if mount is None or mount.sensor not in scans:
+            return None
+        t, r, i = scans[mount.sensor]
+        inten = np.stack(i) if i and len(i[0]) else None
+        return LaserScans(mount.sensor, mount.spec, np.array(t, dtype=np.int64), np.stack(r), inten)
+
+    nmea = NmeaLog(np.array(nmea_t, dtype=np.int64), tuple(nmea_s))
+    gps = decode(nmea)[0] if len(nmea) else GpsFixes.empty()
+    odometry = None
+    if odo:
+        a = np.array(odo, dtype=np.float64)
+        odometry = WheelOdometry(np.array([o[0] for o in odo], dtype=np.int64), a[:, 1], a[:, 2])
+    return Survey(rig, laser(rig.horizontal), laser(rig.inclined), nmea, gps, odometry, provenance)

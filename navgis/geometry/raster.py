@@ -1,0 +1,72 @@
+"""Points to rasters, and boolean rasters back to polygons."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A regular grid: cell (i, j) spans x0 + j*cell .. +cell, y0 + i*cell .. +cell."""
+
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+
+    @classmethod
+    def covering(cls, xy: np.ndarray, cell: float, margin_cells: int = 1) -> "Grid":
+        if len(xy) == 0:
+            return cls(0.0, 0.0, cell, 0, 0)
+        lo = np.floor(xy.min(axis=0) / cell) * cell - margin_cells * cell
+        hi = xy.max(axis=0)
+        nx, ny = (np.floor((hi - lo) / cell).astype(int) + 1 + margin_cells)
+        return cls(float(lo[0]), float(lo[1]), cell, int(nx), int(ny))
+
+    def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        j = np.floor((xy[:, 0] - self.x0) / self.cell).astype(np.int64)
+        i = np.floor((xy[:, 1] - self.y0) / self.cell).astype(np.int64)
+        return i, j
+
+    def count(self, xy: np.ndarray) -> np.ndarray:
+        """Points per cell (ny, nx); points outside the grid are ignored."""
+        grid = np.zeros((self.ny, self.nx), dtype=np.int32)
+        if len(xy):
+            i, j = self.index(xy)
+            ok = (i >= 0) & (i < self.ny) & (j >= 0) & (j < self.nx)
+            np.add.at(grid, (i[ok], j[ok]), 1)
+        return grid
+
+
+def as_multipolygon(geom: shapely.Geometry | None) -> MultiPolygon:
+    """Keep only the areal parts of `geom`, made valid, as a MultiPolygon (possibly empty)."""
+    if geom is None or geom.is_empty:
+        return MultiPolygon()
+    if not geom.is_valid:
+        geom = shapely.make_valid(geom)
+    parts = [g for g in shapely.get_parts(geom) if isinstance(g, Polygon) and not g.is_empty]
+    out: list[Polygon] = list(parts)
+    if not out:
+        # make_valid may return a collection holding multipolygons
+        for g in shapely.get_parts(geom):
+            if isinstance(g, MultiPolygon):
+                out.extend(g.geoms)
+    return MultiPolygon(out)
+
+
+def mask_to_polygon(mask: np.ndarray, grid: Grid) -> MultiPolygon:
+    """Union of the set cells of `mask` (ny, nx) as a valid MultiPolygon (GDAL polygonize, via rasterio)."""
+    if not mask.any():
+        return MultiPolygon()
+    from rasterio.features import shapes
+    from rasterio.transform import Affine
+
+    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    transform = Affine(grid.cell, 0.0, grid.x0, 0.0, grid.cell, grid.y0)
+    polys = [shapely.geometry.shape(g) for g, _ in shapes(m, mask=m.astype(bool), transform=transform, connectivity=4)]
+    return as_multipolygon(shapely.MultiPolygon([shapely.orient_polygons(p) for p in polys]))

@@ -1,0 +1,30 @@
+"""How the local survey frame sits on the Earth."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Georeference:
+    """Local frame -> projected CRS -> WGS84.
+
+    The projected CRS is a transverse Mercator tangent at (origin_lat_deg, origin_lon_deg) with
+    scale 1 (a local tangent plane; distortion < 1e-6 within 1 km). A local point p maps to
+    easting/northing  R(gamma) @ p * scale + (offset_e_m, offset_n_m), gamma counter-clockwise
+    from local x to east.
+    """
+
+    origin_lat_deg: float
+    origin_lon_deg: float
+    gamma_deg: float = 0.0
+    offset_e_m: float = 0.0
+    offset_n_m: float = 0.0
+    scale: float = 1.0
+    method: str = "manual"
+    rmse_m: float | None = None
+
+    @property
+    def projected_crs(self) -> str:
+        return (f"+proj=tmerc +lat_0={self.origin_lat_deg:.10f} +lon_0={self.origin_lon_deg:.10f} "
+                "+k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs")

@@ -1,0 +1,243 @@
+"""The campus survey simulator: drive a scene, ray-cast both lasers, emit GPS as NMEA and odometry.
+
+Seeded and deterministic. Returns the Survey exactly as a real recording would give it, and the
+ground truth every accuracy test scores against.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+from shapely.geometry import LineString, MultiPolygon, Polygon
+
+from .. import __version__
+from ..formats.nmea import decode
+from ..geometry.raster import Grid, as_multipolygon, mask_to_polygon
+from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, Trajectory, WheelOdometry, atlas_2000
+from .gnss import gps_errors, nmea_epoch
+from .raycast import HeightRaster, cast_rays, rasterise
+from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, SCENES, Scene
+from .truth import SimTruth, TruthObstacle
+from .vehicle import RATE_HZ, TruePath, drive, rotation_matrices
+
+START = dt.datetime(2026, 5, 12, 10, 15, 0, tzinfo=dt.timezone.utc)
+START_NS = int(START.timestamp()) * 1_000_000_000
+OBSERVED_CELL_M = 0.25
+SCAN_CHUNK = 64
+
+Progress = Callable[[str, float], None]
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    scene: str = "plaza"
+    seed: int = 0
+    duration_s: float | None = None  # None: drive the whole path
+    odometry_scale: float = 1.02
+    steering_bias_deg: float = 0.6
+    gps_rate_hz: float = 1.0
+    gps_latency_s: float = 0.08
+    people: bool = True
+    dropout_rate: float = 0.001
+
+
+def _no_progress(stage: str, fraction: float) -> None:
+    pass
+
+
+def _interp_path(p: TruePath, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position (N,3) and rotation (N,3,3) of base_link at arbitrary times."""
+    xyz = np.column_stack([np.interp(t_s, p.t_s, a) for a in (p.x, p.y, p.z)])
+    rot = rotation_matrices(np.interp(t_s, p.t_s, p.roll), np.interp(t_s, p.t_s, p.pitch), np.interp(t_s, p.t_s, p.yaw))
+    return xyz, rot
+
+
+def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: LaserMount, stamps_s: np.ndarray,
+                rng: np.random.Generator, opts: SimOptions, progress: Progress, label: str
+                ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """Ranges (scans x beams, ROS conventions), hit ids, and the true hit points of each chunk."""
+    spec = mount.spec
+    beam_dir = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
+    beam_dt = np.arange(spec.beam_count) * spec.time_increment_s
+    m_rot, m_t = mount.mount[:3, :3], mount.mount[:3, 3]
+    people = scene.people if opts.people else ()
+    radii = np.array([p.radius_m for p in people])
+    ranges = np.empty((len(stamps_s), spec.beam_count), dtype=np.float32)
+    ids = np.empty((len(stamps_s), spec.beam_count), dtype=np.int16)
+    hits: list[np.ndarray] = []
+    for c0 in range(0, len(stamps_s), SCAN_CHUNK):
+        t = (stamps_s[c0:c0 + SCAN_CHUNK, None] + beam_dt[None, :]).ravel()
+        pos, rot = _interp_path(path, t)
+        origins = pos + rot @ m_t
+        dirs = np.einsum("nij,jk,nk->ni", rot, m_rot, np.tile(beam_dir, (len(t) // spec.beam_count, 1)))
+        if people:
+            pxy = np.stack([p.position(t) for p in people], axis=1)
+            base = scene.ground(pxy[..., 0], pxy[..., 1])
+            top = base + np.array([p.height_m for p in people])
+        else:
+            pxy = base = top = None
+        r, hit = cast_rays(raster, origins, dirs, spec.range_min_m, spec.range_max_m, pxy, radii, base, top)
+        hit_pts = origins + dirs * np.where(np.isfinite(r), r, 0.0)[:, None]
+        hits.append(np.column_stack([hit_pts, hit, t]).astype(np.float64)[np.isfinite(r)])
+        noisy = r + rng.normal(0.0, spec.range_sigma_m, r.shape)
+        noisy = np.round(noisy, 3)  # the sensor reports whole millimetres
+        noisy[~np.isfinite(r) | (noisy > spec.range_max_m)] = np.inf
+        noisy[noisy < spec.range_min_m] = -np.inf
+        noisy[rng.random(r.shape) < opts.dropout_rate] = np.nan
+        ranges[c0:c0 + SCAN_CHUNK] = noisy.reshape(-1, spec.beam_count)
+        ids[c0:c0 + SCAN_CHUNK] = hit.reshape(-1, spec.beam_count)
+        progress(label, min(1.0, (c0 + SCAN_CHUNK) / len(stamps_s)))
+    return ranges, ids, hits
+
+
+def _intensities(ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    r = np.where(np.isfinite(ranges), ranges, 60.0)
+    return np.round(np.clip(6000.0 * np.exp(-r / 12.0) + rng.normal(0, 80, r.shape), 0, 12000)).astype(np.float32)
+
+
+def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress) -> tuple[Survey, SimTruth]:
+    if opts.scene not in SCENES:
+        raise ValueError(f"unknown scene {opts.scene!r}; expected one of {', '.join(SCENES)}")
+    scene = SCENES[opts.scene]()
+    rig: Rig = atlas_2000()
+    rng = np.random.default_rng(opts.seed)
+    full = drive(scene, 400.0, rig.wheelbase_m, rig.track_m)
+    moving = np.flatnonzero(full.speed_mps > 0.01)
+    end_s = float(full.t_s[moving[-1]] + 1.0) if len(moving) else 1.0
+    duration = min(end_s, opts.duration_s) if opts.duration_s else end_s
+    keep = full.t_s <= duration
+    path = TruePath(*(getattr(full, f)[keep] for f in TruePath.__dataclass_fields__))
+    progress("drive", 1.0)
+    raster = rasterise(scene)
+    progress("scene", 1.0)
+
+    def stamps(period: float, offset: float) -> np.ndarray:
+        last = duration - period  # every scan must finish inside the drive
+        return np.arange(offset, last, period)
+
+    assert rig.horizontal is not None and rig.inclined is not None
+    h_t = stamps(rig.horizontal.spec.scan_period_s, 0.0)
+    i_t = stamps(rig.inclined.spec.scan_period_s, 0.013)
+    h_r, _h_ids, h_hits = _scan_laser(scene, raster, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser")
+    i_r, _i_ids, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
+    to_ns = lambda t: START_NS + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
+    horizontal = LaserScans("horizontal", rig.horizontal.spec, to_ns(h_t), h_r, _intensities(h_r, rng))
+    inclined = LaserScans("inclined", rig.inclined.spec, to_ns(i_t), i_r, None)
+
+    # GPS: the antenna's true position, projected onto the Earth, plus the receiver's errors.
+    to_geo = Transformer.from_crs(
+        f"+proj=tmerc +lat_0={AVEIRO_LAT_DEG} +lon_0={AVEIRO_LON_DEG} +k=1 +x_0=0 +y_0=0 +ellps=WGS84", "EPSG:4326",
+        always_xy=True)
+    g_t = np.arange(1.0, duration, 1.0 / opts.gps_rate_hz)
+    pos, rot = _interp_path(path, g_t)
+    antenna = pos + rot @ rig.gps_antenna_m
+    en = scene.scene_to_en(antenna[:, :2])
+    err, outlier = gps_errors(g_t, rng)
+    lon, lat = to_geo.transform(en[:, 0] + err[:, 0], en[:, 1] + err[:, 1])
+    dropout = np.zeros(len(g_t), dtype=bool)
+    if len(g_t) > 40:
+        d0 = int(rng.integers(15, len(g_t) - 20))
+        dropout[d0:d0 + 6] = True
+    speed = np.interp(g_t, path.t_s, path.speed_mps)
+    course = 90.0 - np.rad2deg(np.interp(g_t, path.t_s, path.yaw) + np.deg2rad(scene.rotation_deg))
+    stamps_ns: list[int] = []
+    lines: list[str] = []
+    for k, t in enumerate(g_t):
+        when = START + dt.timedelta(seconds=float(t))
+        sats = int(rng.integers(6, 12))
+        hdop = float(np.clip(rng.normal(1.2, 0.3), 0.6, 3.0))
+        if dropout[k]:
+            out = nmea_epoch(when, None, None, 0.0, 0, 3, 99.9, 0.0, 0.0)
+        else:
+            out = nmea_epoch(when, float(lat[k]), float(lon[k]), 12.0 + antenna[k, 2], 1, sats, hdop, speed[k], course[k])
+        recv = t + opts.gps_latency_s + rng.uniform(0.0, 0.02)
+        for j, s in enumerate(out):
+            stamps_ns.append(int(to_ns(recv + 0.012 * j)))
+            lines.append(s)
+    nmea = NmeaLog(np.array(stamps_ns, dtype=np.int64), tuple(lines))
+    gps, _ = decode(nmea)
+
+    # Wheel odometry at 50 Hz: scale error on speed, bias on the steering angle.
+    o_t = np.arange(0.0, duration, 0.02)
+    v = np.interp(o_t, path.t_s, path.speed_mps)
+    odometry = WheelOdometry(
+        to_ns(o_t),
+        v * opts.odometry_scale + rng.normal(0, 0.005, len(o_t)) * (v > 0),
+        np.interp(o_t, path.t_s, path.steering_rad) + np.deg2rad(opts.steering_bias_deg) + rng.normal(0, np.deg2rad(0.2), len(o_t)),
+    )
+    provenance = {
+        "generator": "navgis simulate",
+        "navgis_version": __version__,
+        "scene": scene.name,
+        "scene_description": scene.description,
+        "seed": opts.seed,
+        "duration_s": round(duration, 3),
+        "start_utc": START.isoformat(),
+    }
+    survey = Survey(rig, horizontal, inclined, nmea, gps, odometry, provenance)
+    truth = _truth(scene, path, rig, i_hits, h_hits, outlier, dropout, g_t, opts)
+    progress("truth", 1.0)
+    return survey, truth
+
+
+def _truth(scene: Scene, path: TruePath, rig: Rig, i_hits: list[np.ndarray], h_hits: list[np.ndarray],
+           gps_outlier: np.ndarray, gps_dropout: np.ndarray, gps_t: np.ndarray, opts: SimOptions) -> SimTruth:
+    # The local survey frame is base_link's pose at the first instant, flattened to 2D.
+    x0, y0, yaw0 = path.x[0], path.y[0], path.yaw[0]
+    c, s = np.cos(-yaw0), np.sin(-yaw0)
+
+    def to_local(xy: np.ndarray) -> np.ndarray:
+        d = np.asarray(xy) - (x0, y0)
+        return np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]])
+
+    def poly_local(p: Polygon) -> Polygon:
+        return shapely.affinity.rotate(shapely.affinity.translate(p, -x0, -y0), -yaw0, origin=(0, 0), use_radians=True)
+
+    step = int(RATE_HZ / 50)
+    sel = slice(None, None, step)
+    xy = to_local(np.column_stack([path.x[sel], path.y[sel]]))
+    traj = Trajectory(
+        START_NS + np.round(path.t_s[sel] * 1e9).astype(np.int64),
+        np.column_stack([xy, path.z[sel] - path.z[0]]),
+        np.column_stack([path.roll[sel], path.pitch[sel], path.yaw[sel] - yaw0]),
+        np.ones(len(xy)), "simulator truth",
+    )
+    offset = scene.scene_to_en(np.array([[x0, y0]]))[0]
+    georef = Georeference(AVEIRO_LAT_DEG, AVEIRO_LON_DEG, float(np.rad2deg(yaw0) + scene.rotation_deg),
+                          float(offset[0]), float(offset[1]), 1.0, "simulator truth")
+    ih = np.concatenate(i_hits) if i_hits else np.zeros((0, 5))
+    hh = np.concatenate(h_hits) if h_hits else np.zeros((0, 5))
+    static = ih[ih[:, 3] >= 0]
+    obstacles: list[TruthObstacle] = []
+    for k, prism in enumerate(scene.prisms):
+        obstacles.append(TruthObstacle(prism.name, "positive", poly_local(prism.footprint), prism.height_m,
+                                       int(np.count_nonzero(static[:, 3] == k + 1)),
+                                       int(np.count_nonzero(hh[:, 3] == k + 1))))
+    ground = static[static[:, 3] == 0]
+    for dep in scene.depressions:
+        inside = shapely.contains_xy(dep.footprint, ground[:, 0], ground[:, 1])
+        obstacles.append(TruthObstacle(dep.name, "negative", poly_local(dep.footprint), dep.depth_m, int(inside.sum()), 0))
+    # What the inclined laser saw of the static world, on the same local grid the metrics use.
+    seen = to_local(static[:, :2])
+    grid = Grid.covering(seen, OBSERVED_CELL_M)
+    observed = mask_to_polygon(grid.count(seen) > 0, grid)
+    blocked = shapely.union_all([o.polygon for o in obstacles] + [poly_local(z) for z in scene.steep_zones])
+    navigable = observed.difference(blocked)
+    people_hits = ih[ih[:, 3] < 0]
+    people_tracks = []
+    for person in scene.people if opts.people else ():
+        t = np.linspace(0.0, path.t_s[-1], 200)
+        people_tracks.append(LineString(to_local(person.position(t))).buffer(person.radius_m))
+    return SimTruth(
+        scene=scene.name, seed=opts.seed, georef=georef, trajectory=traj, obstacles=tuple(obstacles),
+        observed=observed, navigable=as_multipolygon(navigable),
+        people_swept=as_multipolygon(shapely.union_all(people_tracks)) if people_tracks else MultiPolygon(),
+        people_points=int(len(people_hits)),
+        gps_outliers=int(gps_outlier.sum()), gps_dropout_s=float(gps_dropout.sum() / opts.gps_rate_hz),
+        vehicle_width_m=rig.vehicle_width_m,
+    )
