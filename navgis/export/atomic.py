@@ -24,7 +24,8 @@ def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
     if not folder.is_dir():
         raise OutputError(f"{target}: folder {folder} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
+        # keep the real suffix last: GDAL checks a GeoPackage's extension
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".part{target.suffix}", dir=folder)
     except OSError as err:
         raise OutputError(f"{target}: cannot write in {folder}: {err.strerror}") from None
     os.close(fd)

@@ -1,1 +1,1 @@
-
+"""Geometry: obstacle and navigable polygons, rasters, georeferencing."""

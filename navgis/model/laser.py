@@ -32,6 +32,11 @@ class LaserSpec:
         return self.angle_min_rad + self.angle_increment_rad * np.arange(self.beam_count)
 
     @property
+    def beam_offsets_ns(self) -> np.ndarray:
+        """Time of each beam after beam 0."""
+        return np.round(np.arange(self.beam_count) * self.time_increment_s * 1e9).astype(np.int64)
+
+    @property
     def sweep_duration_s(self) -> float:
         return (self.beam_count - 1) * self.time_increment_s
 
@@ -103,5 +108,4 @@ class LaserScans:
 
     def beam_stamps_ns(self) -> np.ndarray:
         """Time of every beam (scans x beams): the sensor sweeps while the vehicle moves."""
-        offsets = np.round(np.arange(self.spec.beam_count) * self.spec.time_increment_s * 1e9).astype(np.int64)
-        return self.stamp_ns[:, None] + offsets[None, :]
+        return self.stamp_ns[:, None] + self.spec.beam_offsets_ns[None, :]

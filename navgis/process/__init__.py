@@ -1,1 +1,1 @@
-
+"""Processing stages: localisation, accumulation, terrain segmentation. Plain functions on values."""

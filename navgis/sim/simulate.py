@@ -38,8 +38,8 @@ class SimOptions:
     scene: str = "plaza"
     seed: int = 0
     duration_s: float | None = None  # None: drive the whole path
-    odometry_scale: float = 1.02
-    steering_bias_deg: float = 0.6
+    odometry_scale: float = 1.01
+    steering_bias_deg: float = 0.1
     gps_rate_hz: float = 1.0
     gps_latency_s: float = 0.08
     people: bool = True

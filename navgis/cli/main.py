@@ -1,0 +1,205 @@
+"""`navgis` command group. Heavy imports stay inside the commands so `--help` is instant."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .. import __version__
+from .common import StageBar, load_survey, report_errors
+
+SCENE_NAMES = ("plaza", "ramp", "open")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="navgis")
+@click.option("--debug", is_flag=True, hidden=True, help="Show tracebacks of internal errors.")
+def cli(debug: bool) -> None:
+    """Turn a campus survey into georeferenced navigability maps (KML, GeoPackage)."""
+
+
+@cli.command()
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Survey file to write (.mcap); the truth goes beside it as NAME.truth.json.")
+@click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--duration", type=click.FloatRange(min=1.0), default=None, help="Seconds to drive (default: the whole path).")
+@click.option("--overwrite", is_flag=True, help="Replace existing files.")
+@click.option("-q", "--quiet", is_flag=True)
+@report_errors
+def simulate(output: Path, scene: str, seed: int, duration: float | None, overwrite: bool, quiet: bool) -> None:
+    """Simulate a survey of a campus scene, with its ground truth."""
+    from ..formats.survey_mcap import write_survey
+    from ..sim.simulate import SimOptions
+    from ..sim.simulate import simulate as run_sim
+
+    _check_suffix(output, ".mcap")
+    bar = StageBar(quiet)
+    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration), bar)
+    write_survey(survey, output, overwrite=overwrite)
+    truth_path = truth.save(truth_path_for(output))
+    bar.close()
+    if not quiet:
+        click.echo(f"survey: {output} ({survey.summary()})")
+        click.echo(f"truth:  {truth_path}")
+
+
+def truth_path_for(survey_path: Path) -> Path:
+    return survey_path.with_name(survey_path.stem + ".truth.json")
+
+
+def _check_suffix(path: Path, suffix: str) -> None:
+    if path.suffix.lower() != suffix:
+        raise click.BadParameter(f"{path}: expected a {suffix} file", param_hint="-o/--output")
+
+
+def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
+    from ..config import load_config
+
+    return load_config(config, list(overrides))
+
+
+@cli.command("export")
+@click.argument("survey", type=click.Path(path_type=Path))
+@click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Output file; format from the suffix (.gpkg, .kml, .kmz, .png). Repeatable.")
+@click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
+@click.option("--gamma", type=float, default=None, help="Rotation of the local frame to east, degrees (overrides config).")
+@click.option("--offset", default=None, metavar="E,N", help="Extra east,north shift in metres.")
+@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+@click.option("-q", "--quiet", is_flag=True)
+@report_errors
+def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, overrides: tuple[str, ...],
+               gamma: float | None, offset: str | None, overwrite: bool, quiet: bool) -> None:
+    """Process SURVEY and write maps."""
+    from .. import pipeline
+
+    extra = list(overrides)
+    if gamma is not None:
+        extra.append(f"georef.gamma_deg={gamma!r}")
+    if offset is not None:
+        try:
+            e, n = (float(v) for v in offset.split(","))
+        except ValueError:
+            raise click.BadParameter(f"{offset!r}: expected two numbers E,N in metres, e.g. 1.5,-2", param_hint="--offset") from None
+        extra += [f"georef.offset_e_m={e!r}", f"georef.offset_n_m={n!r}"]
+    cfg = _config(config, tuple(extra))
+    for out in outputs:
+        if out.exists() and not overwrite:
+            raise click.UsageError(f"{out} exists; add --overwrite to replace it")
+    s = load_survey(survey)
+    bar = StageBar(quiet)
+    result = pipeline.run(s, cfg, bar)
+    written = pipeline.export(result, s, list(outputs), overwrite=True, progress=bar)
+    bar.close()
+    if not quiet:
+        for p in written:
+            click.echo(f"wrote {p}")
+
+
+@cli.command()
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("navgis-demo"),
+              show_default=True, help="Folder for the demo's survey and maps.")
+@click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
+@click.option("--duration", type=click.FloatRange(min=5.0), default=None, help="Seconds to drive (default: the whole path).")
+@click.option("-q", "--quiet", is_flag=True)
+@report_errors
+def demo(out_dir: Path, scene: str, duration: float | None, quiet: bool) -> None:
+    """Simulate a survey, process it end to end, write demo.kml, demo.gpkg and demo.png."""
+    import time
+
+    from .. import pipeline
+    from ..config import NavgisConfig
+    from ..evaluate import evaluate
+    from ..formats.survey_mcap import read_survey, write_survey
+    from ..sim.simulate import SimOptions
+    from ..sim.simulate import simulate as run_sim
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bar = StageBar(quiet)
+    survey, truth = run_sim(SimOptions(scene=scene, duration_s=duration), bar)
+    survey_path = write_survey(survey, out_dir / "demo.mcap")
+    truth_path = truth.save(out_dir / "demo.truth.json")
+    t0 = time.perf_counter()
+    s = read_survey(survey_path)
+    result = pipeline.run(s, NavgisConfig(), bar)
+    outputs = [out_dir / "demo.kml", out_dir / "demo.kmz", out_dir / "demo.gpkg", out_dir / "demo.png"]
+    pipeline.export(result, s, outputs, progress=bar)
+    elapsed = time.perf_counter() - t0
+    bar.close()
+    scores = evaluate(out_dir / "demo.gpkg", truth)
+    if not quiet:
+        click.echo(f"survey:  {survey_path} ({s.summary()})")
+        click.echo(f"truth:   {truth_path}")
+        for p in outputs:
+            click.echo(f"map:     {p}")
+        click.echo(f"processed in {elapsed:.2f} s ({s.duration_s / elapsed:.0f}x real time)")
+        click.echo(_score_table(scores.as_dict()))
+
+
+def _score_table(d: dict) -> str:
+    labels = {
+        "ate_m": "trajectory ATE, georeferenced (m)",
+        "ate_local_m": "trajectory ATE after SE(2) alignment (m)",
+        "georef_error_m": "georeference error (m)",
+        "obstacle_recall": "observed obstacle recall",
+        "positive_recall": "  positive",
+        "negative_recall": "  negative",
+        "obstacle_in_navigable": "true obstacle area inside navigable",
+        "navigable_iou": "navigable IoU over observed ground",
+        "false_obstacle_area_m2": "false obstacle area (m2)",
+        "phantom_people_area_m2": "  of which from people (m2)",
+        "aligned_obstacle_recall": "obstacle recall, trajectory-aligned",
+        "aligned_obstacle_in_navigable": "obstacle area in navigable, aligned",
+        "aligned_navigable_iou": "navigable IoU, aligned",
+        "observed_obstacles": "observed true obstacles",
+        "predicted_obstacles": "exported obstacles",
+    }
+    return "\n".join(f"{labels[k]:<42} {v}" for k, v in d.items())
+
+
+@cli.command("evaluate")
+@click.argument("result", type=click.Path(path_type=Path))
+@click.option("--truth", type=click.Path(path_type=Path), required=True, help="NAME.truth.json from `navgis simulate`.")
+@click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
+@report_errors
+def evaluate_cmd(result: Path, truth: Path, as_json: bool) -> None:
+    """Score RESULT (a navgis GeoPackage) against simulator truth."""
+    from ..evaluate import evaluate
+    from ..sim.truth import SimTruth
+
+    scores = evaluate(result, SimTruth.load(truth)).as_dict()
+    click.echo(json.dumps(scores, indent=2) if as_json else _score_table(scores))
+
+
+@cli.group()
+def config() -> None:
+    """Inspect the configuration."""
+
+
+@config.command("dump")
+@click.option("--config", "path", type=click.Path(path_type=Path), default=None, help="Start from this TOML file.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@report_errors
+def config_dump(path: Path | None, overrides: tuple[str, ...]) -> None:
+    """Print the configuration in force as commented TOML."""
+    from ..config import dump_config
+
+    click.echo(dump_config(_config(path, overrides)))
+
+
+@cli.command()
+@click.argument("survey", required=False, type=click.Path(path_type=Path))
+def gui(survey: Path | None) -> None:
+    """Open the desktop app."""
+    from ..gui.app import main as gui_main
+
+    sys.exit(gui_main([str(survey)] if survey else []))
+
+
+def main() -> None:
+    cli(prog_name="navgis")

@@ -1,0 +1,154 @@
+"""Score an exported result (a navgis GeoPackage) against simulator truth.
+
+Everything is compared in the truth's local survey frame, reached from the exported WGS84
+coordinates through the true georeference, so georeferencing errors count where they should.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pyogrio
+import shapely
+from pyogrio.errors import DataLayerError, DataSourceError
+
+from .errors import FormatError
+from .geometry.georef import geometry_to_local, local_to_lonlat, lonlat_to_local
+from .model import Georeference
+from .sim.truth import SimTruth
+
+MIN_HITS_OBSERVED = 5     # inclined-laser returns an obstacle needs to count as observed
+MATCH_TOLERANCE_M = 0.25  # a predicted obstacle this close to a true one detects it
+
+
+@dataclass(frozen=True)
+class Scores:
+    ate_m: float                      # trajectory RMSE, absolute (georeferenced), metres
+    ate_local_m: float                # trajectory RMSE after the best SE(2) alignment
+    georef_error_m: float             # RMS displacement of the true path by the result's georeference
+    obstacle_recall: float            # observed true obstacles (positive and negative) detected
+    positive_recall: float
+    negative_recall: float
+    obstacle_in_navigable: float      # share of observed true obstacle area inside exported navigable
+    navigable_iou: float              # over observed ground
+    false_obstacle_area_m2: float     # predicted obstacle area away from every true obstacle
+    phantom_people_area_m2: float     # of which where people walked
+    aligned_obstacle_recall: float    # the same three after the trajectory's SE(2) alignment:
+    aligned_obstacle_in_navigable: float  # what the terrain stage achieves apart from
+    aligned_navigable_iou: float      # localisation and georeferencing errors
+    observed_obstacles: int
+    predicted_obstacles: int
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class _TerrainScores:
+    recall: float
+    positive: float
+    negative: float
+    in_navigable: float
+    iou: float
+    false_area: float
+    phantom: float
+
+
+def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
+    tree = shapely.STRtree(predicted) if predicted else None
+    observed = [o for o in truth.obstacles if o.inclined_hits >= MIN_HITS_OBSERVED]
+
+    def detected(o) -> bool:
+        return tree is not None and len(tree.query(o.polygon.buffer(MATCH_TOLERANCE_M), predicate="intersects")) > 0
+
+    hits = {o.name: detected(o) for o in observed}
+
+    def recall(group) -> float:
+        return float(np.mean([hits[o.name] for o in group])) if group else float("nan")
+
+    obs = truth.observed
+    true_ob = shapely.union_all([o.polygon for o in truth.obstacles]).intersection(obs)
+    share = float(nav.intersection(true_ob).area / true_ob.area) if true_ob.area > 0 else float("nan")
+    pred_nav = nav.intersection(obs)
+    union = pred_nav.union(truth.navigable).area
+    iou = float(pred_nav.intersection(truth.navigable).area / union) if union > 0 else float("nan")
+    near_true = shapely.union_all([o.polygon.buffer(MATCH_TOLERANCE_M) for o in truth.obstacles])
+    pred_union = shapely.union_all(predicted) if predicted else shapely.Polygon()
+    false_area = pred_union.difference(near_true)
+    phantom = false_area.intersection(truth.people_swept)
+    return _TerrainScores(recall(observed), recall([o for o in observed if o.kind == "positive"]),
+                          recall([o for o in observed if o.kind == "negative"]), share, iou,
+                          float(false_area.area), float(phantom.area))
+
+
+def _read_layer(path: Path, layer: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    try:
+        meta, _, geom, fields = pyogrio.raw.read(str(path), layer=layer)
+    except (DataSourceError, DataLayerError) as err:
+        raise FormatError(f"{path}: cannot read layer {layer!r} ({err}); expected a navgis GeoPackage") from None
+    return shapely.from_wkb(geom), dict(zip(meta["fields"], fields))
+
+
+def _metadata(path: Path) -> dict[str, str]:
+    try:
+        return pyogrio.read_info(str(path), layer=pyogrio.list_layers(str(path))[0][0])["dataset_metadata"] or {}
+    except DataSourceError as err:
+        raise FormatError(f"{path}: not a GeoPackage ({err})") from None
+
+
+def _se2(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and translation that best map points a onto b (Umeyama/Kabsch, no scale)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((b - cb).T @ (a - ca))
+    d = np.sign(np.linalg.det(u @ vt))
+    r = u @ np.diag([1.0, d]) @ vt
+    return r, cb - r @ ca
+
+
+def _apply(xy: np.ndarray, rt: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    return xy @ rt[0].T + rt[1]
+
+
+def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
+    path = Path(result_gpkg)
+    if not path.exists():
+        raise FormatError(f"{path}: result file not found")
+    tg = truth.georef
+    meta = _metadata(path)
+    poses, fields = _read_layer(path, "trajectory_poses")
+    tt = truth.trajectory
+    t_true = (tt.stamp_ns - tt.stamp_ns[0]) * 1e-9
+    align = None
+    if len(poses):
+        est = lonlat_to_local(shapely.get_coordinates(poses), tg)
+        t = fields["time_s"].astype(np.float64)
+        ref = np.column_stack([np.interp(t, t_true, tt.xyz_m[:, i]) for i in (0, 1)])
+        ate = float(np.sqrt(np.mean(np.sum((est - ref) ** 2, axis=1))))
+        align = _se2(est, ref)
+        ate_local = float(np.sqrt(np.mean(np.sum((_apply(est, align) - ref) ** 2, axis=1))))
+    else:
+        ate = ate_local = float("nan")
+    georef_err = float("nan")
+    if "georef_origin" in meta:
+        lat0, lon0 = (float(v) for v in meta["georef_origin"].split(","))
+        oe, on = (float(v) for v in meta["georef_offset_en_m"].split(","))
+        g = Georeference(lat0, lon0, float(meta["georef_gamma_deg"]), oe, on)
+        moved = lonlat_to_local(local_to_lonlat(tt.xyz_m[:, :2], g), tg)
+        georef_err = float(np.sqrt(np.mean(np.sum((moved - tt.xyz_m[:, :2]) ** 2, axis=1))))
+
+    ob_geoms, _ = _read_layer(path, "obstacles")
+    predicted = [geometry_to_local(gm, tg) for gm in ob_geoms]
+    nav_geoms, _ = _read_layer(path, "navigable")
+    nav = shapely.union_all([geometry_to_local(gm, tg) for gm in nav_geoms]) if len(nav_geoms) else shapely.Polygon()
+    plain = _terrain_scores(predicted, nav, truth)
+    if align is not None:
+        moved_geoms = [shapely.transform(p, lambda xy: _apply(xy, align)) for p in predicted]
+        aligned = _terrain_scores(moved_geoms, shapely.transform(nav, lambda xy: _apply(xy, align)), truth)
+    else:
+        aligned = plain
+    n_observed = sum(1 for o in truth.obstacles if o.inclined_hits >= MIN_HITS_OBSERVED)
+    return Scores(ate, ate_local, georef_err, plain.recall, plain.positive, plain.negative, plain.in_navigable,
+                  plain.iou, plain.false_area, plain.phantom, aligned.recall, aligned.in_navigable, aligned.iou,
+                  n_observed, len(predicted))

@@ -1,0 +1,98 @@
+"""The exported layers as plain features in WGS84, built once and written by every exporter.
+
+Building them once is what makes the KML and the GeoPackage carry the same geometries and
+attributes, whichever writer (CLI or GUI) asked for them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiPolygon, Point
+
+from ..geometry.georef import geometry_to_lonlat, local_to_lonlat
+from ..model import Georeference, GpsFixes, MapLayers, Trajectory
+
+# Layer order is drawing order in Google Earth: areas first, then lines and points on top.
+LAYER_ORDER = ("coverage", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes")
+# Attribute schema of each layer, so an empty layer is still written with its columns.
+LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
+    "coverage": (("area_m2", float),),
+    "navigable": (("area_m2", float),),
+    "obstacles": (("kind", str), ("height_m", float), ("area_m2", float), ("point_count", int)),
+    "trajectory": (("length_m", float), ("source", str), ("mean_quality", float)),
+    "trajectory_poses": (("time_s", float), ("heading_deg", float), ("quality", float)),
+    "gps_fixes": (("time_s", float), ("quality", int), ("hdop", float), ("satellites", int)),
+}
+
+
+@dataclass(frozen=True)
+class Feature:
+    geometry: shapely.Geometry  # lon/lat, EPSG:4326
+    properties: dict[str, Any]
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class LayerSet:
+    layers: dict[str, tuple[Feature, ...]]
+    georef: Georeference
+    metadata: dict[str, str]
+
+    def count(self) -> int:
+        return sum(len(v) for v in self.layers.values())
+
+
+def _rounded(geom: shapely.Geometry, decimals: int) -> shapely.Geometry:
+    # Rounding is done once here so that every writer emits the same coordinates.
+    return shapely.transform(geom, lambda c: np.round(c, decimals))
+
+
+def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int) -> tuple[Feature, ...]:
+    if geom.is_empty:
+        return ()
+    ll = shapely.orient_polygons(shapely.make_valid(_rounded(geometry_to_lonlat(geom, g), decimals)))
+    ll = ll if isinstance(ll, MultiPolygon) else MultiPolygon([p for p in shapely.get_parts(ll) if p.geom_type == "Polygon"])
+    return (Feature(ll, {"area_m2": round(float(geom.area), 2)}, name),)
+
+
+def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
+                    metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0) -> LayerSet:
+    out: dict[str, tuple[Feature, ...]] = {}
+    out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
+    out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
+    obstacles = []
+    for k, ob in enumerate(sorted(layers.obstacles, key=lambda o: (o.kind, -o.area_m2))):
+        ll = shapely.orient_polygons(_rounded(geometry_to_lonlat(ob.polygon, g), decimals))
+        if not ll.is_valid:
+            ll = shapely.orient_polygons(shapely.make_valid(ll).buffer(0))
+        label = "height_m" if ob.kind == "positive" else "depth_m"
+        obstacles.append(Feature(ll, {"kind": ob.kind, "height_m": ob.height_m, "area_m2": round(ob.area_m2, 3),
+                                      "point_count": ob.point_count}, f"{ob.kind} obstacle {k + 1} ({label} {ob.height_m:.2f})"))
+    out["obstacles"] = tuple(f for f in obstacles if not f.geometry.is_empty)
+    if len(trajectory) >= 2:
+        ll = np.round(local_to_lonlat(trajectory.xyz_m[:, :2], g), decimals)
+        out["trajectory"] = (Feature(LineString(ll), {"length_m": round(trajectory.length_m(), 2),
+                                                       "source": trajectory.source,
+                                                       "mean_quality": round(float(np.mean(trajectory.quality)), 3)},
+                                     "trajectory"),)
+        t0 = trajectory.stamp_ns[0]
+        step = max(1, int(round(len(trajectory) / max(1.0, (trajectory.stamp_ns[-1] - t0) * 1e-9 * pose_rate_hz))))
+        idx = np.arange(0, len(trajectory), step)
+        heading = (90.0 - np.rad2deg(trajectory.yaw_rad[idx] + np.deg2rad(g.gamma_deg))) % 360.0
+        out["trajectory_poses"] = tuple(
+            Feature(Point(ll[i]), {"time_s": round(float((trajectory.stamp_ns[i] - t0) * 1e-9), 3),
+                                   "heading_deg": round(float(h), 2), "quality": round(float(trajectory.quality[i]), 3)})
+            for i, h in zip(idx, heading))
+    else:
+        out["trajectory"] = ()
+        out["trajectory_poses"] = ()
+    out["gps_fixes"] = tuple(
+        Feature(Point(round(float(gps.lon_deg[i]), decimals), round(float(gps.lat_deg[i]), decimals)),
+                {"time_s": round(float((gps.stamp_ns[i] - (trajectory.stamp_ns[0] if len(trajectory) else gps.stamp_ns[0])) * 1e-9), 3),
+                 "quality": int(gps.quality[i]), "hdop": round(float(gps.hdop[i]), 2), "satellites": int(gps.satellites[i])})
+        for i in range(len(gps)))
+    return LayerSet(out, g, metadata)

@@ -1,0 +1,40 @@
+"""GeoPackage for QGIS: one layer per product, EPSG:4326, provenance in the dataset metadata.
+
+Written with pyogrio (GDAL's vectorised writer, ~4x fiona's writerecords); read back with
+fiona and validated with GDAL's validate_gpkg.py in the tests.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyogrio.raw
+import shapely
+
+from .atomic import atomic_path
+from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
+
+GEOMETRY_TYPES = {"coverage": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
+                  "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point"}
+
+
+def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True) -> Path:
+    target = Path(path)
+    with atomic_path(target, overwrite) as tmp:
+        for k, layer in enumerate(LAYER_ORDER):
+            feats = layer_set.layers.get(layer, ())
+            gtype = GEOMETRY_TYPES[layer]
+            geoms = [f.geometry for f in feats]
+            if gtype == "MultiPolygon":
+                geoms = [g if g.geom_type == "MultiPolygon" else shapely.MultiPolygon([g]) for g in geoms]
+            fields = LAYER_FIELDS[layer]
+            data = [np.array([f.properties[name] for f in feats], dtype=object if kind is str else kind) for name, kind in fields]
+            wkb = np.empty(len(geoms), dtype=object)
+            wkb[:] = list(shapely.to_wkb(geoms)) if geoms else []
+            pyogrio.raw.write(
+                str(tmp), wkb, data, [name for name, _ in fields], layer=layer, driver="GPKG",
+                geometry_type=gtype, crs="EPSG:4326", dataset_metadata=layer_set.metadata if k == 0 else None,
+                layer_options={"SPATIAL_INDEX": "YES"},
+            )
+    return target

@@ -1,0 +1,141 @@
+"""KML / KMZ for Google Earth and Google Maps.
+
+Written with ElementTree rather than simplekml: simplekml numbers every element from a global
+counter, so two exports in one process differ byte for byte, and its output is twice the size
+and ~7x slower (../shared/PERFORMANCE.md section 5.10). Elements are emitted in the order the
+OGC KML 2.2 schema requires, styles inline on each placemark (colours are aabbggrr), outer rings
+counter-clockwise, coordinates rounded once upstream.
+"""
+
+from __future__ import annotations
+
+import io
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import shapely
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon
+
+from .atomic import atomic_path
+from .features import LAYER_ORDER, Feature, LayerSet
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+
+# (line colour, fill colour, line width) per layer; KML colours are aabbggrr.
+STYLES: dict[str, tuple[str, str, float]] = {
+    "coverage": ("ff808080", "30808080", 1.0),
+    "navigable": ("ff00b000", "6600ff00", 1.0),
+    "obstacles": ("ff0000ff", "b30000ff", 1.5),
+    "negative": ("ff8b008b", "b38b008b", 1.5),
+    "trajectory": ("ffff5500", "00000000", 3.0),
+    "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
+}
+LAYER_TITLES = {"coverage": "Laser coverage", "navigable": "Navigable", "obstacles": "Obstacles",
+                "trajectory": "Trajectory", "gps_fixes": "GPS fixes"}
+KML_LAYERS = tuple(name for name in LAYER_ORDER if name in LAYER_TITLES)
+ICON = "http://maps.google.com/mapfiles/kml/shapes/placemark_circle.png"
+
+
+def _sub(parent: ET.Element, tag: str, text: str | None = None) -> ET.Element:
+    e = ET.SubElement(parent, tag)
+    if text is not None:
+        e.text = text
+    return e
+
+
+def _coords(seq) -> str:
+    return " ".join(f"{x!r},{y!r}" for x, y in ((float(c[0]), float(c[1])) for c in seq))
+
+
+def _polygon(parent: ET.Element, p: Polygon) -> None:
+    pe = _sub(parent, "Polygon")
+    ring = _sub(_sub(pe, "outerBoundaryIs"), "LinearRing")
+    _sub(ring, "coordinates", _coords(p.exterior.coords))
+    for hole in p.interiors:
+        _sub(_sub(_sub(pe, "innerBoundaryIs"), "LinearRing"), "coordinates", _coords(hole.coords))
+
+
+def _geometry(parent: ET.Element, g: shapely.Geometry) -> None:
+    if isinstance(g, Polygon):
+        _polygon(parent, g)
+    elif isinstance(g, MultiPolygon):
+        if len(g.geoms) == 1:
+            _polygon(parent, g.geoms[0])
+        else:
+            mg = _sub(parent, "MultiGeometry")
+            for p in g.geoms:
+                _polygon(mg, p)
+    elif isinstance(g, LineString):
+        ls = _sub(parent, "LineString")
+        _sub(ls, "tessellate", "1")
+        _sub(ls, "coordinates", _coords(g.coords))
+    elif isinstance(g, Point):
+        _sub(_sub(parent, "Point"), "coordinates", _coords(g.coords))
+    else:
+        raise TypeError(f"KML export: unsupported geometry {g.geom_type}")
+
+
+def _style(parent: ET.Element, key: str, point: bool) -> None:
+    line, fill, width = STYLES[key]
+    st = _sub(parent, "Style")
+    if point:
+        icon = _sub(st, "IconStyle")
+        _sub(icon, "color", line)
+        _sub(icon, "scale", "0.6")
+        _sub(_sub(icon, "Icon"), "href", ICON)
+        return
+    ls = _sub(st, "LineStyle")
+    _sub(ls, "color", line)
+    _sub(ls, "width", f"{width:g}")
+    ps = _sub(st, "PolyStyle")
+    _sub(ps, "color", fill)
+
+
+def _placemark(folder: ET.Element, layer: str, f: Feature) -> None:
+    pm = _sub(folder, "Placemark")
+    if f.name:
+        _sub(pm, "name", f.name)
+    key = "negative" if f.properties.get("kind") == "negative" else layer
+    _style(pm, key, isinstance(f.geometry, Point))
+    if f.properties:
+        ed = _sub(pm, "ExtendedData")
+        for k, v in f.properties.items():
+            d = _sub(ed, "Data")
+            d.set("name", k)
+            _sub(d, "value", str(v))
+    _geometry(pm, f.geometry)
+
+
+def kml_document(layer_set: LayerSet, name: str) -> bytes:
+    ET.register_namespace("", KML_NS)
+    root = ET.Element("kml", xmlns=KML_NS)
+    doc = _sub(root, "Document")
+    _sub(doc, "name", name)
+    _sub(doc, "description", "; ".join(f"{k}: {v}" for k, v in sorted(layer_set.metadata.items())))
+    for layer in KML_LAYERS:
+        feats = layer_set.layers.get(layer, ())
+        if not feats:
+            continue
+        folder = _sub(doc, "Folder")
+        _sub(folder, "name", LAYER_TITLES[layer])
+        for f in feats:
+            _placemark(folder, layer, f)
+    buf = io.BytesIO()
+    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
+    return buf.getvalue()
+
+
+def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> Path:
+    """`.kml`, or `.kmz` (doc.kml zipped, as Google Earth expects), written atomically."""
+    target = Path(path)
+    data = kml_document(layer_set, name)
+    with atomic_path(target, overwrite) as tmp:
+        if target.suffix.lower() == ".kmz":
+            info = zipfile.ZipInfo("doc.kml", date_time=(2000, 1, 1, 0, 0, 0))  # fixed date: byte-identical files
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zipfile.ZipFile(tmp, "w") as z:
+                z.writestr(info, data)
+        else:
+            tmp.write_bytes(data)
+    return target

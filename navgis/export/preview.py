@@ -1,0 +1,69 @@
+"""A PNG picture of the map in the projected CRS (metres east/north of the survey origin)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from ..geometry.georef import local_to_projected
+from ..model import Georeference, GpsFixes, MapLayers, Trajectory
+from .atomic import atomic_path
+
+
+def _fill(ax, geom: shapely.Geometry, g: Georeference, **kw) -> None:
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+
+    for poly in shapely.get_parts(geom):
+        if poly.is_empty or poly.geom_type != "Polygon":
+            continue
+        if "label" in kw and kw["label"] is None:
+            kw.pop("label")
+        rings = [poly.exterior, *poly.interiors]
+        verts, codes = [], []
+        for ring in rings:
+            xy = local_to_projected(np.asarray(ring.coords)[:, :2], g)
+            verts.append(xy)
+            codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(xy) - 2) + [MplPath.CLOSEPOLY]
+        ax.add_patch(PathPatch(MplPath(np.concatenate(verts), codes), **kw))
+        kw["label"] = None  # one legend entry per layer, not per part
+
+
+def write_preview(path: str | Path, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
+                  title: str, overwrite: bool = True) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pyproj import Transformer
+
+    fig, ax = plt.subplots(figsize=(10, 7), dpi=110)
+    _fill(ax, layers.coverage, g, facecolor="#d9d9d9", edgecolor="none", label="laser coverage")
+    _fill(ax, layers.navigable, g, facecolor="#7ccf7c", edgecolor="#2e8b2e", lw=0.4, label="navigable")
+    for ob in layers.obstacles:
+        colour = "#d62728" if ob.kind == "positive" else "#8b008b"
+        _fill(ax, ob.polygon, g, facecolor=colour, edgecolor=colour, lw=0.6)
+    if len(trajectory):
+        xy = local_to_projected(trajectory.xyz_m[:, :2], g)
+        ax.plot(xy[:, 0], xy[:, 1], color="#1f4fff", lw=1.2, label="trajectory")
+    if len(gps):
+        e, n = Transformer.from_crs("EPSG:4326", g.projected_crs, always_xy=True).transform(gps.lon_deg, gps.lat_deg)
+        ax.scatter(e, n, s=8, color="#e6b800", zorder=5, label="GPS fixes")
+    from matplotlib.patches import Patch
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color="#d62728", label="obstacle"), Patch(color="#8b008b", label="negative obstacle")]
+    ax.legend(handles=handles, loc="best", fontsize=8)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel(f"east of {g.origin_lat_deg:.5f}, {g.origin_lon_deg:.5f} (m)")
+    ax.set_ylabel("north (m)")
+    ax.set_title(title)
+    ax.grid(True, lw=0.3, alpha=0.5)
+    target = Path(path)
+    with atomic_path(target, overwrite) as tmp:
+        fig.savefig(tmp, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return target

@@ -1,0 +1,79 @@
+"""Obstacle polygons and the navigable area from labelled points (the baseline's method).
+
+Euclidean clustering is done as connected components on a 2D grid of cell `cluster_cell_m`
+(8-connected): the same clusters PCL's Euclidean extraction finds at tolerance ~ one cell, in
+linear time and memory (open3d's DBSCAN is 150-250x slower here and needs ~190 B/point).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from scipy import ndimage
+from shapely.geometry import MultiPolygon
+
+from ..config import PolygonConfig
+from ..model import MapLayers, Obstacle, PointCloud, TerrainClass, TerrainLabels
+from .raster import Grid, as_multipolygon, mask_to_polygon
+
+
+def cluster_points(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
+    """Cluster label (0..n-1) per point by 8-connected grid components; returns (labels, n)."""
+    if len(xy) == 0:
+        return np.zeros(0, np.int64), 0
+    grid = Grid.covering(xy, cell_m)
+    occupied = grid.count(xy) > 0
+    comp, n = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
+    i, j = grid.index(xy)
+    return comp[i, j] - 1, int(n)
+
+
+def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> tuple[Obstacle, ...]:
+    out: list[Obstacle] = []
+    for cls, kind in ((TerrainClass.OBSTACLE, "positive"), (TerrainClass.NEGATIVE, "negative")):
+        sel = labels.labels == cls
+        xy = cloud.xyz_m[sel, :2].astype(np.float64)
+        h = labels.height_above_ground_m[sel] if labels.height_above_ground_m is not None else np.zeros(len(xy))
+        lab, n = cluster_points(xy, cfg.cluster_cell_m)
+        if n == 0:
+            continue
+        counts = np.bincount(lab, minlength=n)
+        keep = np.flatnonzero(counts >= cfg.min_cluster_points)
+        if len(keep) == 0:
+            continue
+        order = np.argsort(lab, kind="stable")
+        starts = np.searchsorted(lab[order], keep)
+        for k, s0 in zip(keep, starts):
+            idx = order[s0:s0 + counts[k]]
+            mp = shapely.MultiPoint(xy[idx])
+            hull = shapely.concave_hull(mp, cfg.concave_ratio) if cfg.hull == "concave" else mp.convex_hull
+            # A cluster one cell wide has a degenerate hull: give it the footprint of its cells.
+            poly = hull.buffer(cfg.cluster_cell_m / 2, quad_segs=2, join_style="mitre")
+            if cfg.simplify_m > 0:
+                poly = poly.simplify(cfg.simplify_m)
+            for part in as_multipolygon(poly).geoms:
+                hk = h[idx]
+                height = float(np.nanmax(hk)) if kind == "positive" else float(-np.nanmin(hk))
+                out.append(Obstacle(shapely.orient_polygons(part), kind, round(height, 3), int(len(idx))))
+    return tuple(out)
+
+
+def coverage_polygon(cloud: PointCloud, cell_m: float) -> MultiPolygon:
+    """Cells where the laser returned at least one point."""
+    xy = cloud.xyz_m[:, :2].astype(np.float64)
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    grid = Grid.covering(xy, cell_m)
+    return mask_to_polygon(grid.count(xy) > 0, grid)
+
+
+def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> MapLayers:
+    """The baseline's layers: navigable = coverage minus the obstacles (nothing is 'unknown')."""
+    obstacles = obstacle_polygons(cloud, labels, cfg)
+    coverage = coverage_polygon(cloud, cfg.coverage_cell_m)
+    blocked = shapely.union_all([o.polygon for o in obstacles]) if obstacles else None
+    navigable = coverage.difference(blocked) if blocked is not None else coverage
+    if cfg.simplify_m > 0:
+        navigable = navigable.simplify(cfg.simplify_m)
+    nav = as_multipolygon(navigable)
+    return MapLayers(obstacles, MultiPolygon([shapely.orient_polygons(p) for p in nav.geoms]),
+                     MultiPolygon([shapely.orient_polygons(p) for p in coverage.geoms]), MultiPolygon(), labels.method)

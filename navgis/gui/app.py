@@ -1,0 +1,168 @@
+"""Main window: open a survey, process it with progress and cancel, look at the map, export."""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QAction, QPixmap
+from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
+                               QProgressBar, QPushButton, QScrollArea, QVBoxLayout, QWidget)
+
+from .. import pipeline
+from ..config import NavgisConfig
+from ..errors import NavgisError
+from .worker import PipelineWorker, start
+
+
+class MainWindow(QMainWindow):
+    def __init__(self, config: NavgisConfig | None = None) -> None:
+        super().__init__()
+        self.setWindowTitle("navgis")
+        self.resize(1100, 800)
+        self.config = config or NavgisConfig()
+        self.survey = None
+        self.result = None
+        self.survey_path: Path | None = None
+        self._thread = None
+        self._worker: PipelineWorker | None = None
+        self._tmp = tempfile.TemporaryDirectory(prefix="navgis-gui-")
+
+        self.map_label = QLabel("Open a survey (File > Open) to begin.")
+        self.map_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        scroll = QScrollArea()
+        scroll.setWidget(self.map_label)
+        scroll.setWidgetResizable(True)
+        self.status = QLabel("")
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 100)
+        self.process_button = QPushButton("Process")
+        self.cancel_button = QPushButton("Cancel")
+        self.export_button = QPushButton("Export…")
+        self.process_button.clicked.connect(self.process)
+        self.cancel_button.clicked.connect(self.cancel)
+        self.export_button.clicked.connect(self._export_dialog)
+        for b in (self.process_button, self.cancel_button, self.export_button):
+            b.setEnabled(False)
+        row = QHBoxLayout()
+        for w in (self.process_button, self.cancel_button, self.progress, self.export_button):
+            row.addWidget(w)
+        box = QVBoxLayout()
+        box.addWidget(scroll, 1)
+        box.addLayout(row)
+        box.addWidget(self.status)
+        central = QWidget()
+        central.setLayout(box)
+        self.setCentralWidget(central)
+        open_action = QAction("&Open survey…", self)
+        open_action.triggered.connect(self._open_dialog)
+        self.menuBar().addMenu("&File").addAction(open_action)
+
+    # -- actions -------------------------------------------------------------------------
+    def open_survey(self, path: Path) -> bool:
+        path = Path(path)
+        if not path.is_file():
+            self.show_error(f"{path}: no such survey file")
+            return False
+        self.survey_path = path
+        self.survey = self.result = None
+        self.status.setText(f"survey: {path}")
+        self.process_button.setEnabled(True)
+        self.export_button.setEnabled(False)
+        return True
+
+    def process(self) -> None:
+        if self.survey_path is None or self._thread is not None:
+            return
+        self._worker = PipelineWorker(self.survey_path, self.config)
+        self._worker.progress.connect(self._on_progress)
+        self._worker.finished.connect(self._on_finished)
+        self._worker.failed.connect(self._on_failed)
+        self.process_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self._thread = start(self._worker)
+
+    def cancel(self) -> None:
+        if self._worker is not None:
+            self._worker.cancel()
+
+    def export(self, outputs: list[Path]) -> list[Path]:
+        """Write exactly what `navgis export` writes for the same survey and config."""
+        if self.result is None or self.survey is None:
+            raise NavgisError("nothing to export: process a survey first")
+        return pipeline.export(self.result, self.survey, outputs)
+
+    def show_error(self, message: str) -> None:
+        self.status.setText(f"error: {message}")
+        if QApplication.platformName() not in ("offscreen", "minimal"):
+            QMessageBox.warning(self, "navgis", message)
+
+    @property
+    def busy(self) -> bool:
+        return self._thread is not None
+
+    # -- slots ---------------------------------------------------------------------------
+    def _on_progress(self, stage: str, fraction: float) -> None:
+        stages = ("read",) + pipeline.STAGES
+        k = stages.index(stage) if stage in stages else 0
+        self.progress.setValue(int(100 * (k + fraction) / len(stages)))
+        self.status.setText(f"{stage}…")
+
+    def _finish_thread(self) -> None:
+        if self._thread is not None:
+            self._thread.wait()
+        self._thread = None
+        self._worker = None
+        self.process_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+
+    def _on_finished(self, survey, result) -> None:
+        self._finish_thread()
+        self.survey, self.result = survey, result
+        from ..export.preview import write_preview
+
+        png = Path(self._tmp.name) / "map.png"
+        write_preview(png, result.layers, result.trajectory, survey.gps, result.georef, str(self.survey_path.name))
+        self.map_label.setPixmap(QPixmap(str(png)))
+        self.progress.setValue(100)
+        self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
+                            f"{result.layers.navigable.area:.0f} m² navigable")
+        self.export_button.setEnabled(True)
+
+    def _on_failed(self, message: str) -> None:
+        self._finish_thread()
+        self.progress.setValue(0)
+        self.show_error(message)
+
+    def _open_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open survey", "", "navgis survey (*.mcap)")
+        if path:
+            self.open_survey(Path(path))
+
+    def _export_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Export", "", "GeoPackage (*.gpkg);;KMZ (*.kmz);;KML (*.kml)")
+        if path:
+            try:
+                self.export([Path(path)])
+                self.status.setText(f"wrote {path}")
+            except NavgisError as err:
+                self.show_error(str(err))
+
+    def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        self.cancel()
+        if self._thread is not None:
+            self._thread.wait()
+        self._tmp.cleanup()
+        super().closeEvent(event)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    win = MainWindow()
+    if args:
+        win.open_survey(Path(args[0]))
+    win.show()
+    return app.exec()

@@ -1,0 +1,124 @@
+"""The pipeline: the stages in order, each a plain function on values. CLI and GUI both call this."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import __version__
+from .config import NavgisConfig
+from .errors import InputError, NavgisError
+from .export.features import LayerSet, build_layer_set
+from .geometry.georef import baseline_georeference
+from .geometry.polygons import build_layers
+from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
+from .process.accumulate import accumulate
+from .process.dead_reckoning import dead_reckon
+from .process.terrain_ransac import label_ransac
+
+STAGES = ("localise", "accumulate", "terrain", "polygons", "georeference")
+
+Progress = Callable[[str, float], None]
+
+
+class Cancelled(NavgisError):
+    """The user cancelled processing."""
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    trajectory: Trajectory
+    cloud: PointCloud
+    labels: TerrainLabels
+    layers: MapLayers
+    georef: Georeference
+    config: NavgisConfig
+    survey_hash: str
+
+
+def survey_hash(survey: Survey) -> str:
+    """A content hash of the recorded streams, for provenance."""
+    h = hashlib.sha256()
+    for scans in (survey.horizontal, survey.inclined):
+        if scans is not None:
+            h.update(scans.stamp_ns.tobytes())
+            h.update(scans.ranges_m.tobytes())
+    h.update("\n".join(survey.nmea.sentences).encode())
+    if survey.odometry is not None:
+        h.update(survey.odometry.speed_mps.tobytes())
+        h.update(survey.odometry.steering_rad.tobytes())
+    return h.hexdigest()[:16]
+
+
+def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
+        cancelled: Callable[[], bool] | None = None) -> Result:
+    def step(stage: str, fraction: float) -> None:
+        if progress is not None:
+            progress(stage, fraction)
+        if cancelled is not None and cancelled():
+            raise Cancelled(f"cancelled during {stage}")
+
+    if survey.inclined is None or survey.rig.inclined is None:
+        raise InputError("the survey has no inclined laser: there is nothing to build a terrain map from")
+    step("localise", 0.0)
+    t0, t1 = survey.time_span_ns()
+    trajectory = dead_reckon(survey.odometry, survey.rig.wheelbase_m, config.localisation.rate_hz, t0, t1)
+    step("accumulate", 0.0)
+    a = config.accumulation
+    cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)
+    step("terrain", 0.0)
+    t = config.terrain
+    labels = label_ransac(cloud, config.vehicle.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
+    step("polygons", 0.0)
+    layers = build_layers(cloud, labels, config.polygons)
+    step("georeference", 0.0)
+    georef = baseline_georeference(trajectory, survey.gps, config.georef)
+    step("georeference", 1.0)
+    return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey))
+
+
+def layer_set(result: Result, survey: Survey) -> LayerSet:
+    g = result.georef
+    meta = {
+        "navgis_version": __version__,
+        "survey_hash": result.survey_hash,
+        "terrain_method": result.layers.method,
+        "localisation": result.trajectory.source,
+        "georef_method": g.method,
+        "georef_origin": f"{g.origin_lat_deg:.8f},{g.origin_lon_deg:.8f}",
+        "georef_gamma_deg": f"{g.gamma_deg:.6f}",
+        "georef_offset_en_m": f"{g.offset_e_m:.4f},{g.offset_n_m:.4f}",
+        "config": json.dumps(result.config.model_dump(mode="json"), sort_keys=True),
+    }
+    return build_layer_set(result.layers, result.trajectory, survey.gps, g, meta, result.config.export.decimals)
+
+
+def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,
+           progress: Progress | None = None) -> list[Path]:
+    """Write each output by its suffix: .kml/.kmz, .gpkg, .png."""
+    from .export.gpkg import write_gpkg
+    from .export.kml import write_kml
+    from .export.preview import write_preview
+
+    suffixes = {".kml", ".kmz", ".gpkg", ".png"}
+    for out in outputs:
+        if out.suffix.lower() not in suffixes:
+            raise InputError(f"{out}: unknown output format {out.suffix!r}; expected one of {', '.join(sorted(suffixes))}")
+    ls = layer_set(result, survey)
+    written = []
+    for k, out in enumerate(outputs):
+        suffix = out.suffix.lower()
+        if suffix in (".kml", ".kmz"):
+            written.append(write_kml(ls, out, result.config.export.name, overwrite))
+        elif suffix == ".gpkg":
+            written.append(write_gpkg(ls, out, overwrite))
+        else:
+            written.append(write_preview(out, result.layers, result.trajectory, survey.gps, result.georef,
+                                         f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",
+                                         overwrite))
+        if progress is not None:
+            progress("export", (k + 1) / len(outputs))
+    return written

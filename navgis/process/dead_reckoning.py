@@ -1,0 +1,66 @@
+"""Dead reckoning from wheel odometry with the kinematic bicycle model.
+
+The thesis's eq. 3.2-3.7 print cos(phi) twice in dx; this integrates the correct model exactly
+over each interval (a circular arc at constant speed and steering).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..model import Trajectory, WheelOdometry
+
+# Quality of a dead-reckoned pose falls with distance travelled: after QUALITY_HALF_M metres it is
+# 0.5 (odometry alone drifts without bound; the scan matcher will give a real figure).
+QUALITY_HALF_M = 25.0
+
+
+def integrate_bicycle(speed: np.ndarray, steering: np.ndarray, dt: np.ndarray, wheelbase_m: float,
+                      x0: float = 0.0, y0: float = 0.0, yaw0: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses after each interval: yaw' = v tan(delta) / L, position along the arc (exact)."""
+    w = speed * np.tan(steering) / wheelbase_m
+    dyaw = w * dt
+    yaw = yaw0 + np.concatenate([[0.0], np.cumsum(dyaw)])
+    ds = speed * dt
+    y_a, y_b = yaw[:-1], yaw[1:]
+    straight = np.abs(dyaw) < 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(straight, 0.0, ds / np.where(straight, 1.0, dyaw))
+        dx = np.where(straight, ds * np.cos(y_a), r * (np.sin(y_b) - np.sin(y_a)))
+        dy = np.where(straight, ds * np.sin(y_a), -r * (np.cos(y_b) - np.cos(y_a)))
+    x = x0 + np.concatenate([[0.0], np.cumsum(dx)])
+    y = y0 + np.concatenate([[0.0], np.cumsum(dy)])
+    return x, y, yaw
+
+
+def dead_reckon(odometry: WheelOdometry | None, wheelbase_m: float, rate_hz: float = 40.0,
+                start_ns: int | None = None, end_ns: int | None = None) -> Trajectory:
+    """base_link poses from odometry, resampled at `rate_hz`, the first pose at the local origin."""
+    if odometry is None or len(odometry) < 2:
+        raise InputError("dead reckoning needs wheel odometry, and this survey has none "
+                         "(the scan-matching localiser works without it)")
+    t = odometry.stamp_ns
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise InputError(f"odometry: time does not increase at record {k} ({t[k - 1]} -> {t[k]} ns)")
+    speed = odometry.speed_mps.astype(np.float64)
+    steer = odometry.steering_rad.astype(np.float64)
+    if not (np.all(np.isfinite(speed)) and np.all(np.isfinite(steer))):
+        k = int(np.flatnonzero(~(np.isfinite(speed) & np.isfinite(steer)))[0])
+        raise InputError(f"odometry: record {k} has a non-finite speed or steering angle")
+    dt = np.diff(t) * 1e-9
+    x, y, yaw = integrate_bicycle(speed[:-1], steer[:-1], dt, wheelbase_m)
+    t0 = int(t[0]) if start_ns is None else int(start_ns)
+    t1 = int(t[-1]) if end_ns is None else int(end_ns)
+    out_t = np.arange(t0, t1 + 1, int(round(1e9 / rate_hz)), dtype=np.int64)
+    rel = (out_t - t[0]).astype(np.float64)
+    tk = (t - t[0]).astype(np.float64)
+    xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
+    # The local frame is the pose at the first output instant.
+    c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
+    dx, dy = xs - xs[0], ys - ys[0]
+    lx, ly = c * dx - s * dy, s * dx + c * dy
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
+    quality = QUALITY_HALF_M / (QUALITY_HALF_M + dist)
+    return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], quality, "dead-reckoning")
