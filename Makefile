@@ -3,10 +3,9 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# open3d needs libusb; Qt needs EGL/GL/xkbcommon/fontconfig/dbus; GDAL's python bindings
-# bring validate_gpkg.py, the GeoPackage validator the tests run.
+# open3d needs libusb; Qt needs EGL/GL/xkbcommon/fontconfig/dbus.
 SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libxkbcommon0 libxkbcommon-x11-0 \
-	libfontconfig1 libdbus-1-3 libglib2.0-0 python3-gdal
+	libfontconfig1 libdbus-1-3 libglib2.0-0
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: demo test bench system install clean
@@ -34,6 +33,8 @@ $(BIN)/python:
 
 install: system $(BIN)/python
 	$(BIN)/python -m pip install -q -e ".[test]"
+	@# GDAL's validate_gpkg.py, which the tests run; --no-deps: its vector checks need no GDAL bindings
+	$(BIN)/python -m pip install -q --no-deps "gdal-utils>=3.10"
 
 clean:
 	rm -rf $(VENV) navgis-demo build *.egg-info

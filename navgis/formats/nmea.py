@@ -21,6 +21,7 @@ GOOD_GGA_QUALITY = frozenset({1, 2, 3, 4, 5})
 class NmeaStats:
     sentences: int = 0
     bad_checksum: int = 0
+    missing_checksum: int = 0
     unparsable: int = 0
     ignored_types: dict[str, int] = field(default_factory=dict)
     epochs: int = 0
@@ -56,8 +57,11 @@ def decode(log: NmeaLog) -> tuple[GpsFixes, NmeaStats]:
             stats.unparsable += 1
             continue
         stats.sentences += 1
+        has_checksum = "*" in line[-4:]
+        if not has_checksum:
+            stats.missing_checksum += 1  # NMEA makes it optional for some talkers: parse, but say so
         try:
-            msg = pynmea2.parse(line, check=True)
+            msg = pynmea2.parse(line, check=has_checksum)
         except pynmea2.ChecksumError:
             stats.bad_checksum += 1
             continue

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import heapq
 import json
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.exceptions import McapError
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
@@ -143,17 +144,19 @@ def write_survey(survey: Survey, path: str | Path, overwrite: bool = True) -> Pa
     return target
 
 
-def _records(path: Path) -> Iterator[Any]:
+def _records(path: Path, damage: list[str]) -> Iterator[Any]:
+    """Every record in file order; a file cut short (a crash while recording) ends at its last whole record."""
+    if path.stat().st_size == 0:
+        raise FormatError(f"{path}: empty file; expected a navgis survey (.mcap)")
     with open(path, "rb") as f:
         try:
             yield from StreamReader(f, skip_magic=False).records
-        except McapError as err:
-            if "magic" in str(err).lower():
-                raise FormatError(f"{path}: not an MCAP file (bad magic bytes)") from None
-            raise FormatError(f"{path}: corrupt MCAP record at byte {f.tell()}: {err}") from None
-        except (EOFError, ValueError, KeyError) as err:
-            # A file cut short (a crash while recording): everything before the last whole chunk is kept.
-            del err
+        except EndOfFile:
+            damage.append(f"file ends inside a record at byte {f.tell()}: read up to the last complete chunk")
+        except InvalidMagic:
+            raise FormatError(f"{path}: not an MCAP file (bad magic bytes); expected a navgis survey") from None
+        except (McapError, ValueError, KeyError, struct.error) as err:
+            raise FormatError(f"{path}: corrupt MCAP record near byte {f.tell()}: {err or type(err).__name__}") from None
 
 
 def read_survey(path: str | Path) -> Survey:
@@ -171,7 +174,8 @@ def read_survey(path: str | Path) -> Survey:
     nmea_t: list[int] = []
     nmea_s: list[str] = []
     odo: list[tuple[int, float, float]] = []
-    for rec in _records(p):
+    damage: list[str] = []
+    for rec in _records(p, damage):
         if isinstance(rec, Schema):
             schemas[rec.id] = rec.name
         elif isinstance(rec, Channel):
@@ -198,6 +202,8 @@ def read_survey(path: str | Path) -> Survey:
         raise FormatError(f"{p}: no navgis.rig metadata; not a navgis survey (import other recordings with the importers)")
     rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
     provenance = json.loads(meta.get("navgis.provenance", {}).get("json", "{}"))
+    if damage:
+        provenance = {**provenance, "read_warning": damage[0]}
 
     def laser(mount: LaserMount | None) -> LaserScans | None:
         if mount is None or mount.sensor not in scans:

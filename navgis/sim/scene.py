@@ -134,7 +134,7 @@ def plaza() -> Scene:
         Person((30.0, 9.0), (30.0, -8.0), 1.1, 0.55),
         Person((5.0, 4.5), (44.0, 4.5), 1.3, 0.3),
     )
-    path = _loop(0.0, 40.0, -1.0, 4.5, 2.75)
+    path = _loop(0.0, 42.0, -1.0, 4.5, 2.75)
     return Scene(
         name="plaza", description="paving with round and rectangular pillars, palm trunks, benches and a building wall",
         extent=(-8.0, -14.0, 54.0, 18.0), terrain=_flat, prisms=tuple(prisms), depressions=(), people=people,

@@ -106,12 +106,8 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     scene = SCENES[opts.scene]()
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
-    full = drive(scene, 400.0, rig.wheelbase_m, rig.track_m)
-    moving = np.flatnonzero(full.speed_mps > 0.01)
-    end_s = float(full.t_s[moving[-1]] + 1.0) if len(moving) else 1.0
-    duration = min(end_s, opts.duration_s) if opts.duration_s else end_s
-    keep = full.t_s <= duration
-    path = TruePath(*(getattr(full, f)[keep] for f in TruePath.__dataclass_fields__))
+    path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m)
+    duration = float(path.t_s[-1])
     progress("drive", 1.0)
     raster = rasterise(scene)
     progress("scene", 1.0)

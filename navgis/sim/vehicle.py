@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,43 +29,54 @@ class TruePath:
 
 def bicycle_step(x: float, y: float, yaw: float, v: float, delta: float, wheelbase: float, dt: float) -> tuple[float, float, float]:
     """Exact integration of the bicycle model over dt at constant speed and steering (a circular arc)."""
-    w = v * np.tan(delta) / wheelbase
+    w = v * math.tan(delta) / wheelbase
     if abs(w) < 1e-9:
-        return x + v * dt * np.cos(yaw), y + v * dt * np.sin(yaw), yaw
+        return x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw
     yaw1 = yaw + w * dt
     r = v / w
-    return x + r * (np.sin(yaw1) - np.sin(yaw)), y - r * (np.cos(yaw1) - np.cos(yaw)), yaw1
+    return x + r * (math.sin(yaw1) - math.sin(yaw)), y - r * (math.cos(yaw1) - math.cos(yaw)), yaw1
 
 
-def drive(scene: Scene, duration_s: float, wheelbase_m: float = 0.5, track_m: float = 0.4,
-          cruise_mps: float = 1.0, lookahead_m: float = 1.0, max_steer_rad: float = np.deg2rad(30.0)) -> TruePath:
+def drive(scene: Scene, duration_s: float | None = None, wheelbase_m: float = 0.5, track_m: float = 0.4,
+          cruise_mps: float = 1.0, lookahead_m: float = 1.0, max_steer_rad: float = math.radians(30.0)) -> TruePath:
+    """Drive the path (stopping at its end, or after `duration_s`), then derive the attitude from the ground."""
     path = scene.path
-    seg = np.diff(path, axis=0)
-    s_nodes = np.concatenate([[0.0], np.cumsum(np.linalg.norm(seg, axis=1))])
+    s_nodes = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    px, py = path[:, 0].tolist(), path[:, 1].tolist()
+    total = float(s_nodes[-1])
     dt = 1.0 / RATE_HZ
-    n = int(duration_s * RATE_HZ) + 1
-    x, y = path[0]
-    yaw = float(np.arctan2(*(path[1] - path[0])[::-1]))
-    v, delta = 0.0, 0.0
-    out = np.zeros((n, 5))
-    s_cur = 0.0
-    for k in range(n):
+    x, y = px[0], py[0]
+    yaw = math.atan2(py[1] - py[0], px[1] - px[0])
+    v, delta, node, k = 0.0, 0.0, 0, 0
+    remaining_prev = total
+    rows: list[tuple[float, float, float, float, float]] = []
+    limit = math.inf if duration_s is None else duration_s
+    while True:
         t = k * dt
-        out[k] = (x, y, yaw, v, delta)
-        # Progress along the path: nearest node ahead of the last one (the path never crosses itself nearby).
-        win = np.searchsorted(s_nodes, [s_cur - 1.0, s_cur + 3.0])
-        idx = np.arange(max(win[0], 0), min(win[1] + 1, len(path)))
-        d2 = np.sum((path[idx] - (x, y)) ** 2, axis=1)
-        s_cur = max(s_cur, float(s_nodes[idx[np.argmin(d2)]]))
-        remaining = s_nodes[-1] - s_cur
-        target_v = cruise_mps * min(1.0, t / 2.0) * min(1.0, remaining / 1.5)
-        v += np.clip(target_v - v, -0.5 * dt, 0.5 * dt)  # 0.5 m/s^2 acceleration limit
-        goal = np.array([np.interp(min(s_cur + lookahead_m, s_nodes[-1]), s_nodes, path[:, i]) for i in (0, 1)])
-        alpha = np.arctan2(goal[1] - y, goal[0] - x) - yaw
-        alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
-        want = np.arctan2(2.0 * wheelbase_m * np.sin(alpha), lookahead_m)
-        delta += np.clip(np.clip(want, -max_steer_rad, max_steer_rad) - delta, -1.0 * dt, 1.0 * dt)  # 1 rad/s steering rate
+        rows.append((x, y, yaw, v, delta))
+        if t >= limit or (remaining_prev < 0.5 and v < 1e-3 and t > 3.0) or t > 3600.0:
+            break
+        # Progress along the path: the nearest node within a few metres ahead of the last one.
+        best, best_d = node, math.inf
+        for j in range(node, min(node + 16, len(px))):
+            d = (px[j] - x) ** 2 + (py[j] - y) ** 2
+            if d < best_d:
+                best, best_d = j, d
+        node = best
+        s_cur = float(s_nodes[node])
+        remaining = total - s_cur
+        remaining_prev = remaining
+        target_v = cruise_mps * min(1.0, t / 2.0) * min(1.0, max(remaining - 0.3, 0.0) / 1.5)
+        v += max(-0.5 * dt, min(0.5 * dt, target_v - v))  # 0.5 m/s^2 acceleration limit
+        s_goal = min(s_cur + lookahead_m, total)
+        gx, gy = float(np.interp(s_goal, s_nodes, path[:, 0])), float(np.interp(s_goal, s_nodes, path[:, 1]))
+        alpha = (math.atan2(gy - y, gx - x) - yaw + math.pi) % (2 * math.pi) - math.pi
+        want = max(-max_steer_rad, min(max_steer_rad, math.atan2(2.0 * wheelbase_m * math.sin(alpha), lookahead_m)))
+        delta += max(-dt, min(dt, want - delta))  # 1 rad/s steering rate
         x, y, yaw = bicycle_step(x, y, yaw, v, delta, wheelbase_m, dt)
+        k += 1
+    out = np.asarray(rows)
+    n = len(out)
     t_s = np.arange(n) * dt
     xs, ys, yaws, vs, deltas = out.T
     yaws = np.unwrap(yaws)

@@ -1,0 +1,48 @@
+"""Shared fixtures: short simulated surveys (session-scoped, they take seconds) and the shared data folder."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"shared data folder {SHARED_DATA} is absent")
+    return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def short_sim():
+    """A 20 s plaza survey with its truth."""
+    from navgis.sim.simulate import SimOptions, simulate
+
+    return simulate(SimOptions(scene="plaza", seed=3, duration_s=20.0))
+
+
+@pytest.fixture(scope="session")
+def short_survey_file(tmp_path_factory, short_sim) -> Path:
+    from navgis.formats.survey_mcap import write_survey
+
+    folder = tmp_path_factory.mktemp("survey")
+    survey, truth = short_sim
+    path = write_survey(survey, folder / "short.mcap")
+    truth.save(folder / "short.truth.json")
+    return path
+
+
+@pytest.fixture(scope="session")
+def short_result(short_sim):
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+
+    survey, _ = short_sim
+    return pipeline.run(survey, NavgisConfig())

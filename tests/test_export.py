@@ -1,0 +1,121 @@
+"""Exports: KML valid against the OGC schema, GeoPackage valid for GDAL and readable by fiona."""
+
+import zipfile
+
+import fiona
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import shape
+
+from navgis import pipeline
+from navgis.errors import OutputError
+from validators import validate_gpkg, validate_kml
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, short_sim, short_result):
+    survey, _ = short_sim
+    folder = tmp_path_factory.mktemp("export")
+    outs = [folder / "m.kml", folder / "m.kmz", folder / "m.gpkg", folder / "m.png"]
+    pipeline.export(short_result, survey, outs)
+    return folder
+
+
+def test_kml_is_valid_ogc_kml_with_styles_and_attributes(exported):
+    data = (exported / "m.kml").read_bytes()
+    assert validate_kml(data) == []
+    text = data.decode()
+    assert "<Folder><name>Obstacles</name>" in text and "<Folder><name>Navigable</name>" in text
+    assert "<PolyStyle><color>b30000ff</color>" in text  # obstacles red, aabbggrr
+    assert '<Data name="height_m">' in text
+    with zipfile.ZipFile(exported / "m.kmz") as z:
+        assert z.namelist() == ["doc.kml"]
+        assert z.read("doc.kml") == data
+
+
+def test_kml_is_deterministic(short_sim, short_result, tmp_path):
+    survey, _ = short_sim
+    a, b = tmp_path / "a.kmz", tmp_path / "b.kmz"
+    pipeline.export(short_result, survey, [a])
+    pipeline.export(short_result, survey, [b])
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_gpkg_passes_gdal_validation_and_reads_back_with_fiona(exported, short_result):
+    path = exported / "m.gpkg"
+    validate_gpkg(path)
+    layers = fiona.listlayers(path)
+    for name in ("obstacles", "navigable", "trajectory", "coverage", "gps_fixes", "trajectory_poses"):
+        assert name in layers
+    with fiona.open(path, layer="obstacles") as src:
+        assert src.crs.to_epsg() == 4326
+        assert set(src.schema["properties"]) == {"kind", "height_m", "area_m2", "point_count"}
+        feats = list(src)
+    assert len(feats) == len(short_result.layers.obstacles)
+    assert all(shape(f.geometry).is_valid for f in feats)
+    assert {f.properties["kind"] for f in feats} <= {"positive", "negative"}
+    with fiona.open(path, layer="trajectory") as src:
+        line = shape(next(iter(src)).geometry)
+        assert src.crs.to_epsg() == 4326
+    lon, lat = np.asarray(line.coords).T
+    assert 40.62 < lat.min() < lat.max() < 40.65 and -8.67 < lon.min() < lon.max() < -8.65  # Aveiro
+
+
+def test_gpkg_metadata_carries_provenance(exported, short_result):
+    import pyogrio
+
+    meta = pyogrio.read_info(str(exported / "m.gpkg"), layer="obstacles")["dataset_metadata"]
+    assert meta["survey_hash"] == short_result.survey_hash
+    assert meta["terrain_method"] == "ransac"
+    assert float(meta["georef_gamma_deg"]) == pytest.approx(short_result.georef.gamma_deg, abs=1e-6)
+
+
+def test_kml_and_gpkg_carry_the_same_obstacles(exported):
+    from lxml import etree
+
+    doc = etree.fromstring((exported / "m.kml").read_bytes())
+    ns = "{http://www.opengis.net/kml/2.2}"
+    folder = [f for f in doc.iter(f"{ns}Folder") if f.find(f"{ns}name").text == "Obstacles"][0]
+    kml_area = sum(shapely.Polygon([tuple(map(float, c.split(","))) for c in r.text.split()]).area
+                   for r in folder.iter(f"{ns}coordinates"))
+    with fiona.open(exported / "m.gpkg", layer="obstacles") as src:
+        gpkg_area = sum(shape(f.geometry).area for f in src)
+    assert kml_area == pytest.approx(gpkg_area, rel=1e-9)
+
+
+def test_png_preview_is_a_picture(exported):
+    data = (exported / "m.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_failed_export_leaves_the_previous_file(short_sim, short_result, tmp_path, monkeypatch):
+    survey, _ = short_sim
+    target = tmp_path / "keep.gpkg"
+    pipeline.export(short_result, survey, [target])
+    before = target.read_bytes()
+    import navgis.export.gpkg as gpkg
+
+    def fail(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(gpkg.pyogrio.raw, "write", fail)
+    with pytest.raises(OSError):
+        pipeline.export(short_result, survey, [target])
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.gpkg"]
+
+
+def test_refuses_to_overwrite_and_unknown_suffix(short_sim, short_result, tmp_path):
+    from navgis.errors import InputError
+
+    survey, _ = short_sim
+    target = tmp_path / "x.kml"
+    target.write_text("old")
+    with pytest.raises(OutputError, match="--overwrite"):
+        pipeline.export(short_result, survey, [target], overwrite=False)
+    assert target.read_text() == "old"
+    with pytest.raises(InputError, match=".shp"):
+        pipeline.export(short_result, survey, [tmp_path / "x.shp"])
+    with pytest.raises(OutputError, match="does not exist"):
+        pipeline.export(short_result, survey, [tmp_path / "no" / "x.kml"])
