@@ -83,6 +83,7 @@ class MainWindow(QMainWindow):
         self.process_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self._thread = start(self._worker)
+        self._thread.finished.connect(self._on_thread_done)
 
     def cancel(self) -> None:
         if self._worker is not None:
@@ -110,16 +111,13 @@ class MainWindow(QMainWindow):
         self.progress.setValue(int(100 * (k + fraction) / len(stages)))
         self.status.setText(f"{stage}…")
 
-    def _finish_thread(self) -> None:
-        if self._thread is not None:
-            self._thread.wait()
+    def _on_thread_done(self) -> None:
         self._thread = None
         self._worker = None
         self.process_button.setEnabled(True)
         self.cancel_button.setEnabled(False)
 
     def _on_finished(self, survey, result) -> None:
-        self._finish_thread()
         self.survey, self.result = survey, result
         from ..export.preview import write_preview
 
@@ -132,7 +130,6 @@ class MainWindow(QMainWindow):
         self.export_button.setEnabled(True)
 
     def _on_failed(self, message: str) -> None:
-        self._finish_thread()
         self.progress.setValue(0)
         self.show_error(message)
 

@@ -1,0 +1,3 @@
+from navgis.cli.main import main
+
+main()

@@ -1,0 +1,49 @@
+"""The core never imports Qt or click: stages stay plain functions that the CLI and GUI adapt."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "navgis"
+CORE = ["capture", "process", "geometry", "export", "model", "formats", "sim"]
+CORE_FILES = ["config.py", "pipeline.py", "evaluate.py", "errors.py", "__init__.py"]
+FORBIDDEN = ("PySide6", "PyQt5", "PyQt6", "pyqtgraph", "click", "tqdm", "navgis.gui", "navgis.cli")
+
+
+def _core_files():
+    for name in CORE:
+        yield from sorted((PACKAGE / name).rglob("*.py"))
+    for name in CORE_FILES:
+        yield PACKAGE / name
+
+
+def _imports(path: Path):
+    tree = ast.parse(path.read_text(), str(path))
+    pkg = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts[:-1])
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.rsplit(".", node.level - 1)[0] if node.level > 1 else pkg
+                yield f"{base}.{node.module}" if node.module else base
+            else:
+                yield node.module or ""
+
+
+@pytest.mark.parametrize("path", list(_core_files()), ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_core_module_imports_no_ui(path):
+    bad = [m for m in _imports(path) if m.split(".")[0] in FORBIDDEN or m.startswith(FORBIDDEN)]
+    assert not bad, f"{path.relative_to(PACKAGE)} imports {bad}"
+
+
+def test_running_the_pipeline_loads_no_ui_module():
+    code = ("import sys, navgis.pipeline, navgis.formats.survey_mcap, navgis.sim.simulate, navgis.export.kml, "
+            "navgis.export.gpkg, navgis.evaluate; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('PySide6','click','pyqtgraph','tqdm')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

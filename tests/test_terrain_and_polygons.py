@@ -1,0 +1,115 @@
+"""The baseline terrain stage (one RANSAC plane) and the polygons built from it."""
+
+import numpy as np
+import pytest
+import shapely
+
+from navgis.config import PolygonConfig
+from navgis.geometry.polygons import build_layers, cluster_points
+from navgis.geometry.raster import Grid, mask_to_polygon
+from navgis.model import PointCloud, TerrainClass
+from navgis.process.accumulate import accumulate
+from navgis.process.terrain_ransac import label_ransac
+from navgis.model import LaserMount, LaserScans, Trajectory, URG_04LX, mount_matrix
+
+
+def _cloud(xyz):
+    n = len(xyz)
+    return PointCloud(xyz, np.arange(n), np.zeros(n), np.zeros((n, 3)))
+
+
+@pytest.fixture(scope="module")
+def plaza_cloud():
+    rng = np.random.default_rng(1)
+    ground = np.column_stack([rng.uniform(0, 20, 40000), rng.uniform(0, 10, 40000), rng.normal(0, 0.01, 40000)])
+    # a 0.4 m box at (5, 5), a pole at (15, 2) and a 0.5 m deep pit at (12, 8)
+    box = np.column_stack([rng.uniform(4.5, 5.5, 2000), rng.uniform(4.5, 5.5, 2000), rng.uniform(0.2, 0.4, 2000)])
+    pole = np.column_stack([rng.normal(15, 0.03, 800), rng.normal(2, 0.03, 800), rng.uniform(0.2, 2.0, 800)])
+    pit = np.column_stack([rng.uniform(11.6, 12.4, 600), rng.uniform(7.6, 8.4, 600), rng.normal(-0.5, 0.01, 600)])
+    return _cloud(np.concatenate([ground, box, pole, pit]))
+
+
+def test_ransac_labels_by_height_above_the_plane(plaza_cloud):
+    labels = label_ransac(plaza_cloud, 0.15, 0.05, 200)
+    lab = labels.labels
+    assert np.mean(lab[:40000] == TerrainClass.GROUND) > 0.999
+    assert np.all(lab[40000:42800] == TerrainClass.OBSTACLE)
+    assert np.all(lab[42800:] == TerrainClass.NEGATIVE)
+    assert labels.height_above_ground_m[40000:42000].max() == pytest.approx(0.4, abs=0.03)
+
+
+def test_ransac_flags_a_ramp_as_obstacle_which_is_its_known_limit():
+    x = np.linspace(0, 20, 20000)
+    ramp = np.column_stack([x, np.random.default_rng(0).uniform(0, 3, len(x)), np.clip(x - 10, 0, None) * 0.08])
+    labels = label_ransac(_cloud(ramp), 0.15, 0.05, 200)
+    # the upper part of an 8 % ramp rises more than 15 cm above the single plane
+    assert labels.count(TerrainClass.OBSTACLE) > 0.2 * len(x)
+
+
+def test_layers_are_valid_and_the_obstacles_are_where_they_were(plaza_cloud):
+    labels = label_ransac(plaza_cloud, 0.15, 0.05, 200)
+    layers = build_layers(plaza_cloud, labels, PolygonConfig())
+    assert all(o.polygon.is_valid for o in layers.obstacles)
+    assert layers.navigable.is_valid and layers.coverage.is_valid
+    kinds = sorted((o.kind, round(o.polygon.centroid.x), round(o.polygon.centroid.y)) for o in layers.obstacles)
+    assert kinds == [("negative", 12, 8), ("positive", 5, 5), ("positive", 15, 2)]
+    box = next(o for o in layers.obstacles if round(o.polygon.centroid.x) == 5)
+    assert box.area_m2 == pytest.approx(1.0, rel=0.5) and box.height_m == pytest.approx(0.4, abs=0.03)
+    # navigable = coverage minus obstacles: no obstacle point is inside it
+    assert not shapely.contains_xy(layers.navigable, 5.0, 5.0)
+    assert layers.coverage.area == pytest.approx(200, rel=0.05)
+    for p in layers.navigable.geoms:
+        assert p.exterior.is_ccw
+
+
+def test_grid_clustering_separates_objects_and_joins_neighbours():
+    xy = np.array([[0.0, 0.0], [0.15, 0.0], [0.3, 0.05], [5.0, 5.0]])
+    labels, n = cluster_points(xy, 0.2)
+    assert n == 2 and labels[0] == labels[1] == labels[2] != labels[3]
+
+
+def test_mask_to_polygon_is_exact():
+    m = np.zeros((5, 6), dtype=bool)
+    m[1:4, 1:5] = True
+    m[2, 2] = False  # a hole
+    poly = mask_to_polygon(m, Grid(10.0, 20.0, 0.5, 6, 5))
+    assert poly.area == pytest.approx(11 * 0.25)
+    assert len(poly.geoms) == 1 and len(poly.geoms[0].interiors) == 1
+    assert poly.bounds == (10.5, 20.5, 12.5, 22.0)
+
+
+def test_empty_cloud_gives_empty_layers():
+    labels = label_ransac(PointCloud.empty(), 0.15, 0.05, 100)
+    layers = build_layers(PointCloud.empty(), labels, PolygonConfig())
+    assert layers.obstacles == () and layers.navigable.is_empty
+
+
+def test_accumulation_uses_each_beams_own_time():
+    """A laser looking straight down from a car moving at 1 m/s: beam k lands where the car was at its time."""
+    spec = URG_04LX
+    mount = LaserMount("inclined", spec, mount_matrix((0.0, 0.0, 1.0), (0.0, np.pi / 2, 0.0)))
+    t = np.arange(0, 3_000_000_001, 10_000_000)
+    traj = Trajectory.planar(t, t * 1e-9, np.zeros(len(t)), np.zeros(len(t)))
+    scans = LaserScans("inclined", spec, np.array([1_000_000_000]), np.full((1, spec.beam_count), 1.0))
+    cloud = accumulate(scans, mount, traj)
+    k = np.argmin(np.abs(spec.angles_rad))  # the beam along the sensor's x axis points straight down
+    assert cloud.xyz_m[k, 2] == pytest.approx(0.0, abs=1e-5)
+    beam_time = 1.0 + k * spec.time_increment_s
+    assert cloud.xyz_m[k, 0] == pytest.approx(beam_time, abs=1e-5)  # not 1.0, the scan's start
+    assert cloud.stamp_ns[k] == 1_000_000_000 + spec.beam_offsets_ns[k]
+    assert cloud.origin_m[k] == pytest.approx([beam_time, 0.0, 1.0], abs=1e-5)
+
+
+def test_accumulation_drops_invalid_ranges():
+    spec = URG_04LX
+    mount = LaserMount("inclined", spec, np.eye(4))
+    t = np.arange(0, 1_000_000_001, 10_000_000)
+    traj = Trajectory.planar(t, np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t)))
+    r = np.full((1, spec.beam_count), 2.0)
+    r[0, :10] = np.nan
+    r[0, 10:20] = np.inf
+    r[0, 20:30] = -np.inf
+    r[0, 30:40] = 0.001  # below range_min
+    cloud = accumulate(LaserScans("inclined", spec, np.array([100_000_000]), r), mount, traj)
+    assert len(cloud) == spec.beam_count - 40
+    assert np.all(np.isfinite(cloud.xyz_m))
