@@ -41,8 +41,10 @@ class Scores:
     observed_obstacles: int
     predicted_obstacles: int
 
-    def as_dict(self) -> dict[str, float]:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+    def as_dict(self) -> dict[str, float | int | None]:
+        """Rounded; NaN (nothing to score, e.g. no negative obstacle in the scene) becomes None."""
+        return {k: (None if isinstance(v, float) and v != v else round(v, 4) if isinstance(v, float) else v)
+                for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True)

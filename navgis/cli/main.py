@@ -127,10 +127,11 @@ def demo(out_dir: Path, scene: str, duration: float | None, quiet: bool) -> None
     t0 = time.perf_counter()
     s = read_survey(survey_path)
     result = pipeline.run(s, NavgisConfig(), bar)
-    outputs = [out_dir / "demo.kml", out_dir / "demo.kmz", out_dir / "demo.gpkg", out_dir / "demo.png"]
+    outputs = [out_dir / "demo.kml", out_dir / "demo.kmz", out_dir / "demo.gpkg"]
     pipeline.export(result, s, outputs, progress=bar)
     elapsed = time.perf_counter() - t0
     bar.close()
+    outputs.append(_truth_preview(out_dir / "demo.png", result, s, truth))
     scores = evaluate(out_dir / "demo.gpkg", truth)
     if not quiet:
         click.echo(f"survey:  {survey_path} ({s.summary()})")
@@ -139,6 +140,19 @@ def demo(out_dir: Path, scene: str, duration: float | None, quiet: bool) -> None
             click.echo(f"map:     {p}")
         click.echo(f"processed in {elapsed:.2f} s ({s.duration_s / elapsed:.0f}x real time)")
         click.echo(_score_table(scores.as_dict()))
+
+
+def _truth_preview(path: Path, result, survey, truth) -> Path:  # noqa: ANN001
+    """The map with the simulator's truth drawn over it, so the baseline's errors show."""
+    import shapely
+
+    from ..export.preview import write_preview
+    from ..geometry.georef import geometry_to_lonlat
+
+    outlines = geometry_to_lonlat(shapely.union_all([o.polygon for o in truth.obstacles if o.observed]), truth.georef)
+    path_ll = geometry_to_lonlat(shapely.LineString(truth.trajectory.xyz_m[:, :2]), truth.georef)
+    title = f"navgis demo: {result.layers.method} terrain, {result.trajectory.source} (black: simulator truth)"
+    return write_preview(path, result.layers, result.trajectory, survey.gps, result.georef, title, reference=(outlines, path_ll))
 
 
 def _score_table(d: dict) -> str:

@@ -32,7 +32,9 @@ def _fill(ax, geom: shapely.Geometry, g: Georeference, **kw) -> None:
 
 
 def write_preview(path: str | Path, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
-                  title: str, overwrite: bool = True) -> Path:
+                  title: str, overwrite: bool = True,
+                  reference: tuple[shapely.Geometry, shapely.Geometry] | None = None) -> Path:
+    """Draw the map; `reference` = (true obstacle outlines, true path), both in lon/lat, drawn on top."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,6 +53,17 @@ def write_preview(path: str | Path, layers: MapLayers, trajectory: Trajectory, g
     if len(gps):
         e, n = Transformer.from_crs("EPSG:4326", g.projected_crs, always_xy=True).transform(gps.lon_deg, gps.lat_deg)
         ax.scatter(e, n, s=8, color="#e6b800", zorder=5, label="GPS fixes")
+    if reference is not None:
+        to_en = Transformer.from_crs("EPSG:4326", g.projected_crs, always_xy=True)
+        outlines, true_path = reference
+        first = True
+        for part in shapely.get_parts(outlines):
+            for ring in [part.exterior, *part.interiors]:
+                e, n = to_en.transform(*np.asarray(ring.coords).T)
+                ax.plot(e, n, color="black", lw=0.7, label="true obstacles" if first else None)
+                first = False
+        e, n = to_en.transform(*np.asarray(true_path.coords).T)
+        ax.plot(e, n, color="black", lw=0.8, ls="--", label="true path")
     from matplotlib.patches import Patch
 
     handles, _ = ax.get_legend_handles_labels()
