@@ -3,9 +3,9 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-# open3d needs libusb; Qt needs EGL/GL/xkbcommon/fontconfig/dbus.
+# open3d needs libusb; Qt needs EGL/GL/xkbcommon/fontconfig/dbus, and the xcb helpers for a real window.
 SYSTEM_PACKAGES := libusb-1.0-0 libegl1 libgl1 libxkbcommon0 libxkbcommon-x11-0 \
-	libfontconfig1 libdbus-1-3 libglib2.0-0
+	libfontconfig1 libdbus-1-3 libglib2.0-0 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-xinerama0
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: demo test bench system install clean

@@ -149,7 +149,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
 def dump_config(config: NavgisConfig) -> str:
     """TOML of `config` with each key's description as a comment (tomli-w writes no comments)."""
     out = ["# navgis configuration. Every key is optional; these are the values in force.", ""]
-    for section_name, section_field in NavgisConfig.model_fields.items():
+    for section_name in NavgisConfig.model_fields:
         section = getattr(config, section_name)
         out.append(f"[{section_name}]")
         for key, field in type(section).model_fields.items():

@@ -40,7 +40,7 @@ def test_file_is_self_describing_ros2_mcap(short_survey_file):
                 pkg, _, msg = name.partition("/")
                 types |= get_types_from_msg(body, f"{pkg}/msg/{msg.split('/')[-1]}")
             store.register(types)
-        for schema, channel, message in reader.iter_messages(topics=["/navgis/inclined/scan"]):
+        for schema, _channel, message in reader.iter_messages(topics=["/navgis/inclined/scan"]):
             scan = store.deserialize_cdr(message.data, schema.name)
             assert len(scan.ranges) == 682 and scan.header.frame_id == "inclined"
             break

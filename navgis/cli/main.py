@@ -173,7 +173,7 @@ def _score_table(d: dict) -> str:
         "observed_obstacles": "observed true obstacles",
         "predicted_obstacles": "exported obstacles",
     }
-    return "\n".join(f"{labels[k]:<42} {v}" for k, v in d.items())
+    return "\n".join(f"{labels[k]:<42} {'n/a (none to score)' if v is None else v}" for k, v in d.items())
 
 
 @cli.command("evaluate")

@@ -9,28 +9,15 @@ import numpy as np
 
 from .base import frozen
 from .laser import LASER_MODELS, URG_04LX, UTM_30LX, LaserSpec
+from .rotation import matrix_rpy, rpy_matrices
 
 
 def mount_matrix(xyz_m: tuple[float, float, float], rpy_rad: tuple[float, float, float]) -> np.ndarray:
     """4x4 pose of a sensor in base_link from translation and roll, pitch, yaw (ROS fixed-axis XYZ)."""
-    r, p, y = rpy_rad
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     m = np.eye(4)
-    m[:3, :3] = [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ]
+    m[:3, :3] = rpy_matrices(*rpy_rad)[0]
     m[:3, 3] = xyz_m
     return m
-
-
-def matrix_rpy(m: np.ndarray) -> tuple[float, float, float]:
-    """Roll, pitch, yaw of a rotation matrix (inverse of mount_matrix's rotation)."""
-    pitch = float(np.arcsin(-np.clip(m[2, 0], -1.0, 1.0)))
-    roll = float(np.arctan2(m[2, 1], m[2, 2]))
-    yaw = float(np.arctan2(m[1, 0], m[0, 0]))
-    return roll, pitch, yaw
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,16 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import LaserMount, LaserScans, PointCloud, Trajectory
-
-
-def _rotations(rpy: np.ndarray) -> np.ndarray:
-    r, p, y = rpy[:, 0], rpy[:, 1], rpy[:, 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    m = np.empty((len(r), 3, 3))
-    m[:, 0] = np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1)
-    m[:, 1] = np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1)
-    m[:, 2] = np.stack([-sp, cp * sr, cp * cr], axis=-1)
-    return m
+from ..model.rotation import rpy_matrices
 
 
 def accumulate(scans: LaserScans | None, mount: LaserMount | None, trajectory: Trajectory,
@@ -47,7 +38,7 @@ def accumulate(scans: LaserScans | None, mount: LaserMount | None, trajectory: T
             continue
         t = stamps[si, bi]
         pos, rpy = trajectory.interpolate(t)
-        rot = _rotations(rpy)
+        rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
         local = beam_in_base[bi] * r[si, bi, None].astype(np.float64)
         origin = pos + rot @ origin_in_base
         xyz = origin + np.einsum("nij,nj->ni", rot, local)

@@ -23,7 +23,8 @@ from .gnss import gps_errors, nmea_epoch
 from .raycast import HeightRaster, cast_rays, rasterise
 from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, SCENES, Scene
 from .truth import SimTruth, TruthObstacle
-from .vehicle import RATE_HZ, TruePath, drive, rotation_matrices
+from ..model.rotation import rpy_matrices
+from .vehicle import RATE_HZ, TruePath, drive
 
 START = dt.datetime(2026, 5, 12, 10, 15, 0, tzinfo=dt.timezone.utc)
 START_NS = int(START.timestamp()) * 1_000_000_000
@@ -53,7 +54,7 @@ def _no_progress(stage: str, fraction: float) -> None:
 def _interp_path(p: TruePath, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Position (N,3) and rotation (N,3,3) of base_link at arbitrary times."""
     xyz = np.column_stack([np.interp(t_s, p.t_s, a) for a in (p.x, p.y, p.z)])
-    rot = rotation_matrices(np.interp(t_s, p.t_s, p.roll), np.interp(t_s, p.t_s, p.pitch), np.interp(t_s, p.t_s, p.yaw))
+    rot = rpy_matrices(np.interp(t_s, p.t_s, p.roll), np.interp(t_s, p.t_s, p.pitch), np.interp(t_s, p.t_s, p.yaw))
     return xyz, rot
 
 

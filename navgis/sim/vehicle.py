@@ -91,19 +91,3 @@ def drive(scene: Scene, duration_s: float | None = None, wheelbase_m: float = 0.
     roll = np.arctan2((z_rl + z_fl) / 2 - (z_rr + z_fr) / 2, track_m)
     z = (z_rl + z_rr) / 2
     return TruePath(t_s, xs, ys, yaws, z, pitch, roll, vs, deltas)
-
-
-def rotation_matrices(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotations R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    r = np.empty((len(roll), 3, 3))
-    r[:, 0, 0] = cy * cp
-    r[:, 0, 1] = cy * sp * sr - sy * cr
-    r[:, 0, 2] = cy * sp * cr + sy * sr
-    r[:, 1, 0] = sy * cp
-    r[:, 1, 1] = sy * sp * sr + cy * cr
-    r[:, 1, 2] = sy * sp * cr - cy * sr
-    r[:, 2, 0] = -sp
-    r[:, 2, 1] = cp * sr
-    r[:, 2, 2] = cp * cr
-    return r
