@@ -64,6 +64,7 @@ def test_config_dump_is_valid_toml(runner):
     (["simulate", "-o", "x.bag"], ".mcap"),
     (["simulate", "-o", "x.mcap", "--scene", "moon"], "moon"),
     (["config", "dump", "--config", "missing.toml"], "not found"),
+    (["demo", "-o", "{survey}"], "is a file"),
 ])
 def test_bad_input_gives_one_line(runner, tmp_path, short_survey_file, args, needle):
     junk = tmp_path / "junk.mcap"

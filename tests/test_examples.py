@@ -1,0 +1,22 @@
+"""The examples run, and the example config is the documented default."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from navgis.config import NavgisConfig, load_config
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_example_config_is_the_default():
+    assert load_config(EXAMPLES / "navgis.toml") == NavgisConfig()
+
+
+def test_process_survey_example(short_survey_file, tmp_path):
+    out = subprocess.run([sys.executable, str(EXAMPLES / "process_survey.py"), str(short_survey_file), str(tmp_path),
+                          "polygons.hull=concave"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "obstacles" in out.stdout and "m2 navigable" in out.stdout
+    for name in ("map.gpkg", "map.kmz", "map.png"):
+        assert (tmp_path / name).stat().st_size > 0
