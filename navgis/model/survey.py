@@ -9,7 +9,7 @@ import numpy as np
 
 from .gps import GpsFixes, NmeaLog
 from .laser import LaserScans
-from .odometry import WheelOdometry
+from .odometry import PoseOdometry, WheelOdometry
 from .rig import Rig
 
 
@@ -24,10 +24,12 @@ class Survey:
     gps: GpsFixes
     odometry: WheelOdometry | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    pose_odometry: PoseOdometry | None = None
 
     def time_span_ns(self) -> tuple[int, int]:
         """First and last stamp over every stream; (0, 0) for an empty survey."""
-        stamps = [s.stamp_ns for s in (self.horizontal, self.inclined, self.odometry) if s is not None and len(s)]
+        streams = (self.horizontal, self.inclined, self.odometry, self.pose_odometry)
+        stamps = [s.stamp_ns for s in streams if s is not None and len(s)]
         if len(self.nmea):
             stamps.append(self.nmea.stamp_ns)
         if not stamps:
@@ -47,6 +49,8 @@ class Survey:
         parts.append(f"{len(self.gps)} GPS fixes")
         if self.odometry is not None:
             parts.append(f"{len(self.odometry)} odometry")
+        if self.pose_odometry is not None:
+            parts.append(f"{len(self.pose_odometry)} odometry poses")
         return ", ".join(parts)
 
 

@@ -1,0 +1,223 @@
+"""CARMEN robot logs (.clf, .log; plain, .gz, .bz2): lasers, odometry, parameters.
+
+Understands FLASER/RLASER (old and new layouts), ROBOTLASER1, RAWLASER1..4, ODOM, PARAM and
+comments. Times are the IPC timestamp, or the logger timestamp where the IPC one is zero;
+relative times stay relative. A stream whose clock jumps back by more than a minute is taken to
+have wrapped and is made continuous. Small backward steps (the Intel log has 631) are put back
+in time order, and both are reported. A reading at the laser's maximum range is a no-return
+(+inf, ROS REP 117).
+"""
+
+from __future__ import annotations
+
+import math
+from decimal import ROUND_HALF_EVEN, Decimal, InvalidOperation
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError
+from ..model import GpsFixes, LaserScans, LaserSpec, NmeaLog, PoseOdometry, Rig, Survey
+from ..model.rig import LaserMount, mount_matrix
+from .textlog import SkipLog, open_text
+
+WRAP_JUMP_S = 60.0
+# SICK LMS in CARMEN: 81.83 m is what the logger writes for "no return" (range overflow).
+SICK_MAX_RANGE_M = 81.83
+LASER_KINDS = {"FLASER": "front", "RLASER": "rear", "ROBOTLASER1": "front", "ROBOTLASER2": "rear",
+               "RAWLASER1": "laser1", "RAWLASER2": "laser2", "RAWLASER3": "laser3", "RAWLASER4": "laser4"}
+
+
+@dataclass
+class _Stream:
+    stamps: list[int | None] = field(default_factory=list)
+    rows: list[np.ndarray] = field(default_factory=list)
+    geometry: tuple[float, float, float, float] | None = None  # start angle, fov, resolution, max range
+    lines: list[int] = field(default_factory=list)
+
+
+def _seconds_ns(text: str) -> int:
+    """Exact nanoseconds from a decimal seconds string (a float64 would lose ~100 ns at 1e9 s).
+
+    Garbage such as 1.08e-42 (uninitialised memory in some logs) rounds to 0, i.e. "no time".
+    """
+    try:
+        value = Decimal(text)
+    except InvalidOperation:
+        raise ValueError(f"timestamp {text!r} is not a number") from None
+    if not value.is_finite():
+        raise ValueError(f"timestamp {text!r} is not a number")
+    return int((value * 1_000_000_000).to_integral_value(ROUND_HALF_EVEN))
+
+
+def _trailing_time(rest: list[str]) -> int | None:
+    """ipc_timestamp [host logger_timestamp] (new layout) or timestamp (old) after the payload, in ns."""
+    if len(rest) >= 3:
+        ipc, logger = _seconds_ns(rest[-3]), _seconds_ns(rest[-1])
+        return ipc if ipc != 0 else logger
+    if len(rest) == 1:
+        return _seconds_ns(rest[0])
+    return None
+
+
+def _floats(tokens: list[str], what: str) -> np.ndarray:
+    try:
+        return np.array(tokens, dtype=np.float64)
+    except ValueError:
+        raise ValueError(f"{what}: a value is not a number") from None
+
+
+def _spec_for(kind: str, n: int, geometry: tuple[float, float, float, float] | None, params: dict[str, str]) -> LaserSpec:
+    if geometry is not None:
+        start, fov, res, max_range = geometry
+        inc = res if res > 0 else fov / max(n - 1, 1)
+    else:
+        side = "front" if kind in ("FLASER",) else "rear"
+        fov = math.radians(float(params.get(f"robot_{side}_laser_fov", params.get("laser_front_laser_fov", 180.0))))
+        inc = fov / n if n % 2 == 0 else fov / max(n - 1, 1)  # 180 readings: 1 degree each; 181: both ends included
+        start = -fov / 2
+        max_range = float(params.get(f"laser_{side}_laser_max_range", params.get("robot_front_laser_max", SICK_MAX_RANGE_M)))
+    return LaserSpec(model=f"CARMEN {kind}", angle_min_rad=float(start), angle_increment_rad=float(inc), beam_count=n,
+                     range_min_m=0.0, range_max_m=float(max_range), scan_period_s=0.0, time_increment_s=0.0,
+                     range_sigma_m=0.01)
+
+
+def _to_ns(stamps: list[int | None], name: str, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps in ns with zero and missing times filled and wraps made continuous; and the order that sorts them."""
+    t = np.array([-1 if s is None else s for s in stamps], dtype=np.int64)
+    missing = t <= 0
+    missing[0] = missing[0] and t[0] < 0  # a log may legitimately start at time 0
+    if missing.any() and not missing.all():
+        # Zero or absent times take the time of the record before them in the file.
+        idx = np.where(~missing, np.arange(len(t)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        t = np.where(missing, t[idx], t)
+        t[t < 0] = 0
+        warnings.append(f"{name}: {int(missing.sum())} records without a time; given the time of the record before")
+    elif missing.all() and len(t) > 1:
+        t = np.arange(len(t), dtype=np.int64) * 1_000_000_000  # no clock at all: one record a second, in file order
+        warnings.append(f"{name}: no timestamps; records spaced 1 s apart in file order")
+    jump_ns = int(WRAP_JUMP_S * 1e9)
+    if len(t) > 2:
+        # A lone time far behind its neighbours is garbage (the Intel corrected log has some): fill it.
+        lone = np.flatnonzero((t[1:-1] < t[:-2] - jump_ns) & (t[2:] >= t[:-2] - jump_ns)) + 1
+        if len(lone):
+            t[lone] = t[lone - 1]
+            warnings.append(f"{name}: {len(lone)} isolated times far out of sequence; given the time of the record before")
+    if len(t) > 1:
+        d = np.diff(t)
+        jumps = np.flatnonzero(d < -jump_ns)
+        if len(jumps):
+            offset = np.zeros(len(t), dtype=np.int64)
+            for j in jumps:
+                step = int(np.median(d[max(0, j - 20):j])) if j else 0
+                offset[j + 1:] += -d[j] + max(step, 0)
+            t = t + offset
+            warnings.append(f"{name}: clock jumped back {len(jumps)} time(s) by more than {WRAP_JUMP_S:.0f} s; made continuous")
+        back = np.diff(t) < 0
+        if back.any():
+            warnings.append(f"{name}: {int(back.sum())} records out of time order (by up to {-np.diff(t).min() * 1e-9:.3f} s); sorted")
+    return t, np.argsort(t, kind="stable")
+
+
+def read_carmen(path: str | Path) -> Survey:
+    p = Path(path)
+    skips = SkipLog(str(p))
+    params: dict[str, str] = {}
+    lasers: dict[str, _Stream] = {}
+    kinds: dict[str, str] = {}
+    odom_t: list[int | None] = []
+    odom: list[tuple[float, float, float, float, float]] = []
+    with open_text(p) as f:
+        for line_no, line in enumerate(f, 1):
+            tokens = line.split()
+            if not tokens or tokens[0].startswith("#"):
+                continue
+            kind = tokens[0]
+            try:
+                if kind == "PARAM":
+                    if len(tokens) < 3:
+                        raise ValueError("PARAM needs a name and a value")
+                    params[tokens[1]] = tokens[2]
+                elif kind == "ODOM":
+                    if len(tokens) < 7:
+                        raise ValueError(f"ODOM needs 6 values (x y theta tv rv accel), has {len(tokens) - 1}")
+                    v = _floats(tokens[1:6], "ODOM")
+                    odom_t.append(_trailing_time(tokens[7:]))
+                    odom.append((v[0], v[1], v[2], v[3], v[4]))
+                elif kind in ("FLASER", "RLASER"):
+                    n = int(tokens[1])
+                    if n <= 0 or len(tokens) < 2 + n + 6:
+                        raise ValueError(f"{kind} with {n} readings needs {n + 6} values, has {len(tokens) - 2}")
+                    ranges = _floats(tokens[2:2 + n], kind)
+                    t = _trailing_time(tokens[2 + n + 6:])
+                    _add(lasers, kinds, kind, t, ranges, None, line_no)
+                elif kind.startswith("ROBOTLASER") or kind.startswith("RAWLASER"):
+                    if kind not in LASER_KINDS:
+                        raise ValueError(f"unknown laser message {kind}")
+                    head = _floats(tokens[1:8], kind)
+                    n = int(tokens[8])
+                    ranges = _floats(tokens[9:9 + n], kind)
+                    n_rem = int(tokens[9 + n])
+                    after = 10 + n + n_rem
+                    if kind.startswith("ROBOTLASER"):
+                        after += 11  # laser pose, robot pose, tv, rv, two safety distances, turn axis
+                    if len(tokens) < after or len(ranges) != n:
+                        raise ValueError(f"{kind} is cut short: {len(tokens)} fields, needs at least {after}")
+                    t = _trailing_time(tokens[after:])
+                    _add(lasers, kinds, kind, t, ranges, (head[1], head[2], head[3], head[4]), line_no)
+                else:
+                    skips.ignore(kind)
+            except (ValueError, IndexError) as err:
+                skips.skip(line_no, str(err) if str(err) else "malformed")
+    if not lasers and not odom:
+        raise skips.read_error("no laser scans or odometry found; not a CARMEN log")
+    warnings: list[str] = []
+    horizontal = None
+    rig_h = None
+    for sensor, stream in sorted(lasers.items(), key=lambda kv: kv[0] != "front"):
+        n_beams = {len(r) for r in stream.rows}
+        if len(n_beams) > 1:
+            common = max(n_beams, key=lambda b: sum(len(r) == b for r in stream.rows))
+            keep = [k for k, r in enumerate(stream.rows) if len(r) == common]
+            warnings.append(f"{sensor} laser: scans with {sorted(n_beams)} beams; kept the {len(keep)} with {common}")
+            stream.rows = [stream.rows[k] for k in keep]
+            stream.stamps = [stream.stamps[k] for k in keep]
+        spec = _spec_for(kinds[sensor], len(stream.rows[0]), stream.geometry, params)
+        ns, order = _to_ns(stream.stamps, f"{sensor} laser", warnings)
+        ranges = np.stack(stream.rows)[order].astype(np.float32)
+        ranges[ranges >= spec.range_max_m - 1e-6] = np.inf
+        ranges[ranges <= 0] = np.nan
+        if horizontal is None:
+            horizontal = LaserScans("horizontal", spec, ns[order], ranges)
+            offset = float(params.get(f"robot_{sensor}laser_offset", 0.0))
+            yaw = math.pi if sensor == "rear" else 0.0
+            rig_h = LaserMount("horizontal", spec, mount_matrix((offset, 0.0, 0.0), (0.0, 0.0, yaw)))
+        else:
+            warnings.append(f"{sensor} laser: {len(ranges)} scans not used (navgis takes one horizontal laser)")
+    pose_odometry = None
+    if odom:
+        a = np.array(odom)
+        ns, order = _to_ns(odom_t, "odometry", warnings)
+        a = a[order]
+        pose_odometry = PoseOdometry(ns[order], a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
+    rig = Rig(name=f"CARMEN log {p.name}", horizontal=rig_h, inclined=None)
+    provenance = {"format": "carmen", "source": str(p), "params": params, "warnings": warnings, **skips.as_dict()}
+    return Survey(rig, horizontal, None, NmeaLog(np.zeros(0, np.int64), ()), GpsFixes.empty(), None, provenance,
+                  pose_odometry)
+
+
+def _add(lasers: dict[str, _Stream], kinds: dict[str, str], kind: str, t: int | None, ranges: np.ndarray,
+         geometry: tuple[float, float, float, float] | None, line_no: int) -> None:
+    sensor = LASER_KINDS[kind]
+    stream = lasers.setdefault(sensor, _Stream())
+    kinds.setdefault(sensor, kind)
+    if geometry is not None and stream.geometry is None:
+        stream.geometry = geometry
+    stream.stamps.append(t)
+    stream.rows.append(ranges)
+    stream.lines.append(line_no)
+
+
+__all__ = ["read_carmen", "FormatError"]

@@ -1,0 +1,59 @@
+"""Opening text logs whatever their compression, and counting the lines a reader skips."""
+
+from __future__ import annotations
+
+import bz2
+import gzip
+import io
+import lzma
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from ..errors import FormatError
+
+MAX_LISTED = 20  # skipped lines listed by number; the rest are only counted
+
+
+def open_text(path: Path) -> IO[str]:
+    """The file as text, decompressed by its magic bytes (.gz, .bz2, .xz) rather than its name."""
+    if not path.exists():
+        raise FormatError(f"{path}: file not found")
+    if path.is_dir():
+        raise FormatError(f"{path}: is a folder; expected a log file")
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    if magic.startswith(b"\x1f\x8b"):
+        raw: IO[bytes] = gzip.open(path, "rb")
+    elif magic.startswith(b"BZh"):
+        raw = bz2.open(path, "rb")
+    elif magic.startswith(b"\xfd7zXZ"):
+        raw = lzma.open(path, "rb")
+    else:
+        raw = open(path, "rb")
+    return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
+
+
+@dataclass
+class SkipLog:
+    """Lines a reader could not use: counted, the first few listed with their line number and reason."""
+
+    source: str
+    count: int = 0
+    listed: list[str] = field(default_factory=list)
+    ignored_types: dict[str, int] = field(default_factory=dict)
+
+    def skip(self, line_no: int, reason: str) -> None:
+        self.count += 1
+        if len(self.listed) < MAX_LISTED:
+            self.listed.append(f"line {line_no}: {reason}")
+
+    def ignore(self, kind: str) -> None:
+        self.ignored_types[kind] = self.ignored_types.get(kind, 0) + 1
+
+    def as_dict(self) -> dict[str, object]:
+        return {"skipped_lines": self.count, "skipped_examples": list(self.listed), "ignored_types": dict(self.ignored_types)}
+
+    def read_error(self, what: str) -> FormatError:
+        detail = f"; {self.count} lines skipped, e.g. {self.listed[0]}" if self.listed else ""
+        return FormatError(f"{self.source}: {what}{detail}")

@@ -1,0 +1,121 @@
+"""CARMEN logs: the real Intel Research Lab log, every message layout, damaged and odd timestamps."""
+
+import bz2
+import gzip
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from navgis.errors import FormatError
+from navgis.formats.carmen import read_carmen
+
+
+def test_intel_log_reads_with_the_right_counts_and_times(shared_data):
+    s = read_carmen(shared_data / "carmen" / "intel.clf.bz2")
+    h = s.horizontal
+    assert h.ranges_m.shape == (13631, 180)
+    assert len(s.pose_odometry) == 26915
+    # the first FLASER line's IPC timestamp, to the nanosecond
+    assert h.stamp_ns[0] == 976052857_337530000
+    assert s.pose_odometry.stamp_ns[0] == 976052857_337284000
+    assert s.duration_s == pytest.approx(2691.3, abs=0.1)
+    assert np.all(np.diff(h.stamp_ns) >= 0)
+    assert any("631 records out of time order" in w for w in s.provenance["warnings"])
+    # 81.83 m is the SICK's "no return": +inf, not a wall at 82 m
+    assert np.isposinf(h.ranges_m).mean() == pytest.approx(0.028, abs=0.005)
+    assert np.nanmax(h.ranges_m[np.isfinite(h.ranges_m)]) < 81.83
+    assert np.rad2deg(h.spec.angle_increment_rad) == pytest.approx(1.0)
+    assert s.provenance["skipped_lines"] == 0
+
+
+def test_corrected_log_with_relative_zero_and_garbage_times(shared_data):
+    s = read_carmen(shared_data / "carmen" / "intel-corrected.log.gz")
+    assert len(s.horizontal) == 910
+    assert s.horizontal.stamp_ns[0] == 32_906_800_000  # relative seconds stay relative
+    assert np.all(np.diff(s.pose_odometry.stamp_ns) >= 0)
+    assert s.duration_s == pytest.approx(2691.3, abs=0.1)
+    assert s.provenance["ignored_types"] == {"NEFF": 910}
+
+
+def _ranges(n, value=1.5):
+    return " ".join([str(value)] * n)
+
+
+LINES = {
+    "new": f"FLASER 4 {_ranges(4)} 1 2 0.1 1 2 0.1 1000.5 host 0.5",
+    "old": f"FLASER 4 {_ranges(4)} 1 2 0.1 1 2 0.1 1000.5",
+    "robot": f"ROBOTLASER1 0 -1.5708 3.14159 0.0174533 30 0.01 0 4 {_ranges(4)} 0 0 0 0 1 2 0.1 0 0 0.5 0.5 0 1000.5 host 0.5",
+    "raw": f"RAWLASER1 0 -1.5708 3.14159 0.0174533 30 0.01 0 4 {_ranges(4)} 0 1000.5 host 0.5",
+}
+
+
+@pytest.mark.parametrize("layout", sorted(LINES))
+def test_each_laser_layout(tmp_path, layout):
+    p = tmp_path / "x.log"
+    p.write_text("# comment\nPARAM robot_frontlaser_offset 0.2 nohost 0\n" + LINES[layout] + "\n")
+    s = read_carmen(p)
+    assert s.horizontal.ranges_m.shape == (1, 4)
+    assert s.horizontal.stamp_ns[0] == 1_000_500_000_000
+    assert s.horizontal.ranges_m[0] == pytest.approx([1.5] * 4)
+    if layout in ("robot", "raw"):
+        assert s.horizontal.spec.range_max_m == 30.0
+        assert s.horizontal.spec.angle_min_rad == pytest.approx(-1.5708)
+
+
+@pytest.mark.parametrize("opener", [open, gzip.open, bz2.open], ids=["plain", "gz", "bz2"])
+def test_compression_is_found_from_the_bytes(tmp_path, opener):
+    p = tmp_path / "log.clf"  # the name says nothing
+    with opener(p, "wt") as f:
+        f.write(LINES["new"] + "\nODOM 0 0 0 0 0 0 1000.6 host 0.6\n")
+    s = read_carmen(p)
+    assert len(s.horizontal) == 1 and len(s.pose_odometry) == 1
+
+
+def test_short_lines_are_counted_with_their_line_number(tmp_path):
+    p = tmp_path / "x.log"
+    p.write_text("\n".join([LINES["new"], "FLASER 180 1 2 3", "ODOM 1 2", "ODOM a b c d e f 1 h 1", LINES["new"]]) + "\n")
+    s = read_carmen(p)
+    assert len(s.horizontal) == 2
+    assert s.provenance["skipped_lines"] == 3
+    assert s.provenance["skipped_examples"][0].startswith("line 2:")
+
+
+def test_a_file_with_nothing_usable_is_an_error_that_names_it(tmp_path):
+    p = tmp_path / "empty.clf"
+    p.write_text("")
+    with pytest.raises(FormatError, match="empty.clf.*not a CARMEN log"):
+        read_carmen(p)
+    q = tmp_path / "junk.clf"
+    q.write_bytes(b"\x00\xff" * 100)
+    with pytest.raises(FormatError, match="junk.clf"):
+        read_carmen(q)
+
+
+def test_wrapped_clock_is_made_continuous(tmp_path):
+    lines = [f"ODOM {k} 0 0 0 0 0 {t:.3f} host 0" for k, t in enumerate([4000.0, 4000.1, 4000.2, 1.0, 1.1, 1.2])]
+    p = tmp_path / "wrap.log"
+    p.write_text("\n".join(lines) + "\n")
+    s = read_carmen(p)
+    t = s.pose_odometry.stamp_ns * 1e-9
+    assert np.all(np.diff(t) > 0)
+    assert s.pose_odometry.x_m.tolist() == [0, 1, 2, 3, 4, 5]  # file order kept across the wrap
+    assert any("jumped back" in w for w in s.provenance["warnings"])
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.one_of(
+    st.sampled_from(list(LINES.values()) + ["ODOM 1 2 3 0 0 0 5 h 5", "PARAM a b", "#x"]),
+    st.text(max_size=80),
+    st.builds(lambda line, cut: line[:cut], st.sampled_from(list(LINES.values())), st.integers(0, 120)),
+), max_size=12))
+def test_random_and_mutated_lines_never_crash(tmp_path, lines):
+    p = tmp_path / "fuzz.log"
+    p.write_text("\n".join(lines), encoding="utf-8", errors="replace")
+    try:
+        s = read_carmen(p)
+    except FormatError as err:
+        assert "fuzz.log" in str(err)
+        return
+    assert s.horizontal is None or np.all(np.diff(s.horizontal.stamp_ns) >= 0)
