@@ -73,6 +73,26 @@ class ExportConfig(_Section):
     decimals: int = Field(7, ge=5, le=12, description="Decimal places of exported longitudes/latitudes (7 = about 1 cm).")
 
 
+class ImportConfig(_Section):
+    horizontal_topic: str | None = Field(None, description="LaserScan topic of the horizontal laser. Unset: found from the tf pitch.")
+    inclined_topic: str | None = Field(None, description="LaserScan topic of the inclined laser. Unset: the scan pitched more than inclined_min_pitch_deg.")
+    gps_topic: str | None = Field(None, description="NavSatFix or nmea_msgs/Sentence topic. Unset: the first one found.")
+    odometry_topic: str | None = Field(None, description="nav_msgs/Odometry topic. Unset: the first one found.")
+    inclined_min_pitch_deg: float = Field(5.0, ge=0, le=90, description="A laser pitched by more than this (from tf) is the inclined one.")
+
+
+class MountConfig(_Section):
+    xyz_m: tuple[float, float, float] = Field(description="Sensor position in base_link (x forward, y left, z up).")
+    rpy_deg: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="Sensor roll, pitch, yaw in base_link.")
+
+
+class RigConfig(_Section):
+    horizontal: MountConfig | None = Field(None, description="Mount of the horizontal laser, used when a recording has no tf for it.")
+    inclined: MountConfig | None = Field(None, description="Mount of the inclined laser, used when a recording has no tf for it.")
+    gps_antenna_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="GPS antenna position in base_link.")
+    wheelbase_m: float = Field(0.5, gt=0, le=10, description="Distance between the axles (bicycle model).")
+
+
 class NavgisConfig(_Section):
     localisation: LocalisationConfig = LocalisationConfig()
     accumulation: AccumulationConfig = AccumulationConfig()
@@ -81,6 +101,8 @@ class NavgisConfig(_Section):
     polygons: PolygonConfig = PolygonConfig()
     georef: GeorefConfig = GeorefConfig()
     export: ExportConfig = ExportConfig()
+    imports: ImportConfig = ImportConfig()
+    rig: RigConfig = RigConfig()
 
 
 def _explain(err: ValidationError, source: str, model: type[BaseModel]) -> str:
@@ -146,6 +168,17 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
     return config_from_dict(data, source)
 
 
+def _literal(value: Any) -> str:
+    """A TOML value on one line (tomli-w spreads arrays over several)."""
+    if isinstance(value, BaseModel):
+        value = value.model_dump(mode="json")
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_literal(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_literal(v) for v in value) + "]"
+    return tomli_w.dumps({"v": value})[4:].strip()
+
+
 def dump_config(config: NavgisConfig) -> str:
     """TOML of `config` with each key's description as a comment (tomli-w writes no comments)."""
     out = ["# navgis configuration. Every key is optional; these are the values in force.", ""]
@@ -158,6 +191,6 @@ def dump_config(config: NavgisConfig) -> str:
             if value is None:
                 out.append(f"# {key} =   (unset)")
             else:
-                out.append(tomli_w.dumps({key: value}).strip())
+                out.append(f"{key} = {_literal(value)}")
         out.append("")
     return "\n".join(out)

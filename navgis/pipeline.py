@@ -16,7 +16,7 @@ from .geometry.georef import baseline_georeference
 from .geometry.polygons import build_layers
 from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
 from .process.accumulate import accumulate
-from .process.dead_reckoning import dead_reckon
+from .process.dead_reckoning import dead_reckon, from_pose_odometry
 from .process.terrain_ransac import label_ransac
 
 STAGES = ("localise", "accumulate", "terrain", "polygons", "georeference")
@@ -65,7 +65,10 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         raise InputError("the survey has no inclined laser: there is nothing to build a terrain map from")
     step("localise", 0.0)
     t0, t1 = survey.time_span_ns()
-    trajectory = dead_reckon(survey.odometry, survey.rig.wheelbase_m, config.localisation.rate_hz, t0, t1)
+    if survey.odometry is None and survey.pose_odometry is not None:
+        trajectory = from_pose_odometry(survey.pose_odometry, config.localisation.rate_hz, t0, t1)
+    else:
+        trajectory = dead_reckon(survey.odometry, survey.rig.wheelbase_m, config.localisation.rate_hz, t0, t1)
     step("accumulate", 0.0)
     a = config.accumulation
     cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)

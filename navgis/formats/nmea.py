@@ -39,6 +39,7 @@ class _Epoch:
     hdop: float = float("nan")
     sats: int = 0
     status_ok: bool | None = None
+    kinds: set[str] = field(default_factory=set)
 
 
 def _float(v: str | None) -> float:
@@ -46,6 +47,41 @@ def _float(v: str | None) -> float:
         return float(v) if v not in (None, "") else float("nan")
     except ValueError:
         return float("nan")
+
+
+def _merge(epochs: list[_Epoch], stamp: int, kind: str, msg: pynmea2.NMEASentence) -> None:
+    """Fold one position sentence into its epoch (sentences of one epoch share a UTC time)."""
+    key = str(getattr(msg, "data", [""])[0] if kind != "GLL" else msg.data[4])
+    # A new epoch starts when the UTC time changes, or when a sentence type comes round again
+    # (receivers without a fix print empty times, so the time alone cannot tell epochs apart).
+    if not epochs or epochs[-1].time_key != key or kind in epochs[-1].kinds:
+        epochs.append(_Epoch(stamp, key))
+    ep = epochs[-1]
+    ep.kinds.add(kind)
+    try:
+        lat, lon = (msg.latitude, msg.longitude) if getattr(msg, "lat", "") and getattr(msg, "lon", "") else (None, None)
+    except (ValueError, TypeError):
+        lat, lon = None, None
+    if kind == "GGA":
+        ep.quality = int(msg.gps_qual) if str(msg.gps_qual).isdigit() else 0
+        ep.hdop = _float(msg.horizontal_dil)
+        ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
+        ep.alt = _float(msg.altitude)
+        if ep.quality in GOOD_GGA_QUALITY and lat is not None:
+            ep.lat, ep.lon = lat, lon
+    elif kind in ("RMC", "GLL"):
+        ok = msg.status == "A"
+        ep.status_ok = ok if ep.status_ok is None else (ep.status_ok and ok)
+        if ok and lat is not None and ep.lat is None and ep.quality is None:
+            ep.lat, ep.lon = lat, lon
+    elif kind == "GNS":
+        mode = str(msg.mode_indicator or "N")
+        if any(c in "ADFPR" for c in mode) and lat is not None:
+            ep.lat, ep.lon = lat, lon
+            ep.hdop = _float(msg.hdop)
+            ep.alt = _float(msg.altitude)
+            ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
+            ep.quality = ep.quality or 1
 
 
 def decode(log: NmeaLog) -> tuple[GpsFixes, NmeaStats]:
@@ -70,36 +106,13 @@ def decode(log: NmeaLog) -> tuple[GpsFixes, NmeaStats]:
             continue
         kind = type(msg).__name__
         if kind not in ("GGA", "RMC", "GNS", "GLL"):
-            stats.ignored_types[msg.sentence_type] = stats.ignored_types.get(msg.sentence_type, 0) + 1
+            name = line[3:6] if line.startswith("$") and not line.startswith("$P") else line[1:6]
+            stats.ignored_types[name] = stats.ignored_types.get(name, 0) + 1
             continue
-        key = str(getattr(msg, "data", [""])[0] if kind != "GLL" else msg.data[4])
-        if not epochs or epochs[-1].time_key != key:
-            epochs.append(_Epoch(stamp, key))
-        ep = epochs[-1]
         try:
-            lat, lon = (msg.latitude, msg.longitude) if getattr(msg, "lat", "") and getattr(msg, "lon", "") else (None, None)
-        except (ValueError, TypeError):
-            lat, lon = None, None
-        if kind == "GGA":
-            ep.quality = int(msg.gps_qual) if str(msg.gps_qual).isdigit() else 0
-            ep.hdop = _float(msg.horizontal_dil)
-            ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
-            ep.alt = _float(msg.altitude)
-            if ep.quality in GOOD_GGA_QUALITY and lat is not None:
-                ep.lat, ep.lon = lat, lon
-        elif kind in ("RMC", "GLL"):
-            ok = msg.status == "A"
-            ep.status_ok = ok if ep.status_ok is None else (ep.status_ok and ok)
-            if ok and lat is not None and ep.lat is None and ep.quality is None:
-                ep.lat, ep.lon = lat, lon
-        elif kind == "GNS":
-            mode = str(msg.mode_indicator or "N")
-            if any(c in "ADFPR" for c in mode) and lat is not None:
-                ep.lat, ep.lon = lat, lon
-                ep.hdop = _float(msg.hdop)
-                ep.alt = _float(msg.altitude)
-                ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
-                ep.quality = ep.quality or 1
+            _merge(epochs, stamp, kind, msg)
+        except (ValueError, TypeError, AttributeError, IndexError):
+            stats.unparsable += 1  # pynmea2 parses lazily: a bad field shows up only when read
     stats.epochs = len(epochs)
     good = [e for e in epochs
             if e.lat is not None and e.status_ok is not False and (e.quality is None or e.quality in GOOD_GGA_QUALITY)]

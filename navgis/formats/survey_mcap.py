@@ -7,6 +7,7 @@ their own, so a recording cut short still reads up to its last chunk. The stream
   /navgis/horizontal/scan, /navgis/inclined/scan  sensor_msgs/msg/LaserScan (REP 117 no-returns)
   /gps/nmea_sentence                              nmea_msgs/msg/Sentence (raw, as received)
   /vehicle/ackermann                              ackermann_msgs/msg/AckermannDriveStamped
+  /odom                                           nav_msgs/msg/Odometry (integrated odometry poses)
   /tf_static                                      tf2_msgs/msg/TFMessage (sensor mounts)
 
 and metadata records `navgis.rig` (the rig as JSON) and `navgis.provenance`, written first.
@@ -14,7 +15,6 @@ and metadata records `navgis.rig` (the rig as JSON) and `navgis.provenance`, wri
 
 from __future__ import annotations
 
-import heapq
 import json
 import struct
 from collections.abc import Iterator
@@ -29,22 +29,13 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import FormatError
-from ..model import GpsFixes, LaserScans, NmeaLog, Rig, Survey, WheelOdometry
-from ..model.rig import LaserMount, matrix_rpy
+from ..model import GpsFixes, LaserScans, NmeaLog, PoseOdometry, Rig, Survey, WheelOdometry
+from ..model.rig import LaserMount
+from . import ros_messages as rm
 from . import ros_types as rt
 from .nmea import decode
 
 FORMAT_VERSION = "1"
-TOPIC_SCAN = "/navgis/{sensor}/scan"
-TOPIC_NMEA = "/gps/nmea_sentence"
-TOPIC_ODOM = "/vehicle/ackermann"
-TOPIC_TF_STATIC = "/tf_static"
-
-
-def _quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
-    r, p, y = matrix_rpy(m)
-    cr, sr, cp, sp, cy, sy = np.cos(r / 2), np.sin(r / 2), np.cos(p / 2), np.sin(p / 2), np.cos(y / 2), np.sin(y / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
 class SurveyWriter:
@@ -69,43 +60,21 @@ class SurveyWriter:
             self._channels[topic] = self._w.register_channel(topic, "cdr", self._schemas[typename])
         return self._channels[topic]
 
-    def _write(self, topic: str, typename: str, msg: Any, stamp_ns: int) -> None:
+    def write(self, topic: str, typename: str, msg: Any, stamp_ns: int) -> None:
         data = bytes(self._ts.serialize_cdr(msg, typename))
         self._w.add_message(self._channel(topic, typename), log_time=stamp_ns, data=data, publish_time=stamp_ns)
 
     def write_static_tf(self, stamp_ns: int) -> None:
-        T = self._ts.types
-        transforms = []
-        mounts = [m for m in (self._rig.horizontal, self._rig.inclined) if m is not None]
-        antenna = np.eye(4)
-        antenna[:3, 3] = self._rig.gps_antenna_m
-        for child, m in [(x.sensor, x.mount) for x in mounts] + [("gps", antenna)]:
-            qx, qy, qz, qw = _quaternion(m)
-            transforms.append(T["geometry_msgs/msg/TransformStamped"](
-                header=rt.header(stamp_ns, "base_link"), child_frame_id=child,
-                transform=T["geometry_msgs/msg/Transform"](
-                    translation=T["geometry_msgs/msg/Vector3"](x=float(m[0, 3]), y=float(m[1, 3]), z=float(m[2, 3])),
-                    rotation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))))
-        self._write(TOPIC_TF_STATIC, rt.TF_MESSAGE, T[rt.TF_MESSAGE](transforms=transforms), stamp_ns)
+        self.write(rm.TOPIC_TF_STATIC, rt.TF_MESSAGE, rm.tf_static(self._rig, stamp_ns), stamp_ns)
 
     def write_scan(self, mount: LaserMount, stamp_ns: int, ranges: np.ndarray, intensities: np.ndarray | None) -> None:
-        s = mount.spec
-        msg = self._ts.types[rt.LASER_SCAN](
-            header=rt.header(stamp_ns, mount.sensor), angle_min=s.angle_min_rad, angle_max=s.angle_max_rad,
-            angle_increment=s.angle_increment_rad, time_increment=s.time_increment_s, scan_time=s.scan_period_s,
-            range_min=s.range_min_m, range_max=s.range_max_m, ranges=np.asarray(ranges, dtype=np.float32),
-            intensities=np.asarray(intensities if intensities is not None else [], dtype=np.float32))
-        self._write(TOPIC_SCAN.format(sensor=mount.sensor), rt.LASER_SCAN, msg, stamp_ns)
+        self.write(rm.TOPIC_SCAN.format(sensor=mount.sensor), rt.LASER_SCAN, rm.laser_scan(mount, stamp_ns, ranges, intensities), stamp_ns)
 
     def write_nmea(self, stamp_ns: int, sentence: str) -> None:
-        self._write(TOPIC_NMEA, rt.NMEA_SENTENCE,
-                    self._ts.types[rt.NMEA_SENTENCE](header=rt.header(stamp_ns, "gps"), sentence=sentence), stamp_ns)
+        self.write(rm.TOPIC_NMEA, rt.NMEA_SENTENCE, rm.nmea_sentence(stamp_ns, sentence), stamp_ns)
 
     def write_odometry(self, stamp_ns: int, speed_mps: float, steering_rad: float) -> None:
-        T = self._ts.types
-        drive = T["ackermann_msgs/msg/AckermannDrive"](steering_angle=float(steering_rad), steering_angle_velocity=0.0,
-                                                        speed=float(speed_mps), acceleration=0.0, jerk=0.0)
-        self._write(TOPIC_ODOM, rt.ACKERMANN, T[rt.ACKERMANN](header=rt.header(stamp_ns, "base_link"), drive=drive), stamp_ns)
+        self.write(rm.TOPIC_ODOM, rt.ACKERMANN, rm.ackermann(stamp_ns, speed_mps, steering_rad), stamp_ns)
 
     def close(self) -> None:
         self._w.finish()
@@ -118,28 +87,11 @@ def write_survey(survey: Survey, path: str | Path, overwrite: bool = True) -> Pa
     target = Path(path)
     with atomic_path(target, overwrite) as tmp, open(tmp, "wb") as f:
         w = SurveyWriter(f, survey.rig, survey.provenance)
-        w.write_static_tf(survey.time_span_ns()[0])
-        def stream(stamps: np.ndarray, kind: int, payload: Any = None) -> Iterator[tuple[int, int, Any]]:
-            return ((int(t), kind, (payload, i)) for i, t in enumerate(stamps))
-
-        streams = []
-        for kind, (scans, mount) in enumerate(((survey.horizontal, survey.rig.horizontal), (survey.inclined, survey.rig.inclined))):
-            if scans is not None and mount is not None:
-                streams.append(stream(scans.stamp_ns, kind, (mount, scans)))
-        streams.append(stream(survey.nmea.stamp_ns, 2))
-        if survey.odometry is not None:
-            streams.append(stream(survey.odometry.stamp_ns, 3))
-        for stamp, kind, (payload, item) in heapq.merge(*streams, key=lambda e: (e[0], e[1])):
-            if kind < 2:
-                mount, scans = payload
-                i = item
-                w.write_scan(mount, stamp, scans.ranges_m[i], None if scans.intensities is None else scans.intensities[i])
-            elif kind == 2:
-                w.write_nmea(stamp, survey.nmea.sentences[item])
+        for topic, typename, msg, stamp in rm.survey_messages(survey):
+            if typename == rt.NMEA_SENTENCE:
+                w.write_nmea(stamp, msg.sentence)  # through the method live capture uses
             else:
-                o = survey.odometry
-                assert o is not None
-                w.write_odometry(stamp, float(o.speed_mps[item]), float(o.steering_rad[item]))
+                w.write(topic, typename, msg, stamp)
         w.close()
     return target
 
@@ -159,6 +111,19 @@ def _records(path: Path, damage: list[str]) -> Iterator[Any]:
             raise FormatError(f"{path}: corrupt MCAP record near byte {f.tell()}: {err or type(err).__name__}") from None
 
 
+def is_navgis_survey(path: Path) -> bool:
+    """True when the MCAP file carries navgis's rig metadata (written first, so this reads little)."""
+    try:
+        for rec in _records(path, []):
+            if isinstance(rec, Metadata) and rec.name == "navgis.rig":
+                return True
+            if isinstance(rec, Message):
+                return False
+    except FormatError:
+        return False
+    return False
+
+
 def read_survey(path: str | Path) -> Survey:
     """Read a navgis survey file (exactly what write_survey or live capture wrote)."""
     p = Path(path)
@@ -174,6 +139,7 @@ def read_survey(path: str | Path) -> Survey:
     nmea_t: list[int] = []
     nmea_s: list[str] = []
     odo: list[tuple[int, float, float]] = []
+    poses: list[tuple[int, float, float, float, float, float]] = []
     damage: list[str] = []
     for rec in _records(p, damage):
         if isinstance(rec, Schema):
@@ -198,6 +164,11 @@ def read_survey(path: str | Path) -> Survey:
                 nmea_s.append(msg.sentence)
             elif typename == rt.ACKERMANN:
                 odo.append((rt.stamp_of(msg), msg.drive.speed, msg.drive.steering_angle))
+            elif typename == rt.ODOMETRY:
+                q = msg.pose.pose.orientation
+                yaw = float(np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z)))
+                poses.append((rt.stamp_of(msg), msg.pose.pose.position.x, msg.pose.pose.position.y, yaw,
+                              msg.twist.twist.linear.x, msg.twist.twist.angular.z))
     if "navgis.rig" not in meta:
         raise FormatError(f"{p}: no navgis.rig metadata; not a navgis survey (import other recordings with the importers)")
     rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
@@ -218,4 +189,8 @@ def read_survey(path: str | Path) -> Survey:
     if odo:
         a = np.array(odo, dtype=np.float64)
         odometry = WheelOdometry(np.array([o[0] for o in odo], dtype=np.int64), a[:, 1], a[:, 2])
-    return Survey(rig, laser(rig.horizontal), laser(rig.inclined), nmea, gps, odometry, provenance)
+    pose_odometry = None
+    if poses:
+        a = np.array([p_[1:] for p_ in poses], dtype=np.float64)
+        pose_odometry = PoseOdometry(np.array([p_[0] for p_ in poses], dtype=np.int64), *a.T)
+    return Survey(rig, laser(rig.horizontal), laser(rig.inclined), nmea, gps, odometry, provenance, pose_odometry)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ..model import Trajectory, WheelOdometry
+from ..model import PoseOdometry, Trajectory, WheelOdometry
 
 # Quality of a dead-reckoned pose falls with distance travelled: after QUALITY_HALF_M metres it is
 # 0.5 (odometry alone drifts without bound; the scan matcher will give a real figure).
@@ -64,3 +64,24 @@ def dead_reckon(odometry: WheelOdometry | None, wheelbase_m: float, rate_hz: flo
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
     quality = QUALITY_HALF_M / (QUALITY_HALF_M + dist)
     return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], quality, "dead-reckoning")
+
+
+def from_pose_odometry(odometry: PoseOdometry, rate_hz: float = 40.0, start_ns: int | None = None,
+                       end_ns: int | None = None) -> Trajectory:
+    """base_link poses from integrated odometry poses, re-expressed relative to the first pose."""
+    t = odometry.stamp_ns
+    if len(t) < 2:
+        raise InputError("odometry: fewer than two poses")
+    keep = np.concatenate([[True], np.diff(t) > 0])  # equal stamps: keep the first
+    t = t[keep]
+    x, y, yaw = odometry.x_m[keep], odometry.y_m[keep], np.unwrap(odometry.yaw_rad[keep])
+    t0 = int(t[0]) if start_ns is None else int(start_ns)
+    t1 = int(t[-1]) if end_ns is None else int(end_ns)
+    out_t = np.arange(t0, t1 + 1, int(round(1e9 / rate_hz)), dtype=np.int64)
+    rel, tk = (out_t - t[0]).astype(np.float64), (t - t[0]).astype(np.float64)
+    xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
+    c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
+    dx, dy = xs - xs[0], ys - ys[0]
+    lx, ly = c * dx - s * dy, s * dx + c * dy
+    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
+    return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], QUALITY_HALF_M / (QUALITY_HALF_M + dist), "odometry poses")

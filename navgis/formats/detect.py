@@ -1,0 +1,73 @@
+"""Open any recording navgis reads, by what the file is (its bytes), not only by its name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..config import NavgisConfig
+from ..errors import FormatError
+from ..model import Survey
+from .textlog import open_text
+
+SURVEY_SUFFIXES = ".mcap .bag .db3 .clf .log .gz .bz2 .nmea .txt"
+CLOUD_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".xyz", ".csv")
+
+
+def _first_token(path: Path) -> str:
+    try:
+        with open_text(path) as f:
+            for _, line in zip(range(200), f):
+                tokens = line.split()
+                if tokens and not tokens[0].startswith("#"):
+                    return tokens[0]
+    except (OSError, EOFError, ValueError):
+        return ""
+    return ""
+
+
+def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
+    """A Survey from a navgis .mcap, a ROS 1/2 bag (file or folder), a bare ROS 2 .mcap, a CARMEN or NMEA log."""
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(f"{p}: file not found")
+    if p.is_dir():
+        if (p / "metadata.yaml").exists():
+            from .rosbag import read_bag
+
+            return read_bag(p, config)
+        raise FormatError(f"{p}: a folder without metadata.yaml; expected a ROS 2 bag folder or a survey file")
+    if p.suffix.lower() in CLOUD_SUFFIXES:
+        raise FormatError(f"{p}: a point cloud, not a survey; it has no trajectory or GPS to process")
+    with open(p, "rb") as f:
+        head = f.read(16)
+    if not head:
+        raise FormatError(f"{p}: empty file; expected a survey ({SURVEY_SUFFIXES})")
+    if head.startswith(b"\x89MCAP"):
+        from .survey_mcap import is_navgis_survey, read_survey
+
+        if is_navgis_survey(p):
+            return read_survey(p)
+        from .rosbag import read_bag
+
+        return read_bag(p, config)
+    if head.startswith(b"#ROSBAG"):
+        from .rosbag import read_bag
+
+        return read_bag(p, config)
+    if head.startswith(b"SQLite format 3"):
+        from .rosbag import read_bag
+
+        return read_bag(p.parent if (p.parent / "metadata.yaml").exists() else p, config)
+    token = _first_token(p)
+    from .carmen import LASER_KINDS
+
+    if token in LASER_KINDS or token in ("ODOM", "PARAM", "SYNC", "TRUEPOS"):
+        from .carmen import read_carmen
+
+        return read_carmen(p)
+    if token.startswith(("$", "!")):
+        from .nmea_log import read_nmea_log
+
+        return read_nmea_log(p)
+    raise FormatError(f"{p}: not a format navgis reads (a navgis or ROS 2 .mcap, a ROS 1 .bag, a ROS 2 bag folder, "
+                      "a CARMEN log or an NMEA log)")
