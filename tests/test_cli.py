@@ -53,7 +53,7 @@ def test_config_dump_is_valid_toml(runner):
 
 @pytest.mark.parametrize("args,needle", [
     (["export", "missing.mcap", "-o", "x.gpkg"], "not found"),
-    (["export", "{junk}", "-o", "x.gpkg"], "not an MCAP file"),
+    (["export", "{junk}", "-o", "x.gpkg"], "not a format navgis reads"),
     (["export", "{survey}", "-o", "x.shp"], "unknown output format"),
     (["export", "{survey}", "-o", "x.gpkg", "--set", "vehicle.max_stp_m=1"], "max_stp_m"),
     (["export", "{survey}", "-o", "x.gpkg", "--config", "{badconfig}"], "terain"),

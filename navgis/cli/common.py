@@ -69,7 +69,7 @@ class StageBar:
             self._bar = None
 
 
-def load_survey(path: Path):  # noqa: ANN201 - returns navgis.model.Survey
-    from ..formats.survey_mcap import read_survey
+def load_survey(path: Path, config=None):  # noqa: ANN001, ANN201 - a NavgisConfig in, a Survey out
+    from ..formats.detect import open_survey
 
-    return read_survey(path)
+    return open_survey(path, config)

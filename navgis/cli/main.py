@@ -91,7 +91,7 @@ def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, ove
     for out in outputs:
         if out.exists() and not overwrite:
             raise click.UsageError(f"{out} exists; add --overwrite to replace it")
-    s = load_survey(survey)
+    s = load_survey(survey, cfg)
     bar = StageBar(quiet)
     result = pipeline.run(s, cfg, bar)
     written = pipeline.export(result, s, list(outputs), overwrite=True, progress=bar)
@@ -188,6 +188,21 @@ def evaluate_cmd(result: Path, truth: Path, as_json: bool) -> None:
 
     scores = evaluate(result, SimTruth.load(truth)).as_dict()
     click.echo(json.dumps(scores, indent=2) if as_json else _score_table(scores))
+
+
+@cli.command()
+@click.argument("survey", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration (import roles, rig).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@report_errors
+def info(survey: Path, as_json: bool, config: Path | None, overrides: tuple[str, ...]) -> None:
+    """Health report of a recording: streams, rates, gaps, GPS quality, clocks, warnings."""
+    from ..formats.detect import open_survey
+    from ..health import format_report, health_report
+
+    report = health_report(open_survey(survey, _config(config, overrides)))
+    click.echo(json.dumps(report, indent=2) if as_json else format_report(report))
 
 
 @cli.group()

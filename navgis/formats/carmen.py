@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import FormatError
 from ..model import GpsFixes, LaserScans, LaserSpec, NmeaLog, PoseOdometry, Rig, Survey
 from ..model.rig import LaserMount, mount_matrix
-from .textlog import SkipLog, open_text
+from .textlog import SkipLog, iter_lines
 
 WRAP_JUMP_S = 60.0
 # SICK LMS in CARMEN: 81.83 m is what the logger writes for "no return" (range overflow).
@@ -129,48 +129,47 @@ def read_carmen(path: str | Path) -> Survey:
     kinds: dict[str, str] = {}
     odom_t: list[int | None] = []
     odom: list[tuple[float, float, float, float, float]] = []
-    with open_text(p) as f:
-        for line_no, line in enumerate(f, 1):
-            tokens = line.split()
-            if not tokens or tokens[0].startswith("#"):
-                continue
-            kind = tokens[0]
-            try:
-                if kind == "PARAM":
-                    if len(tokens) < 3:
-                        raise ValueError("PARAM needs a name and a value")
-                    params[tokens[1]] = tokens[2]
-                elif kind == "ODOM":
-                    if len(tokens) < 7:
-                        raise ValueError(f"ODOM needs 6 values (x y theta tv rv accel), has {len(tokens) - 1}")
-                    v = _floats(tokens[1:6], "ODOM")
-                    odom_t.append(_trailing_time(tokens[7:]))
-                    odom.append((v[0], v[1], v[2], v[3], v[4]))
-                elif kind in ("FLASER", "RLASER"):
-                    n = int(tokens[1])
-                    if n <= 0 or len(tokens) < 2 + n + 6:
-                        raise ValueError(f"{kind} with {n} readings needs {n + 6} values, has {len(tokens) - 2}")
-                    ranges = _floats(tokens[2:2 + n], kind)
-                    t = _trailing_time(tokens[2 + n + 6:])
-                    _add(lasers, kinds, kind, t, ranges, None, line_no)
-                elif kind.startswith("ROBOTLASER") or kind.startswith("RAWLASER"):
-                    if kind not in LASER_KINDS:
-                        raise ValueError(f"unknown laser message {kind}")
-                    head = _floats(tokens[1:8], kind)
-                    n = int(tokens[8])
-                    ranges = _floats(tokens[9:9 + n], kind)
-                    n_rem = int(tokens[9 + n])
-                    after = 10 + n + n_rem
-                    if kind.startswith("ROBOTLASER"):
-                        after += 11  # laser pose, robot pose, tv, rv, two safety distances, turn axis
-                    if len(tokens) < after or len(ranges) != n:
-                        raise ValueError(f"{kind} is cut short: {len(tokens)} fields, needs at least {after}")
-                    t = _trailing_time(tokens[after:])
-                    _add(lasers, kinds, kind, t, ranges, (head[1], head[2], head[3], head[4]), line_no)
-                else:
-                    skips.ignore(kind)
-            except (ValueError, IndexError) as err:
-                skips.skip(line_no, str(err) if str(err) else "malformed")
+    for line_no, line in iter_lines(p):
+        tokens = line.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        kind = tokens[0]
+        try:
+            if kind == "PARAM":
+                if len(tokens) < 3:
+                    raise ValueError("PARAM needs a name and a value")
+                params[tokens[1]] = tokens[2]
+            elif kind == "ODOM":
+                if len(tokens) < 7:
+                    raise ValueError(f"ODOM needs 6 values (x y theta tv rv accel), has {len(tokens) - 1}")
+                v = _floats(tokens[1:6], "ODOM")
+                odom_t.append(_trailing_time(tokens[7:]))
+                odom.append((v[0], v[1], v[2], v[3], v[4]))
+            elif kind in ("FLASER", "RLASER"):
+                n = int(tokens[1])
+                if n <= 0 or len(tokens) < 2 + n + 6:
+                    raise ValueError(f"{kind} with {n} readings needs {n + 6} values, has {len(tokens) - 2}")
+                ranges = _floats(tokens[2:2 + n], kind)
+                t = _trailing_time(tokens[2 + n + 6:])
+                _add(lasers, kinds, kind, t, ranges, None, line_no)
+            elif kind.startswith("ROBOTLASER") or kind.startswith("RAWLASER"):
+                if kind not in LASER_KINDS:
+                    raise ValueError(f"unknown laser message {kind}")
+                head = _floats(tokens[1:8], kind)
+                n = int(tokens[8])
+                ranges = _floats(tokens[9:9 + n], kind)
+                n_rem = int(tokens[9 + n])
+                after = 10 + n + n_rem
+                if kind.startswith("ROBOTLASER"):
+                    after += 11  # laser pose, robot pose, tv, rv, two safety distances, turn axis
+                if len(tokens) < after or len(ranges) != n:
+                    raise ValueError(f"{kind} is cut short: {len(tokens)} fields, needs at least {after}")
+                t = _trailing_time(tokens[after:])
+                _add(lasers, kinds, kind, t, ranges, (head[1], head[2], head[3], head[4]), line_no)
+            else:
+                skips.ignore(kind)
+        except (ValueError, IndexError) as err:
+            skips.skip(line_no, str(err) if str(err) else "malformed")
     if not lasers and not odom:
         raise skips.read_error("no laser scans or odometry found; not a CARMEN log")
     warnings: list[str] = []

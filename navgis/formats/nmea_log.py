@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import FormatError
 from ..model import NmeaLog, Rig, Survey
 from .nmea import decode
-from .textlog import open_text
+from .textlog import iter_lines
 
 DAY_NS = 86_400 * 1_000_000_000
 
@@ -59,11 +59,11 @@ def stamp_sentences(lines: list[str]) -> tuple[np.ndarray, list[str]]:
     first_date = next((d for d in dates if d is not None), None)
     if first_date is None:
         warnings.append("no date in the log (no RMC or ZDA): times are on 1970-01-01")
-    stamps: list[int] = []
+    stamps: list[int | None] = []
     date = first_date or 0
     last_tod = None
     day_offset = 0
-    current = date
+    current = None
     for line, d in zip(lines, dates):
         body = line.split("*")[0].split(",")
         kind = body[0][3:] if len(body[0]) >= 6 else ""
@@ -77,17 +77,18 @@ def stamp_sentences(lines: list[str]) -> tuple[np.ndarray, list[str]]:
             last_tod = tod
             current = date + day_offset + tod
         stamps.append(current)
-    return np.array(stamps, dtype=np.int64), warnings
+    # Sentences before the first time of day (a receiver without a fix prints empty times) take it.
+    first = next((t for t in stamps if t is not None), date)
+    return np.array([first if t is None else t for t in stamps], dtype=np.int64), warnings
 
 
 def read_nmea_log(path: str | Path) -> Survey:
     p = Path(path)
     lines: list[str] = []
-    with open_text(p) as f:
-        for line in f:
-            s = line.strip().lstrip("\ufeff")
-            if s and not s.startswith("#"):
-                lines.append(s)
+    for _, line in iter_lines(p):
+        s = line.strip().lstrip("\ufeff")
+        if s and not s.startswith("#"):
+            lines.append(s)
     if not lines:
         raise FormatError(f"{p}: no NMEA sentences (empty, or only comments)")
     stamps, warnings = stamp_sentences(lines)

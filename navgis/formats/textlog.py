@@ -6,6 +6,8 @@ import bz2
 import gzip
 import io
 import lzma
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -23,15 +25,26 @@ def open_text(path: Path) -> IO[str]:
         raise FormatError(f"{path}: is a folder; expected a log file")
     with open(path, "rb") as f:
         magic = f.read(6)
-    if magic.startswith(b"\x1f\x8b"):
+    if magic.startswith(b"\x1f\x8b\x08"):
         raw: IO[bytes] = gzip.open(path, "rb")
-    elif magic.startswith(b"BZh"):
+    elif magic[:3] == b"BZh" and magic[3:4].isdigit():
         raw = bz2.open(path, "rb")
     elif magic.startswith(b"\xfd7zXZ"):
         raw = lzma.open(path, "rb")
     else:
         raw = open(path, "rb")
     return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
+
+
+def iter_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """(line number, line) of a text log; damaged compressed data is a FormatError naming the line."""
+    line_no = 0
+    try:
+        with open_text(path) as f:
+            for line_no, line in enumerate(f, 1):
+                yield line_no, line
+    except (OSError, EOFError, zlib.error, lzma.LZMAError) as err:
+        raise FormatError(f"{path}: compressed data damaged after line {line_no}: {err}") from None
 
 
 @dataclass

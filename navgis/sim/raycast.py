@@ -16,6 +16,9 @@ import shapely
 
 from .scene import Scene
 
+# numba's TBB layer needs a newer TBB than some machines have: prefer OpenMP, then its own queue.
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+
 FINE_M = 0.02
 BLOCK = 25  # coarse cell = 25 fine cells = 0.5 m
 

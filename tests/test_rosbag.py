@@ -1,0 +1,130 @@
+"""ROS bags without ROS: the real Pilz bag, ROS 1 / ROS 2 sqlite3 / MCAP round trips, damage and missing mounts."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from navgis import pipeline
+from navgis.config import NavgisConfig, load_config
+from navgis.errors import FormatError, InputError
+from navgis.formats.detect import open_survey
+from navgis.formats.rosbag import read_bag, write_bag
+from navgis.model import values_equal
+
+
+def test_real_bag_reads_with_its_mount_from_tf_static(shared_data):
+    s = read_bag(shared_data / "rosbag" / "psenscan_template_success.bag")
+    h = s.horizontal
+    assert h.spec.beam_count == 500 and s.inclined is None
+    assert len(h) + 132 == 794  # 132 partial scans of another beam count are dropped, and said so
+    assert any("132 scans" in w for w in s.provenance["warnings"])
+    m = s.rig.horizontal.mount
+    # laser_1_mount_link -> laser_1 (x 0.051) -> laser_1_scan (y -0.0015, z 0.0383, turned over about x)
+    assert m[:3, 3] == pytest.approx([0.051, -0.0015, 0.0383])
+    assert m[:3, :3] == pytest.approx(np.diag([1.0, -1.0, -1.0]), abs=1e-9)
+    assert np.all(np.diff(h.stamp_ns) >= 0)
+    assert h.stamp_ns[0] // 1_000_000_000 == 1603791991
+
+
+@pytest.fixture(scope="module")
+def three_bags(tmp_path_factory, short_sim):
+    survey, _ = short_sim
+    folder = tmp_path_factory.mktemp("bags")
+    return survey, {
+        "ros1": write_bag(survey, folder / "s.bag", "ros1"),
+        "sqlite3": write_bag(survey, folder / "s_sqlite3", "sqlite3"),
+        "mcap": write_bag(survey, folder / "s_mcap", "mcap"),
+    }
+
+
+def test_ros1_ros2_and_mcap_read_back_identical(three_bags):
+    original, paths = three_bags
+    surveys = {k: open_survey(p) for k, p in paths.items()}
+    ref = surveys["ros1"]
+    for k in ("sqlite3", "mcap"):
+        for f in ("rig", "horizontal", "inclined", "nmea", "gps", "odometry"):
+            assert values_equal(getattr(ref, f), getattr(surveys[k], f)), (k, f)
+    # and the recorded streams are the simulator's, value for value
+    assert values_equal(ref.horizontal.ranges_m, original.horizontal.ranges_m)
+    assert values_equal(ref.nmea, original.nmea)
+    assert np.abs(ref.rig.inclined.mount - original.rig.inclined.mount).max() < 1e-12
+    assert ref.provenance["topics"]["inclined"] == "/navgis/inclined/scan"  # found by its 30 degree pitch
+
+
+def test_the_three_bags_give_identical_exports(three_bags, tmp_path):
+    _, paths = three_bags
+    kml = {}
+    for k, p in paths.items():
+        s = open_survey(p)
+        out = tmp_path / f"{k}.kml"
+        pipeline.export(pipeline.run(s, NavgisConfig()), s, [out])
+        kml[k] = out.read_bytes()
+    assert kml["ros1"] == kml["sqlite3"] == kml["mcap"]
+
+
+def test_bare_ros2_mcap_file(three_bags):
+    _, paths = three_bags
+    bare = next(paths["mcap"].glob("*.mcap"))
+    s = open_survey(bare)
+    assert s.inclined is not None and len(s.horizontal) == len(open_survey(paths["mcap"]).horizontal)
+
+
+def test_explicit_topics_and_a_missing_one(three_bags):
+    _, paths = three_bags
+    swapped = read_bag(paths["ros1"], load_config(None, ['imports.horizontal_topic="/navgis/inclined/scan"',
+                                                        'imports.inclined_topic="/navgis/horizontal/scan"']))
+    assert swapped.horizontal.spec.beam_count == 682
+    with pytest.raises(InputError, match="/nope"):
+        read_bag(paths["ros1"], load_config(None, ['imports.inclined_topic="/nope"']))
+
+
+def test_no_tf_takes_the_mount_from_config_or_says_how_to_give_it(tmp_path, short_sim):
+    survey, _ = short_sim
+    from navgis.formats import ros_messages
+
+    bag = tmp_path / "notf.bag"
+    original = ros_messages.survey_messages
+
+    def without_tf(s):
+        return (m for m in original(s) if m[0] != "/tf_static")
+
+    ros_messages.survey_messages = without_tf
+    try:
+        write_bag(survey, bag, "ros1")
+    finally:
+        ros_messages.survey_messages = original
+    with pytest.raises(InputError, match=r"no mount for the horizontal laser.*\[rig\] horizontal"):
+        read_bag(bag)
+    cfg = load_config(None, ["rig.horizontal={xyz_m=[0.55,0,0.45]}", "imports.horizontal_topic=\"/navgis/horizontal/scan\"",
+                             "imports.inclined_topic=\"/navgis/inclined/scan\"",
+                             "rig.inclined={xyz_m=[0.45,0,0.7], rpy_deg=[0,30,0]}"])
+    s = read_bag(bag, cfg)
+    assert np.abs(s.rig.inclined.mount - survey.rig.inclined.mount).max() < 1e-12
+    assert any("from the config" in w for w in s.provenance["warnings"])
+
+
+def test_damaged_and_wrong_bags_give_clear_errors(three_bags, tmp_path, short_survey_file):
+    _, paths = three_bags
+    cut = tmp_path / "cut.bag"
+    data = paths["ros1"].read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(FormatError, match="cut.bag"):
+        read_bag(cut)
+    empty = tmp_path / "empty.bag"
+    empty.write_bytes(b"")
+    with pytest.raises(FormatError, match="empty"):
+        open_survey(empty)
+    # a bag with no laser topic
+    only_gps = tmp_path / "gps_only"
+    from rosbags.rosbag2 import Writer
+
+    from navgis.formats import ros_types as rt
+
+    with Writer(only_gps, version=9) as w:
+        conn = w.add_connection("/gps/nmea_sentence", rt.NMEA_SENTENCE, typestore=rt.typestore())
+        msg = rt.typestore().types[rt.NMEA_SENTENCE](header=rt.header(1, "gps"), sentence="$GPGGA,,,,,,0,,,,M,,M,,*66")
+        w.write(conn, 1, rt.typestore().serialize_cdr(msg, rt.NMEA_SENTENCE))
+    with pytest.raises(FormatError, match="no sensor_msgs/LaserScan topic; found /gps/nmea_sentence"):
+        open_survey(only_gps)
+    shutil.rmtree(only_gps)
