@@ -19,6 +19,7 @@ test: install
 bench: install
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m slow -q
 	$(BIN)/python tests/benchmarks/bench_pipeline.py
+	$(BIN)/python tests/benchmarks/bench_import.py
 
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

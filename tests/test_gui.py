@@ -58,6 +58,6 @@ def test_bad_survey_shows_a_message_and_keeps_the_window(window, qtbot, tmp_path
     assert window.open_survey(junk)
     window.process()
     qtbot.waitUntil(lambda: not window.busy, timeout=60_000)
-    assert "not an MCAP file" in window.status.text()
+    assert "not a format navgis reads" in window.status.text()
     assert not window.open_survey(tmp_path / "missing.mcap")
     assert "no such survey" in window.status.text()

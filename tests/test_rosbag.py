@@ -128,3 +128,46 @@ def test_damaged_and_wrong_bags_give_clear_errors(three_bags, tmp_path, short_su
     with pytest.raises(FormatError, match="no sensor_msgs/LaserScan topic; found /gps/nmea_sentence"):
         open_survey(only_gps)
     shutil.rmtree(only_gps)
+
+
+def test_navsatfix_and_odometry_topics(tmp_path, short_sim):
+    """A bag as other robots record it: NavSatFix for GPS, nav_msgs/Odometry, both lasers with tf."""
+    from rosbags.rosbag2 import Writer
+
+    from navgis.formats import ros_messages as rm
+    from navgis.formats import ros_types as rt
+
+    survey, _ = short_sim
+    store = rt.typestore()
+    T = store.types
+    bag = tmp_path / "robot"
+    with Writer(bag, version=9) as w:
+        conns = {}
+
+        def put(topic, typename, msg, stamp):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typename, typestore=store)
+            w.write(conns[topic], stamp, store.serialize_cdr(msg, typename))
+
+        t0 = survey.time_span_ns()[0]
+        put("/tf_static", rt.TF_MESSAGE, rm.tf_static(survey.rig, t0), t0)
+        for i in range(20):
+            for sensor, scans, mount in (("front", survey.horizontal, survey.rig.horizontal),
+                                         ("tilted", survey.inclined, survey.rig.inclined)):
+                put(f"/{sensor}/scan", rt.LASER_SCAN, rm.laser_scan(mount, int(scans.stamp_ns[i]), scans.ranges_m[i], None),
+                    int(scans.stamp_ns[i]))
+            stamp = t0 + i * 100_000_000
+            status = T["sensor_msgs/msg/NavSatStatus"](status=-1 if i < 5 else (1 if i % 2 else 0), service=1)
+            fix = T[rt.NAV_SAT_FIX](header=rt.header(stamp, "gps"), status=status, latitude=40.63 + i * 1e-5,
+                                    longitude=-8.65, altitude=10.0, position_covariance=np.eye(3).ravel() * 4.0,
+                                    position_covariance_type=2)
+            put("/fix", rt.NAV_SAT_FIX, fix, stamp)
+            put("/wheel/odom", rt.ODOMETRY, rm.odometry(stamp, 0.1 * i, 0.0, 0.01 * i, 1.0, 0.1), stamp)
+    s = open_survey(bag)
+    assert s.provenance["topics"] == {"horizontal": "/front/scan", "inclined": "/tilted/scan", "gps": "/fix",
+                                      "odometry": "/wheel/odom"}
+    assert len(s.gps) == 15  # the five NO_FIX messages give no position
+    assert set(s.gps.quality.tolist()) == {1, 2}  # STATUS_FIX -> GPS, SBAS_FIX -> DGPS
+    assert np.isnan(s.gps.hdop).all()  # NavSatFix has no HDOP; a covariance is not one
+    assert s.pose_odometry.x_m[-1] == pytest.approx(1.9) and s.pose_odometry.yaw_rad[-1] == pytest.approx(0.19)
+    assert s.odometry is None

@@ -12,6 +12,19 @@ from .. import __version__
 from .common import StageBar, load_survey, report_errors
 
 SCENE_NAMES = ("plaza", "ramp", "open")
+ROLE_OPTIONS = ("horizontal_topic", "inclined_topic", "gps_topic", "odometry_topic")
+
+
+def role_options(fn):  # noqa: ANN001, ANN201 - a click decorator
+    """--horizontal-topic and friends: the [imports] config keys, for one run."""
+    for name in reversed(ROLE_OPTIONS):
+        fn = click.option(f"--{name.replace('_', '-')}", name, default=None, metavar="TOPIC",
+                          help=f"Override imports.{name} (ROS bags).")(fn)
+    return fn
+
+
+def _role_overrides(roles: dict[str, str | None]) -> list[str]:
+    return [f"imports.{k}={json.dumps(v)}" for k, v in roles.items() if v is not None]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -72,13 +85,14 @@ def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
 @click.option("--offset", default=None, metavar="E,N", help="Extra east,north shift in metres.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
+@role_options
 @report_errors
 def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, overrides: tuple[str, ...],
-               gamma: float | None, offset: str | None, overwrite: bool, quiet: bool) -> None:
-    """Process SURVEY and write maps."""
+               gamma: float | None, offset: str | None, overwrite: bool, quiet: bool, **roles: str | None) -> None:
+    """Process SURVEY (any recording navgis reads) and write maps."""
     from .. import pipeline
 
-    extra = list(overrides)
+    extra = list(overrides) + _role_overrides(roles)
     if gamma is not None:
         extra.append(f"georef.gamma_deg={gamma!r}")
     if offset is not None:
@@ -195,13 +209,14 @@ def evaluate_cmd(result: Path, truth: Path, as_json: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration (import roles, rig).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@role_options
 @report_errors
-def info(survey: Path, as_json: bool, config: Path | None, overrides: tuple[str, ...]) -> None:
+def info(survey: Path, as_json: bool, config: Path | None, overrides: tuple[str, ...], **roles: str | None) -> None:
     """Health report of a recording: streams, rates, gaps, GPS quality, clocks, warnings."""
     from ..formats.detect import open_survey
     from ..health import format_report, health_report
 
-    report = health_report(open_survey(survey, _config(config, overrides)))
+    report = health_report(open_survey(survey, _config(config, tuple(overrides) + tuple(_role_overrides(roles)))))
     click.echo(json.dumps(report, indent=2) if as_json else format_report(report))
 
 

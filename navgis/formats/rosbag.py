@@ -271,8 +271,8 @@ def read_bag(path: str | Path, config: NavgisConfig | None = None) -> Survey:
 def _navsat(items: list[tuple[int, Any]]) -> GpsFixes:
     # NavSatStatus: -1 no fix, 0 fix, 1 SBAS, 2 GBAS; mapped onto GGA quality (0, 1, 2, 4).
     quality_map = {-1: 0, 0: 1, 1: 2, 2: 4}
-    rows = [(t, m.latitude, m.longitude, m.altitude, quality_map.get(int(m.status.status), 0),
-             float(np.sqrt(max(m.position_covariance[0], 0.0))) if m.position_covariance_type else np.nan)
+    # NavSatFix carries no HDOP (its covariance is in m^2, not a dilution): hdop stays NaN.
+    rows = [(t, m.latitude, m.longitude, m.altitude, quality_map.get(int(m.status.status), 0), np.nan)
             for t, m in items if int(m.status.status) >= 0 and np.isfinite(m.latitude) and np.isfinite(m.longitude)]
     if not rows:
         return GpsFixes.empty()

@@ -134,7 +134,8 @@ class MainWindow(QMainWindow):
         self.show_error(message)
 
     def _open_dialog(self) -> None:
-        path, _ = QFileDialog.getOpenFileName(self, "Open survey", "", "navgis survey (*.mcap)")
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open survey", "", "Surveys (*.mcap *.bag *.db3 *.clf *.log *.gz *.bz2 *.nmea);;All files (*)")
         if path:
             self.open_survey(Path(path))
 

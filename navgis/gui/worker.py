@@ -27,11 +27,11 @@ class PipelineWorker(QObject):
         self._cancel.set()
 
     def run(self) -> None:
-        from ..formats.survey_mcap import read_survey
+        from ..formats.detect import open_survey
 
         try:
             self.progress.emit("read", 0.0)
-            survey = read_survey(self._path)
+            survey = open_survey(self._path, self._config)
             result = pipeline.run(survey, self._config, self.progress.emit, self._cancel.is_set)
         except pipeline.Cancelled:
             self.failed.emit("Processing cancelled.")
