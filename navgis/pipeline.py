@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+
+import numpy as np
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,6 +83,23 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     georef = baseline_georeference(trajectory, survey.gps, config.georef)
     step("georeference", 1.0)
     return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey))
+
+
+def run_cloud(cloud: PointCloud, georef: Georeference, config: NavgisConfig, source: str,
+              progress: Progress | None = None) -> Result:
+    """The terrain and polygon stages on a cloud the user already has (no localisation)."""
+    if progress is not None:
+        progress("terrain", 0.0)
+    if len(cloud) == 0:
+        raise InputError(f"{source}: the point cloud is empty")
+    t = config.terrain
+    labels = label_ransac(cloud, config.vehicle.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
+    if progress is not None:
+        progress("polygons", 0.0)
+    layers = build_layers(cloud, labels, config.polygons)
+    h = hashlib.sha256(cloud.xyz_m.tobytes()).hexdigest()[:16]
+    empty = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none (point cloud)")
+    return Result(empty, cloud, labels, layers, georef, config, h)
 
 
 def layer_set(result: Result, survey: Survey) -> LayerSet:

@@ -55,3 +55,31 @@ def test_xyz_and_bad_inputs(tmp_path):
     odd.touch()
     with pytest.raises(FormatError, match="unknown point cloud format"):
         read_cloud(odd)
+
+
+def test_export_a_laz_cloud_places_it_by_its_crs(shared_data, tmp_path):
+    import fiona
+    from click.testing import CliRunner
+
+    from navgis.cli.main import cli
+    from validators import validate_kml
+
+    out, kml = tmp_path / "autzen.gpkg", tmp_path / "autzen.kml"
+    r = CliRunner().invoke(cli, ["export", str(shared_data / "las" / "autzen_trim.laz"), "-o", str(out), "-o", str(kml), "-q"])
+    assert r.exit_code == 0, r.output
+    with fiona.open(out, layer="coverage") as src:
+        w, s, e, n = src.bounds
+    # Autzen Stadium, Eugene, Oregon
+    assert -123.08 < w < e < -123.06 and 44.04 < s < n < 44.06
+    assert validate_kml(kml.read_bytes()) == []
+
+
+def test_export_a_cloud_without_crs_says_why(tmp_path):
+    from click.testing import CliRunner
+
+    from navgis.cli.main import cli
+
+    p = tmp_path / "c.xyz"
+    p.write_text("1 2 3\n4 5 6\n7 8 9\n")
+    r = CliRunner().invoke(cli, ["export", str(p), "-o", str(tmp_path / "o.gpkg")])
+    assert r.exit_code == 1 and "no CRS" in r.output

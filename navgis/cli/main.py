@@ -105,14 +105,37 @@ def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, ove
     for out in outputs:
         if out.exists() and not overwrite:
             raise click.UsageError(f"{out} exists; add --overwrite to replace it")
-    s = load_survey(survey, cfg)
     bar = StageBar(quiet)
-    result = pipeline.run(s, cfg, bar)
+    from ..formats.detect import CLOUD_SUFFIXES
+
+    if survey.suffix.lower() in CLOUD_SUFFIXES:
+        s, result = _cloud_result(survey, cfg, bar)
+    else:
+        s = load_survey(survey, cfg)
+        result = pipeline.run(s, cfg, bar)
     written = pipeline.export(result, s, list(outputs), overwrite=True, progress=bar)
     bar.close()
     if not quiet:
         for p in written:
             click.echo(f"wrote {p}")
+
+
+def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
+    """A point cloud the user already has: terrain and polygons only, placed by the cloud's own CRS."""
+    import numpy as np
+
+    from .. import pipeline
+    from ..errors import InputError
+    from ..formats.pointcloud import cloud_georeference, read_cloud
+    from ..model import GpsFixes, NmeaLog, Rig, Survey
+
+    imported = read_cloud(path)
+    georef = cloud_georeference(imported)
+    if georef is None:
+        raise InputError(f"{path}: the cloud has no CRS, so navgis cannot place it on the Earth; "
+                         "use a LAS/LAZ file with its CRS")
+    empty = Survey(Rig(f"point cloud {path.name}", None, None), None, None, NmeaLog(np.zeros(0, np.int64), ()), GpsFixes.empty())
+    return empty, pipeline.run_cloud(imported.cloud, georef, cfg, str(path), bar)
 
 
 @cli.command()

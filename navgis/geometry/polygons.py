@@ -58,11 +58,22 @@ def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConf
     return tuple(out)
 
 
+def coverage_cell(xy: np.ndarray, cell_m: float) -> float:
+    """The configured cell, or larger for a sparse cloud (airborne LiDAR has ~1 point/m2), so that
+    coverage is an area and not a sieve of single cells: about 1.5 points per cell at least."""
+    if len(xy) == 0:
+        return cell_m
+    coarse = Grid.covering(xy, 1.0)
+    occupied = np.count_nonzero(coarse.count(xy))
+    density = len(xy) / max(occupied, 1)  # points per m2 where there are points
+    return float(max(cell_m, np.sqrt(1.5 / density)))
+
+
 def coverage_polygon(cloud: PointCloud, cell_m: float) -> MultiPolygon:
     """Cells where the laser returned at least one point."""
     xy = cloud.xyz_m[:, :2].astype(np.float64)
     xy = xy[np.all(np.isfinite(xy), axis=1)]
-    grid = Grid.covering(xy, cell_m)
+    grid = Grid.covering(xy, coverage_cell(xy, cell_m))
     return mask_to_polygon(grid.count(xy) > 0, grid)
 
 
