@@ -22,10 +22,15 @@ class _Section(BaseModel):
 
 
 class LocalisationConfig(_Section):
-    method: Literal["dead-reckoning"] = Field(
-        "dead-reckoning", description="How base_link poses are found: dead reckoning from wheel odometry (bicycle model)."
+    method: Literal["dead-reckoning", "scan-matching"] = Field(
+        "dead-reckoning",
+        description="How base_link poses are found: 'dead-reckoning' from wheel odometry (bicycle model, the baseline), "
+                    "or 'scan-matching' of the horizontal laser against a growing map (hector style; odometry as prior).",
     )
     rate_hz: float = Field(40.0, gt=0, le=1000, description="Rate of the output trajectory when integrating odometry.")
+    prior_weight: float = Field(0.0, ge=0, le=1e5, description="Scan matching: pull towards the odometry prior, per point "
+                                                                "(0: the prior only starts each match).")
+    map_update_distance_m: float = Field(0.2, gt=0, le=10, description="Scan matching: motion between map updates.")
 
 
 class AccumulationConfig(_Section):

@@ -55,6 +55,26 @@ def survey_hash(survey: Survey) -> str:
     return h.hexdigest()[:16]
 
 
+def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: Progress | None = None) -> Trajectory:
+    loc = config.localisation
+    odometry = None
+    if survey.odometry is not None:
+        odometry = dead_reckon(survey.odometry, survey.rig.wheelbase_m, loc.rate_hz, t0, t1)
+    elif survey.pose_odometry is not None:
+        odometry = from_pose_odometry(survey.pose_odometry, loc.rate_hz, t0, t1)
+    if loc.method == "dead-reckoning":
+        if odometry is None:
+            raise InputError("dead reckoning needs odometry, and this survey has none; "
+                             "use --set localisation.method=scan-matching")
+        return odometry
+    from .process.scanmatch.matcher import MatcherSettings
+    from .process.scanmatch.matcher import localise as match_scans
+
+    settings = MatcherSettings(prior_weight=loc.prior_weight if odometry is not None else 0.0,
+                               update_distance_m=loc.map_update_distance_m)
+    return match_scans(survey.horizontal, survey.rig.horizontal, odometry, settings, progress)
+
+
 def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         cancelled: Callable[[], bool] | None = None) -> Result:
     def step(stage: str, fraction: float) -> None:
@@ -67,10 +87,7 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         raise InputError("the survey has no inclined laser: there is nothing to build a terrain map from")
     step("localise", 0.0)
     t0, t1 = survey.time_span_ns()
-    if survey.odometry is None and survey.pose_odometry is not None:
-        trajectory = from_pose_odometry(survey.pose_odometry, config.localisation.rate_hz, t0, t1)
-    else:
-        trajectory = dead_reckon(survey.odometry, survey.rig.wheelbase_m, config.localisation.rate_hz, t0, t1)
+    trajectory = localise(survey, config, t0, t1, progress)
     step("accumulate", 0.0)
     a = config.accumulation
     cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)

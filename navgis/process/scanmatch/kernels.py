@@ -1,0 +1,118 @@
+"""The hot loops of the matcher, compiled with numba.
+
+Written by hand: hector_mapping is C++/ROS-only, and no Python library offers scan-to-map Gauss-
+Newton on a bilinearly interpolated occupancy grid. The maths is hector's (Kohlbrecher et al.
+2011; the thesis's eqs. 3.8-3.13): minimise sum (1 - M(S_i(xi)))^2 over the pose xi = (x, y, theta).
+Grids use cell centres at origin + (index + 0.5) * res; row = y, column = x.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, inline="always")
+def _sample(prob, fx, fy):
+    """Bilinear value and gradient (per cell) of `prob` at continuous cell coordinates."""
+    ny, nx = prob.shape
+    j0 = int(math.floor(fx))
+    i0 = int(math.floor(fy))
+    if j0 < 0 or i0 < 0 or j0 + 1 >= nx or i0 + 1 >= ny:
+        return 0.0, 0.0, 0.0, False
+    a = fx - j0
+    b = fy - i0
+    m00, m01 = prob[i0, j0], prob[i0, j0 + 1]
+    m10, m11 = prob[i0 + 1, j0], prob[i0 + 1, j0 + 1]
+    v = (1 - b) * ((1 - a) * m00 + a * m01) + b * ((1 - a) * m10 + a * m11)
+    gx = (1 - b) * (m01 - m00) + b * (m11 - m10)
+    gy = (1 - a) * (m10 - m00) + a * (m11 - m01)
+    return v, gx, gy, True
+
+
+@numba.njit(cache=True)
+def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
+    """One Gauss-Newton step. pts: (N, 2) in base_link. Returns H (3x3), b (3), residual sum, points used."""
+    c, s = math.cos(th), math.sin(th)
+    H = np.zeros((3, 3))
+    bvec = np.zeros(3)
+    sq = 0.0
+    used = 0
+    inv = 1.0 / res
+    for k in range(pts.shape[0]):
+        px, py = pts[k, 0], pts[k, 1]
+        wx = c * px - s * py + x
+        wy = s * px + c * py + y
+        v, gx, gy, ok = _sample(prob, (wx - ox) * inv - 0.5, (wy - oy) * inv - 0.5)
+        if not ok:
+            continue
+        gx *= inv
+        gy *= inv
+        r = 1.0 - v
+        dth = gx * (-s * px - c * py) + gy * (c * px - s * py)
+        J0, J1, J2 = gx, gy, dth
+        H[0, 0] += J0 * J0
+        H[0, 1] += J0 * J1
+        H[0, 2] += J0 * J2
+        H[1, 1] += J1 * J1
+        H[1, 2] += J1 * J2
+        H[2, 2] += J2 * J2
+        bvec[0] += J0 * r
+        bvec[1] += J1 * r
+        bvec[2] += J2 * r
+        sq += r * r
+        used += 1
+    H[1, 0] = H[0, 1]
+    H[2, 0] = H[0, 2]
+    H[2, 1] = H[1, 2]
+    return H, bvec, sq, used
+
+
+@numba.njit(cache=True)
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max):
+    """Ray-trace one scan into the log-odds grid (Bresenham), each cell at most once per scan.
+
+    (sx, sy): sensor origin in base_link. Keeps `prob` (1 - 1/(1+e^l)) current on touched cells only.
+    """
+    ny, nx = logodds.shape
+    c, s = math.cos(th), math.sin(th)
+    inv = 1.0 / res
+    x0w = c * sx - s * sy + x
+    y0w = s * sx + c * sy + y
+    j0 = int(math.floor((x0w - ox) * inv))
+    i0 = int(math.floor((y0w - oy) * inv))
+    for k in range(pts.shape[0]):
+        px, py = pts[k, 0], pts[k, 1]
+        wx = c * px - s * py + x
+        wy = s * px + c * py + y
+        j1 = int(math.floor((wx - ox) * inv))
+        i1 = int(math.floor((wy - oy) * inv))
+        if j1 < 0 or i1 < 0 or j1 >= nx or i1 >= ny or j0 < 0 or i0 < 0 or j0 >= nx or i0 >= ny:
+            continue
+        dj, di = abs(j1 - j0), abs(i1 - i0)
+        sj = 1 if j1 > j0 else -1
+        si = 1 if i1 > i0 else -1
+        err = dj - di
+        j, i = j0, i0
+        while j != j1 or i != i1:
+            if stamp[i, j] != scan_id:  # free, once per scan; an endpoint this scan wins
+                stamp[i, j] = scan_id
+                l = max(logodds[i, j] + l_free, -l_max)
+                logodds[i, j] = l
+                prob[i, j] = 1.0 - 1.0 / (1.0 + math.exp(l))
+            e2 = 2 * err
+            if e2 > -di:
+                err -= di
+                j += sj
+            if e2 < dj:
+                err += dj
+                i += si
+        if stamp[i1, j1] != -scan_id - 2:
+            if stamp[i1, j1] == scan_id:
+                logodds[i1, j1] -= l_free  # it was freed by another beam of this scan: undo that
+            stamp[i1, j1] = -scan_id - 2
+            l = min(logodds[i1, j1] + l_occ, l_max)
+            logodds[i1, j1] = l
+            prob[i1, j1] = 1.0 - 1.0 / (1.0 + math.exp(l))

@@ -1,0 +1,91 @@
+"""The hector-style scan matcher (a first front end; see the localisation issue for what is still open)."""
+
+import numpy as np
+import pytest
+
+from navgis.errors import InputError
+from navgis.model import LaserScans
+from navgis.process.scanmatch.grid import GridLevel
+from navgis.process.scanmatch.matcher import Mapper, MatcherSettings, localise, scan_points
+from navgis.sim.simulate import SimOptions, simulate
+
+
+@pytest.fixture(scope="module")
+def plaza60():
+    return simulate(SimOptions(scene="plaza", seed=5, duration_s=60.0))
+
+
+def _ate(traj, truth):
+    tt = truth.trajectory
+    p, _ = traj.interpolate(tt.stamp_ns)
+    return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
+
+
+def test_plaza_without_odometry_is_centimetre_accurate(plaza60):
+    survey, truth = plaza60
+    traj = localise(survey.horizontal, survey.rig.horizontal)  # constant-velocity prior only
+    assert traj.length_m() > 45
+    assert _ate(traj, truth) < 0.05  # dead reckoning on the same drive is off by metres
+    assert traj.source == "scan matching" and np.all((traj.quality >= 0) & (traj.quality <= 1))
+
+
+def test_relocalisation_from_start_errors(plaza60):
+    """Match scans against a map built along the true path, starting 0.2 m / 5 degrees off."""
+    survey, truth = plaza60
+    scans, mount = survey.horizontal, survey.rig.horizontal
+    tt = truth.trajectory
+    pos, rpy = tt.interpolate(scans.stamp_ns)
+    mapper = Mapper(MatcherSettings(), mount.mount[:2, 3])
+    for i in range(0, 1200, 8):
+        mapper.update(scan_points(scans, mount, i), np.array([pos[i, 0], pos[i, 1], rpy[i, 2]]))
+    rng = np.random.default_rng(0)
+    ok = 0
+    trials = range(100, 1200, 11)
+    for i in trials:
+        true = np.array([pos[i, 0], pos[i, 1], rpy[i, 2]])
+        guess = true + np.array([rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), np.deg2rad(rng.uniform(-5, 5))])
+        est, _, _ = mapper.match(scan_points(scans, mount, i), guess)
+        ok += np.hypot(*(est[:2] - true[:2])) < 0.03 and abs(est[2] - true[2]) < np.deg2rad(0.5)
+    assert ok / len(trials) >= 0.95
+
+
+def test_grid_grows_and_keeps_what_it_had():
+    g = GridLevel(0.1, -1.0, -1.0, 1.0, 1.0)
+    g.logodds[5, 7] = 3.0
+    cell_x, cell_y = g.ox + 7.5 * g.res, g.oy + 5.5 * g.res
+    g.ensure(-100.0, -3.0, 250.0, 2.0)
+    j, i = int((cell_x - g.ox) / g.res), int((cell_y - g.oy) / g.res)
+    assert g.logodds[i, j] == 3.0 and g.logodds.sum() == 3.0
+    x0, y0, x1, y1 = g.bounds
+    assert x0 <= -100 and x1 >= 250
+
+
+def test_scans_with_nothing_valid_are_carried_by_the_prior_and_flagged(plaza60):
+    survey, _ = plaza60
+    h = survey.horizontal
+    r = h.ranges_m.copy()
+    r[300:340] = np.inf  # a second of blinded laser
+    blind = LaserScans(h.sensor, h.spec, h.stamp_ns, r)
+    traj = localise(blind, survey.rig.horizontal)
+    assert np.all(traj.quality[300:340] == 0.0) and traj.quality[200] > 0
+
+
+def test_no_laser_and_time_backwards_are_errors(plaza60):
+    survey, _ = plaza60
+    with pytest.raises(InputError, match="horizontal laser"):
+        localise(None, survey.rig.horizontal)
+    h = survey.horizontal
+    stamps = h.stamp_ns.copy()
+    stamps[50] = stamps[10]
+    with pytest.raises(InputError, match="backwards at scan 50"):
+        localise(LaserScans(h.sensor, h.spec, stamps, h.ranges_m), survey.rig.horizontal)
+
+
+def test_pipeline_option_uses_the_matcher(short_sim):
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    survey, truth = short_sim
+    result = pipeline.run(survey, load_config(None, ["localisation.method=scan-matching"]))
+    assert result.trajectory.source == "scan matching"
+    assert _ate(result.trajectory, truth) < 0.05
