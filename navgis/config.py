@@ -64,6 +64,11 @@ class PolygonConfig(_Section):
 
 
 class GeorefConfig(_Section):
+    method: Literal["first-fix", "auto"] = Field(
+        "first-fix", description="'first-fix': the thesis's origin at the first GPS fix plus gamma (the baseline); "
+                                 "'auto': a robust fit of the whole trajectory to the time-matched GPS fixes.")
+    gps_latency_s: float | None = Field(0.1, ge=0, le=2, description="Auto: how late the receiver reports a fix. "
+                                                                      "Unset: estimated (weak at walking speed).")
     gamma_deg: float | None = Field(
         None, ge=-360, le=360,
         description="Rotation from the local frame's x axis to east, counter-clockwise. Unset: estimated from the GPS track's overall heading.",

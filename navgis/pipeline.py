@@ -75,6 +75,18 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     return match_scans(survey.horizontal, survey.rig.horizontal, odometry, settings, progress)
 
 
+def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
+    g = config.georef
+    if g.method == "first-fix":
+        return baseline_georeference(trajectory, survey.gps, g)
+    from dataclasses import replace
+
+    from .geometry.align import align_to_gps
+
+    fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s).georef
+    return replace(fit, offset_e_m=fit.offset_e_m + g.offset_e_m, offset_n_m=fit.offset_n_m + g.offset_n_m)
+
+
 def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         cancelled: Callable[[], bool] | None = None) -> Result:
     def step(stage: str, fraction: float) -> None:
@@ -97,7 +109,7 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     step("polygons", 0.0)
     layers = build_layers(cloud, labels, config.polygons)
     step("georeference", 0.0)
-    georef = baseline_georeference(trajectory, survey.gps, config.georef)
+    georef = georeference(trajectory, survey, config)
     step("georeference", 1.0)
     return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey))
 

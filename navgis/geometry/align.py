@@ -1,0 +1,95 @@
+"""Automatic georeferencing: a robust 2D fit of the trajectory to the time-matched GPS fixes.
+
+Replaces the thesis's hand-tuned gamma. Each fix is compared with where the antenna was: the
+pose at (fix time - latency), moved by the antenna's lever arm. The rotation gamma and the
+offset come from a RANSAC search over pairs of fixes, refined by Huber-weighted least squares
+(Kabsch/Umeyama with weights). The latency is estimated by a line search unless it is given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pyproj import Transformer
+
+from ..errors import InputError
+from ..model import Georeference, GpsFixes, Trajectory
+
+HUBER_M = 1.5
+RANSAC_INLIER_M = 6.0
+RANSAC_TRIALS = 300
+
+
+@dataclass(frozen=True, eq=False)
+class Alignment:
+    georef: Georeference
+    residuals_m: np.ndarray   # per used fix, metres (east/north distance after the fit)
+    used: np.ndarray          # indices into the fixes that were used (quality gate)
+    inliers: np.ndarray       # of `used`, those the fit kept
+    latency_s: float
+
+
+def _weighted_rigid(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R, t minimising sum w |R a + t - b|^2 (weighted Kabsch)."""
+    sw = w.sum()
+    ca, cb = (w[:, None] * a).sum(0) / sw, (w[:, None] * b).sum(0) / sw
+    m = ((b - cb) * w[:, None]).T @ (a - ca)
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    r = u @ np.diag([1.0, d]) @ vt
+    return r, cb - r @ ca
+
+
+def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    n = len(a)
+    best_inl, best = None, -1
+    if n >= 2:
+        for _ in range(RANSAC_TRIALS):
+            i, j = rng.choice(n, 2, replace=False)
+            if np.linalg.norm(a[i] - a[j]) < 3.0:
+                continue
+            r, t = _weighted_rigid(a[[i, j]], b[[i, j]], np.ones(2))
+            inl = np.linalg.norm(a @ r.T + t - b, axis=1) < RANSAC_INLIER_M
+            if inl.sum() > best:
+                best, best_inl = int(inl.sum()), inl
+    inl = best_inl if best_inl is not None else np.ones(n, bool)
+    w = inl.astype(float)
+    for _ in range(20):  # IRLS with Huber weights on the RANSAC inliers
+        r, t = _weighted_rigid(a, b, np.maximum(w, 1e-9))
+        res = np.linalg.norm(a @ r.T + t - b, axis=1)
+        w = np.where(inl, np.where(res <= HUBER_M, 1.0, HUBER_M / np.maximum(res, 1e-9)), 0.0)
+    cost = float(np.sum(np.where(res[inl] <= HUBER_M, 0.5 * res[inl] ** 2, HUBER_M * (res[inl] - 0.5 * HUBER_M))))
+    return r, t, inl, cost
+
+
+def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, min_quality: int = 1,
+                 latency_s: float | None = None, seed: int = 0) -> Alignment:
+    used = np.flatnonzero((gps.quality >= min_quality) & (gps.stamp_ns >= trajectory.stamp_ns[0])
+                          & (gps.stamp_ns <= trajectory.stamp_ns[-1]) if len(trajectory) else np.zeros(0, bool))
+    if len(used) < 3:
+        raise InputError(f"automatic georeference: {len(used)} usable GPS fixes during the drive (need 3 or more); "
+                         "set georef.gamma_deg and the offsets by hand")
+    lat0, lon0 = float(gps.lat_deg[used[0]]), float(gps.lon_deg[used[0]])
+    probe = Georeference(lat0, lon0)
+    e, n = Transformer.from_crs("EPSG:4326", probe.projected_crs, always_xy=True).transform(gps.lon_deg[used], gps.lat_deg[used])
+    en = np.column_stack([e, n])
+
+    def antenna(lat_s: float) -> np.ndarray:
+        pos, rpy = trajectory.interpolate(gps.stamp_ns[used] - int(round(lat_s * 1e9)))
+        c, s = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+        return pos[:, :2] + np.column_stack([c * lever_arm_m[0] - s * lever_arm_m[1], s * lever_arm_m[0] + c * lever_arm_m[1]])
+
+    rng = np.random.default_rng(seed)
+    if latency_s is None:
+        candidates = np.arange(0.0, 1.0001, 0.02)
+        costs = [_fit(antenna(c), en, np.random.default_rng(seed))[3] for c in candidates]
+        latency_s = float(candidates[int(np.argmin(costs))])
+    a = antenna(latency_s)
+    r, t, inl, _ = _fit(a, en, rng)
+    res = np.linalg.norm(a @ r.T + t - en, axis=1)
+    gamma = float(np.rad2deg(np.arctan2(r[1, 0], r[0, 0])))
+    rmse = float(np.sqrt(np.mean(res[inl] ** 2)))
+    g = Georeference(lat0, lon0, gamma, float(t[0]), float(t[1]), 1.0,
+                     f"automatic: robust fit to {int(inl.sum())} of {len(used)} GPS fixes, latency {latency_s:.2f} s", rmse)
+    return Alignment(g, res, used, np.flatnonzero(inl), latency_s)

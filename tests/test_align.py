@@ -1,0 +1,67 @@
+"""Automatic georeferencing: a robust fit to GPS (a first version; see the georeferencing issue)."""
+
+import numpy as np
+import pytest
+
+from navgis.geometry.align import align_to_gps
+from navgis.geometry.georef import local_to_lonlat, lonlat_to_local
+from navgis.model import GpsFixes
+from navgis.sim.simulate import SimOptions, simulate
+
+
+@pytest.fixture(scope="module")
+def plaza():
+    return simulate(SimOptions(scene="plaza", seed=0))
+
+
+def test_fit_to_clean_gps_is_exact(plaza):
+    survey, truth = plaza
+    tt = truth.trajectory
+    idx = np.arange(0, len(tt), 50)
+    ll = local_to_lonlat(tt.xyz_m[idx, :2], truth.georef)
+    n = len(idx)
+    gps = GpsFixes(tt.stamp_ns[idx], ll[:, 1], ll[:, 0], np.zeros(n), np.ones(n), np.ones(n), np.full(n, 9))
+    al = align_to_gps(tt, gps, np.zeros(3), latency_s=0.0)
+    assert (al.georef.gamma_deg - truth.georef.gamma_deg + 180) % 360 - 180 == pytest.approx(0.0, abs=1e-4)
+    moved = lonlat_to_local(local_to_lonlat(tt.xyz_m[:, :2], al.georef), truth.georef)
+    assert np.abs(moved - tt.xyz_m[:, :2]).max() < 0.01
+    assert al.georef.rmse_m < 0.01
+
+
+def test_noisy_gps_with_outliers_and_a_wandering_bias(plaza):
+    survey, truth = plaza
+    al = align_to_gps(truth.trajectory, survey.gps, survey.rig.gps_antenna_m)
+    tt = truth.trajectory
+    moved = lonlat_to_local(local_to_lonlat(tt.xyz_m[:, :2], al.georef), truth.georef)
+    err = np.sqrt(np.mean(np.sum((moved - tt.xyz_m[:, :2]) ** 2, axis=1)))
+    # sigma 1.7 m per fix and a bias that barely wanders in 100 s: the bias is what is left
+    assert err < 1.5
+    assert abs((al.georef.gamma_deg - truth.georef.gamma_deg + 180) % 360 - 180) < 1.5
+    rejected = np.setdiff1d(np.arange(len(al.used)), al.inliers)
+    assert len(rejected) >= truth.gps_outliers  # the outliers the simulator injected are left out
+    assert np.all(al.residuals_m[rejected] > 5.0)
+
+
+def test_too_few_fixes_say_what_to_do(plaza):
+    from navgis.errors import InputError
+
+    survey, truth = plaza
+    with pytest.raises(InputError, match="gamma_deg"):
+        align_to_gps(truth.trajectory, survey.gps.select(np.arange(len(survey.gps)) < 2), np.zeros(3))
+
+
+def test_better_methods_beat_the_baseline_end_to_end(plaza, tmp_path):
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.evaluate import evaluate
+
+    survey, truth = plaza
+    scores = {}
+    for name, sets in (("baseline", []), ("better", ["localisation.method=scan-matching", "georef.method=auto"])):
+        result = pipeline.run(survey, load_config(None, sets))
+        pipeline.export(result, survey, [tmp_path / f"{name}.gpkg"])
+        scores[name] = evaluate(tmp_path / f"{name}.gpkg", truth)
+    b, n = scores["baseline"], scores["better"]
+    assert n.ate_local_m < 0.05 < b.ate_local_m
+    assert n.ate_m < b.ate_m / 3 and n.obstacle_recall > 0.9 > b.obstacle_recall
+    assert n.aligned_obstacle_in_navigable < 0.02
