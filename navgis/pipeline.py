@@ -144,17 +144,25 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
         "georef_offset_en_m": f"{g.offset_e_m:.4f},{g.offset_n_m:.4f}",
         "config": json.dumps(result.config.model_dump(mode="json"), sort_keys=True),
     }
-    return build_layer_set(result.layers, result.trajectory, survey.gps, g, meta, result.config.export.decimals)
+    from .geometry.align import gps_residuals
+
+    latency = result.config.georef.gps_latency_s if result.config.georef.method == "auto" else 0.0
+    residuals = gps_residuals(result.trajectory, survey.gps, survey.rig.gps_antenna_m, g, latency or 0.0)
+    meta["georef_rmse_m"] = f"{g.rmse_m:.3f}" if g.rmse_m is not None else ""
+    return build_layer_set(result.layers, result.trajectory, survey.gps, g, meta, result.config.export.decimals,
+                           gps_residuals_m=residuals)
 
 
 def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,
            progress: Progress | None = None) -> list[Path]:
-    """Write each output by its suffix: .kml/.kmz, .gpkg, .png."""
+    """Write each output by its suffix: .kml/.kmz, .gpkg, .geojson, .png."""
     from .export.gpkg import write_gpkg
     from .export.kml import write_kml
     from .export.preview import write_preview
 
-    suffixes = {".kml", ".kmz", ".gpkg", ".png"}
+    from .export.geojson import write_geojson
+
+    suffixes = {".kml", ".kmz", ".gpkg", ".png", ".geojson"}
     for out in outputs:
         if out.suffix.lower() not in suffixes:
             raise InputError(f"{out}: unknown output format {out.suffix!r}; expected one of {', '.join(sorted(suffixes))}")
@@ -166,6 +174,8 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
             written.append(write_kml(ls, out, result.config.export.name, overwrite))
         elif suffix == ".gpkg":
             written.append(write_gpkg(ls, out, overwrite))
+        elif suffix == ".geojson":
+            written.append(write_geojson(ls, out, result.config.export.name, overwrite))
         else:
             written.append(write_preview(out, result.layers, result.trajectory, survey.gps, result.georef,
                                          f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",

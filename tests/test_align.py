@@ -65,3 +65,19 @@ def test_better_methods_beat_the_baseline_end_to_end(plaza, tmp_path):
     assert n.ate_local_m < 0.05 < b.ate_local_m
     assert n.ate_m < b.ate_m / 3 and n.obstacle_recall > 0.9 > b.obstacle_recall
     assert n.aligned_obstacle_in_navigable < 0.02
+
+
+def test_gps_fixes_layer_carries_residuals(plaza, tmp_path):
+    import fiona
+
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    survey, truth = plaza
+    result = pipeline.run(survey, load_config(None, ["localisation.method=scan-matching", "georef.method=auto"]))
+    pipeline.export(result, survey, [tmp_path / "r.gpkg"])
+    with fiona.open(tmp_path / "r.gpkg", layer="gps_fixes") as src:
+        res = np.array([f.properties["residual_m"] for f in src])
+    assert len(res) == len(survey.gps)
+    assert 0.5 < np.median(res) < 3.0  # the receiver's 1-3 m
+    assert np.sum(res > 8.0) >= truth.gps_outliers - 1  # the injected outliers stand out

@@ -119,3 +119,42 @@ def test_refuses_to_overwrite_and_unknown_suffix(short_sim, short_result, tmp_pa
         pipeline.export(short_result, survey, [tmp_path / "x.shp"])
     with pytest.raises(OutputError, match="does not exist"):
         pipeline.export(short_result, survey, [tmp_path / "no" / "x.kml"])
+
+
+def test_gpkg_carries_default_qgis_styles(exported):
+    import sqlite3
+
+    from lxml import etree
+
+    con = sqlite3.connect(exported / "m.gpkg")
+    rows = {r[0]: r[1:] for r in con.execute(
+        "SELECT f_table_name, f_geometry_column, useAsDefault, styleQML FROM layer_styles")}
+    assert set(rows) == {"coverage", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes"}
+    geom_cols = dict(con.execute("SELECT table_name, column_name FROM gpkg_geometry_columns"))
+    for layer, (geom, default, qml) in rows.items():
+        assert default == 1 and geom == geom_cols[layer]
+        doc = etree.fromstring(qml.split("'SYSTEM'>", 1)[1])
+        assert doc.tag == "qgis" and doc.find("renderer-v2") is not None
+    obstacles = etree.fromstring(rows["obstacles"][2].split("'SYSTEM'>", 1)[1]).find("renderer-v2")
+    assert obstacles.get("type") == "categorizedSymbol" and obstacles.get("attr") == "kind"
+    assert {c.get("value") for c in obstacles.iter("category")} == {"positive", "negative"}
+    assert con.execute("SELECT data_type FROM gpkg_contents WHERE table_name = 'layer_styles'").fetchone() == ("attributes",)
+
+
+def test_geojson_reads_back_with_the_same_features(short_sim, short_result, tmp_path):
+    import json
+
+    survey, _ = short_sim
+    out = tmp_path / "m.geojson"
+    pipeline.export(short_result, survey, [out, tmp_path / "m.gpkg"])
+    doc = json.loads(out.read_text())
+    assert doc["type"] == "FeatureCollection"
+    obstacles = [f for f in doc["features"] if f["properties"]["layer"] == "obstacles"]
+    with fiona.open(tmp_path / "m.gpkg", layer="obstacles") as src:
+        gpkg = sorted(round(shape(f.geometry).area, 12) for f in src)
+    assert sorted(round(shape(f["geometry"]).area, 12) for f in obstacles) == gpkg
+    for f in obstacles:
+        for poly in shapely.get_parts(shape(f["geometry"])):
+            assert poly.exterior.is_ccw  # RFC 7946 right-hand rule
+    with fiona.open(out) as src:  # GDAL reads it as GeoJSON in WGS84
+        assert src.crs.to_epsg() == 4326 and len(src) == len(doc["features"])

@@ -20,7 +20,7 @@ def window(qtbot):
 
 def _features(path, layer):
     with fiona.open(path, layer=layer) as src:
-        return [(f.geometry.__geo_interface__, dict(f.properties)) for f in src]
+        return [(f.geometry.__geo_interface__ if f.geometry else None, dict(f.properties)) for f in src]
 
 
 def test_open_process_and_export_equals_cli(window, qtbot, short_survey_file, tmp_path):

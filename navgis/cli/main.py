@@ -78,7 +78,7 @@ def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
 @cli.command("export")
 @click.argument("survey", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Output file; format from the suffix (.gpkg, .kml, .kmz, .png). Repeatable.")
+              help="Output file; format from the suffix (.gpkg, .kml, .kmz, .geojson, .png). Repeatable.")
 @click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
 @click.option("--gamma", type=float, default=None, help="Rotation of the local frame to east, degrees (overrides config).")

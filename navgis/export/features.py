@@ -25,7 +25,7 @@ LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "obstacles": (("kind", str), ("height_m", float), ("area_m2", float), ("point_count", int)),
     "trajectory": (("length_m", float), ("source", str), ("mean_quality", float)),
     "trajectory_poses": (("time_s", float), ("heading_deg", float), ("quality", float)),
-    "gps_fixes": (("time_s", float), ("quality", int), ("hdop", float), ("satellites", int)),
+    "gps_fixes": (("time_s", float), ("quality", int), ("hdop", float), ("satellites", int), ("residual_m", float)),
 }
 
 
@@ -60,7 +60,8 @@ def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int
 
 
 def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
-                    metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0) -> LayerSet:
+                    metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0,
+                    gps_residuals_m: np.ndarray | None = None) -> LayerSet:
     out: dict[str, tuple[Feature, ...]] = {}
     out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
     out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
@@ -90,9 +91,11 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
     else:
         out["trajectory"] = ()
         out["trajectory_poses"] = ()
+    residuals = gps_residuals_m if gps_residuals_m is not None else np.full(len(gps), np.nan)
     out["gps_fixes"] = tuple(
         Feature(Point(round(float(gps.lon_deg[i]), decimals), round(float(gps.lat_deg[i]), decimals)),
                 {"time_s": round(float((gps.stamp_ns[i] - (trajectory.stamp_ns[0] if len(trajectory) else gps.stamp_ns[0])) * 1e-9), 3),
-                 "quality": int(gps.quality[i]), "hdop": round(float(gps.hdop[i]), 2), "satellites": int(gps.satellites[i])})
+                 "quality": int(gps.quality[i]), "hdop": round(float(gps.hdop[i]), 2), "satellites": int(gps.satellites[i]),
+                 "residual_m": round(float(residuals[i]), 3)})
         for i in range(len(gps)))
     return LayerSet(out, g, metadata)

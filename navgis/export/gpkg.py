@@ -1,4 +1,5 @@
-"""GeoPackage for QGIS: one layer per product, EPSG:4326, provenance in the dataset metadata.
+"""GeoPackage for QGIS: one layer per product, EPSG:4326, provenance in the dataset metadata,
+and a default QGIS style per layer so that QGIS opens it styled.
 
 Written with pyogrio (GDAL's vectorised writer, ~4x fiona's writerecords); read back with
 fiona and validated with GDAL's validate_gpkg.py in the tests.
@@ -14,6 +15,7 @@ import shapely
 
 from .atomic import atomic_path
 from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
+from .qgis_styles import add_layer_styles
 
 GEOMETRY_TYPES = {"coverage": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
                   "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point"}
@@ -37,4 +39,5 @@ def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True) ->
                 geometry_type=gtype, crs="EPSG:4326", dataset_metadata=layer_set.metadata if k == 0 else None,
                 layer_options={"SPATIAL_INDEX": "YES"},
             )
+        add_layer_styles(tmp, list(LAYER_ORDER))
     return target

@@ -93,3 +93,25 @@ def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray,
     g = Georeference(lat0, lon0, gamma, float(t[0]), float(t[1]), 1.0,
                      f"automatic: robust fit to {int(inl.sum())} of {len(used)} GPS fixes, latency {latency_s:.2f} s", rmse)
     return Alignment(g, res, used, np.flatnonzero(inl), latency_s)
+
+
+def gps_residuals(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, georef: Georeference,
+                  latency_s: float = 0.0) -> np.ndarray:
+    """Distance (m) from each fix to where the georeferenced trajectory puts the antenna; NaN outside the drive."""
+    out = np.full(len(gps), np.nan)
+    if len(trajectory) < 2 or len(gps) == 0:
+        return out
+    t = gps.stamp_ns - int(round(latency_s * 1e9))
+    inside = (t >= trajectory.stamp_ns[0]) & (t <= trajectory.stamp_ns[-1])
+    if not inside.any():
+        return out
+    pos, rpy = trajectory.interpolate(t[inside])
+    c, s = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+    ant = pos[:, :2] + np.column_stack([c * lever_arm_m[0] - s * lever_arm_m[1], s * lever_arm_m[0] + c * lever_arm_m[1]])
+    from .georef import local_to_projected
+
+    predicted = local_to_projected(ant, georef)
+    e, n = Transformer.from_crs("EPSG:4326", georef.projected_crs, always_xy=True).transform(
+        gps.lon_deg[inside], gps.lat_deg[inside])
+    out[inside] = np.hypot(predicted[:, 0] - e, predicted[:, 1] - n)
+    return out

@@ -1,0 +1,26 @@
+"""GeoJSON (RFC 7946): every layer in one FeatureCollection, each feature tagged with its layer.
+
+WGS84 lon/lat, counter-clockwise outer rings (the RFC's right-hand rule), the same rounded
+coordinates as the KML and the GeoPackage.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import shapely
+
+from .atomic import atomic_write_text
+from .features import LAYER_ORDER, LayerSet
+
+
+def write_geojson(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> Path:
+    features = []
+    for layer in LAYER_ORDER:
+        for f in layer_set.layers.get(layer, ()):
+            features.append({"type": "Feature", "geometry": shapely.geometry.mapping(f.geometry),
+                             "properties": {"layer": layer, "name": f.name, **f.properties}})
+    doc = {"type": "FeatureCollection", "name": name, "features": features,
+           "navgis": dict(sorted(layer_set.metadata.items()))}
+    return atomic_write_text(Path(path), json.dumps(doc, separators=(",", ":")), overwrite)
