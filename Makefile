@@ -20,6 +20,7 @@ bench: install
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m slow -q
 	$(BIN)/python tests/benchmarks/bench_pipeline.py
 	$(BIN)/python tests/benchmarks/bench_import.py
+	cd tests/benchmarks && ../../$(BIN)/python bench_export.py
 
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

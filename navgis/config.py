@@ -64,9 +64,12 @@ class PolygonConfig(_Section):
 
 
 class GeorefConfig(_Section):
-    method: Literal["first-fix", "auto"] = Field(
+    method: Literal["first-fix", "auto", "manual"] = Field(
         "first-fix", description="'first-fix': the thesis's origin at the first GPS fix plus gamma (the baseline); "
-                                 "'auto': a robust fit of the whole trajectory to the time-matched GPS fixes.")
+                                 "'auto': a robust fit of the whole trajectory to the time-matched GPS fixes; "
+                                 "'manual': the local origin at origin_lat_deg/origin_lon_deg, rotated by gamma_deg.")
+    origin_lat_deg: float | None = Field(None, ge=-90, le=90, description="Manual: latitude of the local origin (the first pose).")
+    origin_lon_deg: float | None = Field(None, ge=-180, le=180, description="Manual: longitude of the local origin.")
     gps_latency_s: float | None = Field(0.1, ge=0, le=2, description="Auto: how late the receiver reports a fix. "
                                                                       "Unset: estimated (weak at walking speed).")
     gamma_deg: float | None = Field(

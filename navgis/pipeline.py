@@ -77,6 +77,16 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
 
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
     g = config.georef
+    if g.method == "manual" or (len(survey.gps) == 0 and g.origin_lat_deg is not None):
+        if g.origin_lat_deg is None or g.origin_lon_deg is None:
+            raise InputError("georef.method=manual needs georef.origin_lat_deg and georef.origin_lon_deg "
+                             "(where the first pose is), and optionally georef.gamma_deg")
+        return Georeference(g.origin_lat_deg, g.origin_lon_deg, g.gamma_deg or 0.0, g.offset_e_m, g.offset_n_m, 1.0,
+                            "manual: configured origin and gamma")
+    if len(survey.gps) == 0:
+        raise InputError("the survey has no GPS fix, so it cannot be placed on the Earth automatically; give the "
+                         "first pose's position by hand: --set georef.method=manual --set georef.origin_lat_deg=LAT "
+                         "--set georef.origin_lon_deg=LON [--gamma DEG]")
     if g.method == "first-fix":
         return baseline_georeference(trajectory, survey.gps, g)
     from dataclasses import replace
@@ -171,7 +181,7 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
     for k, out in enumerate(outputs):
         suffix = out.suffix.lower()
         if suffix in (".kml", ".kmz"):
-            written.append(write_kml(ls, out, result.config.export.name, overwrite))
+            written.extend(write_kml(ls, out, result.config.export.name, overwrite))
         elif suffix == ".gpkg":
             written.append(write_gpkg(ls, out, overwrite))
         elif suffix == ".geojson":

@@ -158,3 +158,30 @@ def test_geojson_reads_back_with_the_same_features(short_sim, short_result, tmp_
             assert poly.exterior.is_ccw  # RFC 7946 right-hand rule
     with fiona.open(out) as src:  # GDAL reads it as GeoJSON in WGS84
         assert src.crs.to_epsg() == 4326 and len(src) == len(doc["features"])
+
+
+def test_kml_beyond_google_limits_is_split_into_valid_parts(tmp_path):
+    from shapely.geometry import Polygon
+
+    from navgis.export.features import Feature, LayerSet
+    from navgis.export.kml import MAX_FEATURES, write_kml
+    from navgis.model import Georeference
+
+    feats = tuple(Feature(shapely.orient_polygons(Polygon([(-8.65 + k * 1e-5, 40.63), (-8.65 + k * 1e-5 + 5e-6, 40.63),
+                                                           (-8.65 + k * 1e-5, 40.63001)])),
+                          {"kind": "positive", "height_m": 0.3, "area_m2": 1.0, "point_count": k}, f"o{k}")
+                  for k in range(2500))
+    ls = LayerSet({"obstacles": feats}, Georeference(40.63, -8.65), {})
+    for suffix in (".kml", ".kmz"):
+        parts = write_kml(ls, tmp_path / f"big{suffix}", "big")
+        assert [p.name for p in parts] == [f"big-part{k}{suffix}" for k in (1, 2, 3)]
+        total = 0
+        for p in parts:
+            data = p.read_bytes() if suffix == ".kml" else zipfile.ZipFile(p).read("doc.kml")
+            assert validate_kml(data) == []
+            n = data.count(b"<Placemark>")
+            assert n <= MAX_FEATURES
+            total += n
+        assert total == 2500  # nothing dropped
+    small = write_kml(LayerSet({"obstacles": feats[:10]}, Georeference(40.63, -8.65), {}), tmp_path / "s.kml", "s")
+    assert small == [tmp_path / "s.kml"]

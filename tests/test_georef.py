@@ -88,3 +88,23 @@ def test_baseline_without_gps_says_how_to_georeference():
     traj = Trajectory.planar(np.array([0, 1]), np.zeros(2), np.zeros(2), np.zeros(2))
     with pytest.raises(InputError, match="gamma_deg"):
         baseline_georeference(traj, GpsFixes.empty(), GeorefConfig())
+
+
+def test_survey_without_gps_says_how_to_place_it_and_manual_placement_works(short_sim):
+    from dataclasses import replace
+
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.errors import InputError
+    from navgis.model import NmeaLog
+
+    survey, _ = short_sim
+    blind = replace(survey, nmea=NmeaLog(np.zeros(0, np.int64), ()), gps=GpsFixes.empty())
+    with pytest.raises(InputError, match="georef.origin_lat_deg"):
+        pipeline.run(blind, load_config(None, []))
+    r = pipeline.run(blind, load_config(None, ["georef.method=manual", "georef.origin_lat_deg=40.63",
+                                               "georef.origin_lon_deg=-8.66", "georef.gamma_deg=90"]))
+    o, p = local_to_lonlat(np.array([[0.0, 0.0], [100.0, 0.0]]), r.georef)
+    assert o == pytest.approx([-8.66, 40.63])
+    az, _, d = GEOD.inv(o[0], o[1], p[0], p[1])
+    assert az == pytest.approx(0.0, abs=1e-3) and d == pytest.approx(100.0, abs=1e-3)  # local x points north

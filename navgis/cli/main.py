@@ -118,6 +118,10 @@ def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, ove
     if not quiet:
         for p in written:
             click.echo(f"wrote {p}")
+    parts = [p for p in written if "-part" in p.stem and p.suffix.lower() in (".kml", ".kmz")]
+    if parts:
+        click.echo(f"navgis: note: KML split into {len(parts)} files to stay within Google Maps' limits "
+                   "(1,000 features, 10 MB, 3 MB zipped per file)", err=True)
 
 
 def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202

@@ -23,6 +23,8 @@ GEOMETRY_TYPES = {"coverage": "MultiPolygon", "navigable": "MultiPolygon", "obst
 
 def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True) -> Path:
     target = Path(path)
+    # No fsync per transaction: the file is a temporary one until the final rename.
+    pyogrio.set_gdal_config_options({"OGR_SQLITE_SYNCHRONOUS": "OFF"})
     with atomic_path(target, overwrite) as tmp:
         for k, layer in enumerate(LAYER_ORDER):
             feats = layer_set.layers.get(layer, ())

@@ -107,6 +107,12 @@ def _placemark(folder: ET.Element, layer: str, f: Feature) -> None:
     _geometry(pm, f.geometry)
 
 
+# Google Maps' documented KmlLayer limits (developers.google.com/kml/documentation/mapsSupport).
+MAX_FEATURES = 1000
+MAX_BYTES = 10 * 1024 * 1024
+MAX_KMZ_BYTES = 3 * 1024 * 1024
+
+
 def kml_document(layer_set: LayerSet, name: str) -> bytes:
     ET.register_namespace("", KML_NS)
     root = ET.Element("kml", xmlns=KML_NS)
@@ -126,16 +132,66 @@ def kml_document(layer_set: LayerSet, name: str) -> bytes:
     return buf.getvalue()
 
 
-def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> Path:
-    """`.kml`, or `.kmz` (doc.kml zipped, as Google Earth expects), written atomically."""
+def _kmz(data: bytes) -> bytes:
+    buf = io.BytesIO()
+    info = zipfile.ZipInfo("doc.kml", date_time=(2000, 1, 1, 0, 0, 0))  # fixed date: byte-identical files
+    info.compress_type = zipfile.ZIP_DEFLATED
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr(info, data)
+    return buf.getvalue()
+
+
+def _chunks(layer_set: LayerSet, size: int) -> list[LayerSet]:
+    """Consecutive slices of the features, `size` at most in each, layers kept in order."""
+    flat = [(layer, f) for layer in KML_LAYERS for f in layer_set.layers.get(layer, ())]
+    out = []
+    for k in range(0, max(len(flat), 1), size):
+        part: dict[str, list[Feature]] = {}
+        for layer, f in flat[k:k + size]:
+            part.setdefault(layer, []).append(f)
+        out.append(LayerSet({key: tuple(v) for key, v in part.items()}, layer_set.georef, layer_set.metadata))
+    return out
+
+
+def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> list[Path]:
+    """`.kml`, or `.kmz` (doc.kml zipped, as Google Earth expects), written atomically.
+
+    Within Google Maps' limits (1,000 features, 10 MB, 3 MB zipped) it is one file. Beyond them it
+    is split into NAME-part1.kml, NAME-part2.kml, and so on, each within the limits (features are
+    never dropped or simplified here), and the paths of all parts are returned.
+    """
     target = Path(path)
-    data = kml_document(layer_set, name)
-    with atomic_path(target, overwrite) as tmp:
-        if target.suffix.lower() == ".kmz":
-            info = zipfile.ZipInfo("doc.kml", date_time=(2000, 1, 1, 0, 0, 0))  # fixed date: byte-identical files
-            info.compress_type = zipfile.ZIP_DEFLATED
-            with zipfile.ZipFile(tmp, "w") as z:
-                z.writestr(info, data)
-        else:
-            tmp.write_bytes(data)
-    return target
+    kmz = target.suffix.lower() == ".kmz"
+
+    def encode(ls: LayerSet, title: str) -> bytes:
+        data = kml_document(ls, title)
+        return _kmz(data) if kmz else data
+
+    def fits(blob: bytes, raw_len: int) -> bool:
+        return raw_len <= MAX_BYTES and (not kmz or len(blob) <= MAX_KMZ_BYTES)
+
+    count = sum(len(layer_set.layers.get(layer, ())) for layer in KML_LAYERS)
+    whole = kml_document(layer_set, name)
+    if count <= MAX_FEATURES and fits(_kmz(whole) if kmz else whole, len(whole)):
+        blobs = [(target, _kmz(whole) if kmz else whole)]
+    else:
+        size = MAX_FEATURES
+        while True:
+            parts = _chunks(layer_set, size)
+            docs = [kml_document(p, f"{name} (part {k + 1} of {len(parts)})") for k, p in enumerate(parts)]
+            blobs = [(target.with_name(f"{target.stem}-part{k + 1}{target.suffix}"), _kmz(d) if kmz else d)
+                     for k, d in enumerate(docs)]
+            if all(fits(b, len(d)) for (_, b), d in zip(blobs, docs)) or size == 1:
+                break
+            size = max(1, size // 2)
+    for out, blob in blobs:
+        if out.exists() and not overwrite:
+            from ..errors import OutputError
+
+            raise OutputError(f"{out}: exists and won't be overwritten without --overwrite")
+    written = []
+    for out, blob in blobs:
+        with atomic_path(out, overwrite) as tmp:
+            tmp.write_bytes(blob)
+        written.append(out)
+    return written
