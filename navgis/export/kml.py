@@ -184,7 +184,7 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
             if all(fits(b, len(d)) for (_, b), d in zip(blobs, docs)) or size == 1:
                 break
             size = max(1, size // 2)
-    for out, blob in blobs:
+    for out, _blob in blobs:
         if out.exists() and not overwrite:
             from ..errors import OutputError
 

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError
 from ..model import GpsFixes, LaserScans, LaserSpec, NmeaLog, PoseOdometry, Rig, Survey
 from ..model.rig import LaserMount, mount_matrix
 from .textlog import SkipLog, iter_lines
@@ -218,5 +217,3 @@ def _add(lasers: dict[str, _Stream], kinds: dict[str, str], kind: str, t: int | 
     stream.rows.append(ranges)
     stream.lines.append(line_no)
 
-
-__all__ = ["read_carmen", "FormatError"]

@@ -21,7 +21,7 @@ from ..config import ImportConfig, NavgisConfig, RigConfig
 from ..errors import FormatError, InputError
 from ..model import GpsFixes, LaserScans, LaserSpec, NmeaLog, PoseOdometry, Rig, Survey, WheelOdometry
 from ..model.rig import LaserMount, mount_matrix
-from ..model.rotation import matrix_rpy, rpy_matrices
+from ..model.rotation import matrix_rpy
 from . import ros_types as rt
 from .nmea import decode
 
@@ -56,7 +56,6 @@ def _matrix(t: Any) -> np.ndarray:
 def _messages(path: Path) -> Iterator[tuple[str, str, int, Any]]:
     """(topic, ROS 2 type name, log time ns, message) for every message the typestore can decode."""
     from rosbags.highlevel import AnyReader
-    from rosbags.interfaces import Connection  # noqa: F401 - imported for its side effect on type checkers
 
     if path.is_file() and path.suffix.lower() == ".mcap":
         yield from _bare_mcap(path)
@@ -317,4 +316,4 @@ def write_bag(survey: Survey, path: str | Path, kind: str) -> Path:
     return target
 
 
-__all__ = ["read_bag", "write_bag", "rpy_matrices"]
+__all__ = ["read_bag", "write_bag"]

@@ -1,0 +1,48 @@
+"""Scan matching speed, as a multiple of real time, compile excluded.
+
+    python tests/benchmarks/bench_localise.py [--runs 3]
+
+One core (the kernels are sequential), against dead reckoning on the same survey as the
+trivial baseline, with the ATE of each against the simulator's truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=3)
+    args = ap.parse_args()
+    from navgis.process.dead_reckoning import dead_reckon
+    from navgis.process.scanmatch.matcher import localise
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="plaza"))
+    tt = truth.trajectory
+    localise(survey.horizontal, survey.rig.horizontal)  # compile
+    times = []
+    for _ in range(args.runs):
+        t = time.perf_counter()
+        traj = localise(survey.horizontal, survey.rig.horizontal)
+        times.append(time.perf_counter() - t)
+    dr = dead_reckon(survey.odometry, survey.rig.wheelbase_m)
+
+    def ate(tr) -> float:
+        p, _ = tr.interpolate(tt.stamp_ns)
+        return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
+
+    m = statistics.median(times)
+    n = len(survey.horizontal)
+    print(f"scan matching, plaza {survey.duration_s:.0f} s, {n} scans x 1081 beams: {m:.2f} s = "
+          f"{survey.duration_s / m:.0f}x real time ({1000 * m / n:.2f} ms/scan); ATE {100 * ate(traj):.1f} cm "
+          f"against dead reckoning's {100 * ate(dr):.0f} cm")
+
+
+if __name__ == "__main__":
+    main()
