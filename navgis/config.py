@@ -46,8 +46,10 @@ class VehicleConfig(_Section):
 
 
 class TerrainConfig(_Section):
-    method: Literal["ransac"] = Field(
-        "ransac", description="Ground model. 'ransac': the thesis's single RANSAC plane (open3d segment_plane)."
+    method: Literal["ransac", "grid"] = Field(
+        "ransac", description="Ground model. 'ransac': the thesis's single RANSAC plane (open3d segment_plane). "
+                              "'grid': a local ground that follows slopes (2.5D grid, progressive grey opening), "
+                              "with negative obstacles and steep cells."
     )
     plane_distance_m: float = Field(0.05, gt=0, le=1, description="RANSAC inlier distance when fitting the ground plane.")
     plane_iterations: int = Field(1000, ge=10, le=100000, description="RANSAC iterations for the ground plane.")

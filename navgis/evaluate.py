@@ -16,6 +16,7 @@ from pyogrio.errors import DataLayerError, DataSourceError
 
 from .errors import FormatError
 from .geometry.georef import geometry_to_local, local_to_lonlat, lonlat_to_local
+from .geometry.raster import overlay
 from .model import Georeference
 from .sim.truth import SimTruth
 
@@ -71,15 +72,15 @@ def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
         return float(np.mean([hits[o.name] for o in group])) if group else float("nan")
 
     obs = truth.observed
-    true_ob = shapely.union_all([o.polygon for o in truth.obstacles]).intersection(obs)
-    share = float(nav.intersection(true_ob).area / true_ob.area) if true_ob.area > 0 else float("nan")
-    pred_nav = nav.intersection(obs)
-    union = pred_nav.union(truth.navigable).area
-    iou = float(pred_nav.intersection(truth.navigable).area / union) if union > 0 else float("nan")
+    true_ob = overlay("intersection", shapely.union_all([o.polygon for o in truth.obstacles]), obs)
+    share = float(overlay("intersection", nav, true_ob).area / true_ob.area) if true_ob.area > 0 else float("nan")
+    pred_nav = overlay("intersection", nav, obs)
+    union = overlay("union", pred_nav, truth.navigable).area
+    iou = float(overlay("intersection", pred_nav, truth.navigable).area / union) if union > 0 else float("nan")
     near_true = shapely.union_all([o.polygon.buffer(MATCH_TOLERANCE_M) for o in truth.obstacles])
     pred_union = shapely.union_all(predicted) if predicted else shapely.Polygon()
-    false_area = pred_union.difference(near_true)
-    phantom = false_area.intersection(truth.people_swept)
+    false_area = overlay("difference", pred_union, near_true)
+    phantom = overlay("intersection", false_area, truth.people_swept)
     return _TerrainScores(recall(observed), recall([o for o in observed if o.kind == "positive"]),
                           recall([o for o in observed if o.kind == "negative"]), share, iou,
                           float(false_area.area), float(phantom.area))

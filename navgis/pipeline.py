@@ -75,6 +75,15 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     return match_scans(survey.horizontal, survey.rig.horizontal, odometry, settings, progress)
 
 
+def terrain(cloud: PointCloud, config: NavgisConfig) -> TerrainLabels:
+    t, v = config.terrain, config.vehicle
+    if t.method == "grid":
+        from .process.terrain_grid import label_grid
+
+        return label_grid(cloud, v.max_step_m, v.max_slope_deg)
+    return label_ransac(cloud, v.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
+
+
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
     g = config.georef
     if g.method == "manual" or (len(survey.gps) == 0 and g.origin_lat_deg is not None):
@@ -114,8 +123,7 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     a = config.accumulation
     cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)
     step("terrain", 0.0)
-    t = config.terrain
-    labels = label_ransac(cloud, config.vehicle.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
+    labels = terrain(cloud, config)
     step("polygons", 0.0)
     layers = build_layers(cloud, labels, config.polygons)
     step("georeference", 0.0)
@@ -131,8 +139,7 @@ def run_cloud(cloud: PointCloud, georef: Georeference, config: NavgisConfig, sou
         progress("terrain", 0.0)
     if len(cloud) == 0:
         raise InputError(f"{source}: the point cloud is empty")
-    t = config.terrain
-    labels = label_ransac(cloud, config.vehicle.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
+    labels = terrain(cloud, config)
     if progress is not None:
         progress("polygons", 0.0)
     layers = build_layers(cloud, labels, config.polygons)

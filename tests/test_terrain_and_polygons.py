@@ -113,3 +113,33 @@ def test_accumulation_drops_invalid_ranges():
     cloud = accumulate(LaserScans("inclined", spec, np.array([100_000_000]), r), mount, traj)
     assert len(cloud) == spec.beam_count - 40
     assert np.all(np.isfinite(cloud.xyz_m))
+
+
+def test_as_multipolygon_keeps_polygons_nested_in_collections():
+    from shapely.geometry import GeometryCollection, LineString, MultiPolygon, Polygon
+
+    from navgis.geometry.raster import as_multipolygon
+
+    sq = Polygon([(0, 0), (1, 0), (1, 1), (0, 1)])
+    mp = MultiPolygon([Polygon([(2, 0), (3, 0), (3, 1)]), Polygon([(4, 0), (5, 0), (5, 1)])])
+    got = as_multipolygon(GeometryCollection([mp, LineString([(0, 0), (9, 9)]), sq]))
+    assert len(got.geoms) == 3 and got.area == pytest.approx(2.0)  # once, all three pieces were lost
+
+
+def test_grid_method_follows_the_ramp_and_still_finds_obstacles_and_pits():
+    from navgis.process.terrain_grid import label_grid
+
+    rng = np.random.default_rng(2)
+    n = 60000
+    x, y = rng.uniform(0, 20, n), rng.uniform(0, 8, n)
+    z = np.clip(x - 8, 0, 12) * 0.08 + rng.normal(0, 0.01, n)  # an 8 % ramp from x = 8
+    pit = (x > 3) & (x < 4.2) & (y > 5) & (y < 6.2)
+    z[pit] -= 0.6
+    box = np.column_stack([rng.uniform(14.8, 15.2, 800), rng.uniform(1.8, 2.2, 800), 0.56 + rng.uniform(0.2, 1.0, 800)])
+    xyz = np.concatenate([np.column_stack([x, y, z]), box])
+    labels = label_grid(_cloud(xyz), 0.15, 15.0).labels
+    ramp = (x > 9) & (x < 19) & ~pit
+    assert np.mean(labels[:n][ramp] == TerrainClass.GROUND) > 0.98  # RANSAC flags most of this (test above)
+    assert np.mean(labels[n:] == TerrainClass.OBSTACLE) > 0.9
+    assert np.mean(labels[:n][pit] == TerrainClass.NEGATIVE) > 0.5
+    assert np.mean(labels[:n][~pit & ~ramp] == TerrainClass.GROUND) > 0.97

@@ -14,6 +14,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point
 
 from ..geometry.georef import geometry_to_lonlat, local_to_lonlat
+from ..geometry.raster import as_multipolygon
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 # Layer order is drawing order in Google Earth: areas first, then lines and points on top.
@@ -54,8 +55,9 @@ def _rounded(geom: shapely.Geometry, decimals: int) -> shapely.Geometry:
 def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int) -> tuple[Feature, ...]:
     if geom.is_empty:
         return ()
-    ll = shapely.orient_polygons(shapely.make_valid(_rounded(geometry_to_lonlat(geom, g), decimals)))
-    ll = ll if isinstance(ll, MultiPolygon) else MultiPolygon([p for p in shapely.get_parts(ll) if p.geom_type == "Polygon"])
+    # Rounding to ~1 cm can pinch a ring; make_valid may then return a collection, of which the
+    # areal parts are kept (as_multipolygon looks inside nested multipolygons too).
+    ll = shapely.orient_polygons(as_multipolygon(_rounded(geometry_to_lonlat(geom, g), decimals)))
     return (Feature(ll, {"area_m2": round(float(geom.area), 2)}, name),)
 
 
@@ -69,7 +71,7 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
     for k, ob in enumerate(sorted(layers.obstacles, key=lambda o: (o.kind, -o.area_m2))):
         ll = shapely.orient_polygons(_rounded(geometry_to_lonlat(ob.polygon, g), decimals))
         if not ll.is_valid:
-            ll = shapely.orient_polygons(shapely.make_valid(ll).buffer(0))
+            ll = shapely.orient_polygons(as_multipolygon(ll))
         label = "height_m" if ob.kind == "positive" else "depth_m"
         obstacles.append(Feature(ll, {"kind": ob.kind, "height_m": ob.height_m, "area_m2": round(ob.area_m2, 3),
                                       "point_count": ob.point_count}, f"{ob.kind} obstacle {k + 1} ({label} {ob.height_m:.2f})"))

@@ -14,7 +14,7 @@ from shapely.geometry import MultiPolygon
 
 from ..config import PolygonConfig
 from ..model import MapLayers, Obstacle, PointCloud, TerrainClass, TerrainLabels
-from .raster import Grid, as_multipolygon, mask_to_polygon
+from .raster import Grid, as_multipolygon, mask_to_polygon, overlay
 
 
 def cluster_points(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
@@ -82,7 +82,7 @@ def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -
     obstacles = obstacle_polygons(cloud, labels, cfg)
     coverage = coverage_polygon(cloud, cfg.coverage_cell_m)
     blocked = shapely.union_all([o.polygon for o in obstacles]) if obstacles else None
-    navigable = coverage.difference(blocked) if blocked is not None else coverage
+    navigable = overlay("difference", coverage, blocked) if blocked is not None else coverage
     if cfg.simplify_m > 0:
         navigable = navigable.simplify(cfg.simplify_m)
     nav = as_multipolygon(navigable)

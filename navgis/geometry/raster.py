@@ -49,13 +49,12 @@ def as_multipolygon(geom: shapely.Geometry | None) -> MultiPolygon:
         return MultiPolygon()
     if not geom.is_valid:
         geom = shapely.make_valid(geom)
-    parts = [g for g in shapely.get_parts(geom) if isinstance(g, Polygon) and not g.is_empty]
-    out: list[Polygon] = list(parts)
-    if not out:
-        # make_valid may return a collection holding multipolygons
-        for g in shapely.get_parts(geom):
-            if isinstance(g, MultiPolygon):
-                out.extend(g.geoms)
+    out: list[Polygon] = []
+    for g in shapely.get_parts(geom):  # a collection may hold polygons and multipolygons side by side
+        if isinstance(g, Polygon) and not g.is_empty:
+            out.append(g)
+        elif isinstance(g, MultiPolygon):
+            out.extend(p for p in g.geoms if not p.is_empty)
     return MultiPolygon(out)
 
 
@@ -70,3 +69,13 @@ def mask_to_polygon(mask: np.ndarray, grid: Grid) -> MultiPolygon:
     transform = Affine(grid.cell, 0.0, grid.x0, 0.0, grid.cell, grid.y0)
     polys = [shapely.geometry.shape(g) for g, _ in shapes(m, mask=m.astype(bool), transform=transform, connectivity=4)]
     return as_multipolygon(shapely.MultiPolygon([shapely.orient_polygons(p) for p in polys]))
+
+
+def overlay(op: str, a: shapely.Geometry, b: shapely.Geometry, grid_m: float = 1e-4) -> shapely.Geometry:
+    """shapely intersection/difference/union; if GEOS's floating overlay fails on near-coincident
+    edges (it can, after a lon/lat round trip), redo it snap-rounded to a `grid_m` precision grid."""
+    fn = {"intersection": shapely.intersection, "difference": shapely.difference, "union": shapely.union}[op]
+    try:
+        return fn(a, b)
+    except shapely.errors.GEOSException:
+        return fn(a, b, grid_size=grid_m)
