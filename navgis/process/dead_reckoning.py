@@ -51,19 +51,22 @@ def dead_reckon(odometry: WheelOdometry | None, wheelbase_m: float, rate_hz: flo
         raise InputError(f"odometry: record {k} has a non-finite speed or steering angle")
     dt = np.diff(t) * 1e-9
     x, y, yaw = integrate_bicycle(speed[:-1], steer[:-1], dt, wheelbase_m)
+    return _resampled_local(t, x, y, yaw, rate_hz, start_ns, end_ns, "dead-reckoning")
+
+
+def _resampled_local(t: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, rate_hz: float,
+                     start_ns: int | None, end_ns: int | None, source: str) -> Trajectory:
+    """Poses resampled at `rate_hz` and re-expressed in the frame of the first output pose."""
     t0 = int(t[0]) if start_ns is None else int(start_ns)
     t1 = int(t[-1]) if end_ns is None else int(end_ns)
     out_t = np.arange(t0, t1 + 1, int(round(1e9 / rate_hz)), dtype=np.int64)
-    rel = (out_t - t[0]).astype(np.float64)
-    tk = (t - t[0]).astype(np.float64)
+    rel, tk = (out_t - t[0]).astype(np.float64), (t - t[0]).astype(np.float64)
     xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
-    # The local frame is the pose at the first output instant.
     c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
     dx, dy = xs - xs[0], ys - ys[0]
     lx, ly = c * dx - s * dy, s * dx + c * dy
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
-    quality = QUALITY_HALF_M / (QUALITY_HALF_M + dist)
-    return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], quality, "dead-reckoning")
+    return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], QUALITY_HALF_M / (QUALITY_HALF_M + dist), source)
 
 
 def from_pose_odometry(odometry: PoseOdometry, rate_hz: float = 40.0, start_ns: int | None = None,
@@ -75,13 +78,4 @@ def from_pose_odometry(odometry: PoseOdometry, rate_hz: float = 40.0, start_ns: 
     keep = np.concatenate([[True], np.diff(t) > 0])  # equal stamps: keep the first
     t = t[keep]
     x, y, yaw = odometry.x_m[keep], odometry.y_m[keep], np.unwrap(odometry.yaw_rad[keep])
-    t0 = int(t[0]) if start_ns is None else int(start_ns)
-    t1 = int(t[-1]) if end_ns is None else int(end_ns)
-    out_t = np.arange(t0, t1 + 1, int(round(1e9 / rate_hz)), dtype=np.int64)
-    rel, tk = (out_t - t[0]).astype(np.float64), (t - t[0]).astype(np.float64)
-    xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
-    c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
-    dx, dy = xs - xs[0], ys - ys[0]
-    lx, ly = c * dx - s * dy, s * dx + c * dy
-    dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
-    return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], QUALITY_HALF_M / (QUALITY_HALF_M + dist), "odometry poses")
+    return _resampled_local(t, x, y, yaw, rate_hz, start_ns, end_ns, "odometry poses")
