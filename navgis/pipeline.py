@@ -125,7 +125,10 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     step("terrain", 0.0)
     labels = terrain(cloud, config)
     step("polygons", 0.0)
-    layers = build_layers(cloud, labels, config.polygons)
+    if config.terrain.method == "grid":  # the new model: grown obstacles and reachability
+        layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])
+    else:  # the thesis: coverage minus obstacles
+        layers = build_layers(cloud, labels, config.polygons)
     step("georeference", 0.0)
     georef = georeference(trajectory, survey, config)
     step("georeference", 1.0)

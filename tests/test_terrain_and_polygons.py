@@ -143,3 +143,20 @@ def test_grid_method_follows_the_ramp_and_still_finds_obstacles_and_pits():
     assert np.mean(labels[n:] == TerrainClass.OBSTACLE) > 0.9
     assert np.mean(labels[:n][pit] == TerrainClass.NEGATIVE) > 0.5
     assert np.mean(labels[:n][~pit & ~ramp] == TerrainClass.GROUND) > 0.97
+
+
+def test_navigable_is_what_the_vehicle_can_reach_clear_of_grown_obstacles():
+    rng = np.random.default_rng(3)
+    left = np.column_stack([rng.uniform(0, 10, 30000), rng.uniform(0, 4, 30000), rng.normal(0, 0.01, 30000)])
+    right = np.column_stack([rng.uniform(14, 20, 9000), rng.uniform(0, 4, 9000), rng.normal(0, 0.01, 9000)])
+    pole = np.column_stack([rng.normal(5, 0.03, 500), rng.normal(2, 0.03, 500), rng.uniform(0.3, 1.5, 500)])
+    cloud = _cloud(np.concatenate([left, right, pole]))
+    labels = label_ransac(cloud, 0.15, 0.05, 200)
+    path = np.column_stack([np.linspace(0.5, 9.5, 50), np.full(50, 1.0)])
+    plain = build_layers(cloud, labels, PolygonConfig())
+    reach = build_layers(cloud, labels, PolygonConfig(), grow_m=0.25, reach_from=path)
+    assert shapely.contains_xy(plain.navigable, 17.0, 2.0)  # the baseline calls the unreachable island navigable
+    assert not shapely.contains_xy(reach.navigable, 17.0, 2.0)
+    assert shapely.contains_xy(reach.navigable, 2.0, 2.0)
+    # the pole is grown by the half width: 0.2 m from its edge is no longer navigable
+    assert shapely.contains_xy(plain.navigable, 5.0, 2.35) and not shapely.contains_xy(reach.navigable, 5.0, 2.35)

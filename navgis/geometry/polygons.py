@@ -77,12 +77,21 @@ def coverage_polygon(cloud: PointCloud, cell_m: float) -> MultiPolygon:
     return mask_to_polygon(grid.count(xy) > 0, grid)
 
 
-def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> MapLayers:
-    """The baseline's layers: navigable = coverage minus the obstacles (nothing is 'unknown')."""
+def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig,
+                 grow_m: float = 0.0, reach_from: np.ndarray | None = None) -> MapLayers:
+    """Navigable = coverage minus the obstacles (the baseline), optionally with the obstacles grown
+    by `grow_m` (half the vehicle's width) and only the parts reachable from the path `reach_from`
+    (N, 2): ground the vehicle cannot get to, a sunken court, the far side of a wall, is not navigable."""
     obstacles = obstacle_polygons(cloud, labels, cfg)
     coverage = coverage_polygon(cloud, cfg.coverage_cell_m)
     blocked = shapely.union_all([o.polygon for o in obstacles]) if obstacles else None
+    if blocked is not None and grow_m > 0:
+        blocked = blocked.buffer(grow_m, quad_segs=4)
     navigable = overlay("difference", coverage, blocked) if blocked is not None else coverage
+    if reach_from is not None and len(reach_from) >= 2 and not navigable.is_empty:
+        path = shapely.LineString(reach_from).buffer(0.05)
+        parts = [p for p in shapely.get_parts(as_multipolygon(navigable)) if p.intersects(path)]
+        navigable = MultiPolygon(parts)
     if cfg.simplify_m > 0:
         navigable = navigable.simplify(cfg.simplify_m)
     nav = as_multipolygon(navigable)
