@@ -20,3 +20,14 @@ def test_process_survey_example(short_survey_file, tmp_path):
     assert "obstacles" in out.stdout and "m2 navigable" in out.stdout
     for name in ("map.gpkg", "map.kmz", "map.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_screenshot_script_renders_the_real_window(short_survey_file, tmp_path):
+    import os
+
+    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen"}
+    out = subprocess.run([sys.executable, str(EXAMPLES / "render_screenshots.py"), str(short_survey_file), str(tmp_path)],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    data = (tmp_path / "gui-map.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000

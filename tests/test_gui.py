@@ -29,7 +29,11 @@ def test_open_process_and_export_equals_cli(window, qtbot, short_survey_file, tm
         window.process()
     qtbot.waitUntil(lambda: window.result is not None, timeout=60_000)
     assert window.progress.value() == 100
-    assert not window.map_label.pixmap().isNull()
+    items = window.map_view.items
+    assert {"coverage", "navigable", "obstacles", "trajectory", "gps"} <= set(items)
+    assert items["navigable"].path().boundingRect().width() > 10  # metres of navigable ground drawn
+    window.map_view.toggles["navigable"].setChecked(False)
+    assert not items["navigable"].isVisible()
     assert "obstacles" in window.status.text()
     gui_out = tmp_path / "gui.gpkg"
     gui_kml = tmp_path / "gui.kml"

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import sys
-import tempfile
 from pathlib import Path
 
-from PySide6.QtCore import Qt
-from PySide6.QtGui import QAction, QPixmap
+from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar, QPushButton, QScrollArea, QVBoxLayout, QWidget)
+                               QProgressBar, QPushButton, QVBoxLayout, QWidget)
 
 from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
+from .map_view import MapView
 from .worker import PipelineWorker, start
 
 
@@ -28,14 +27,9 @@ class MainWindow(QMainWindow):
         self.survey_path: Path | None = None
         self._thread = None
         self._worker: PipelineWorker | None = None
-        self._tmp = tempfile.TemporaryDirectory(prefix="navgis-gui-")
 
-        self.map_label = QLabel("Open a survey (File > Open) to begin.")
-        self.map_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
-        scroll = QScrollArea()
-        scroll.setWidget(self.map_label)
-        scroll.setWidgetResizable(True)
-        self.status = QLabel("")
+        self.map_view = MapView()
+        self.status = QLabel("Open a survey (File > Open) to begin.")
         self.progress = QProgressBar()
         self.progress.setRange(0, 100)
         self.process_button = QPushButton("Process")
@@ -50,7 +44,7 @@ class MainWindow(QMainWindow):
         for w in (self.process_button, self.cancel_button, self.progress, self.export_button):
             row.addWidget(w)
         box = QVBoxLayout()
-        box.addWidget(scroll, 1)
+        box.addWidget(self.map_view, 1)
         box.addLayout(row)
         box.addWidget(self.status)
         central = QWidget()
@@ -119,11 +113,7 @@ class MainWindow(QMainWindow):
 
     def _on_finished(self, survey, result) -> None:
         self.survey, self.result = survey, result
-        from ..export.preview import write_preview
-
-        png = Path(self._tmp.name) / "map.png"
-        write_preview(png, result.layers, result.trajectory, survey.gps, result.georef, str(self.survey_path.name))
-        self.map_label.setPixmap(QPixmap(str(png)))
+        self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef)
         self.progress.setValue(100)
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
                             f"{result.layers.navigable.area:.0f} m² navigable")
@@ -152,7 +142,6 @@ class MainWindow(QMainWindow):
         self.cancel()
         if self._thread is not None:
             self._thread.wait()
-        self._tmp.cleanup()
         super().closeEvent(event)
 
 
