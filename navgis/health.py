@@ -64,7 +64,7 @@ def _laser(name: str, scans: LaserScans, t0: int, warnings: list[str]) -> dict[s
 
 def health_report(survey: Survey) -> dict[str, Any]:
     warnings: list[str] = []
-    t0, t1 = survey.time_span_ns()
+    t0, _ = survey.time_span_ns()
     report: dict[str, Any] = {"duration_s": round(survey.duration_s, 3), "start_ns": t0, "rig": survey.rig.name,
                               "source": survey.provenance.get("source", survey.provenance.get("generator", "")),
                               "lasers": {}}
@@ -140,7 +140,6 @@ def health_report(survey: Survey) -> dict[str, Any]:
     if "read_warning" in survey.provenance:
         warnings.append(f"file: {survey.provenance['read_warning']}")
     report["warnings"] = warnings
-    del t1
     return report
 
 

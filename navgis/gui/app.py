@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import sys
+from queue import Empty
 from pathlib import Path
 
+from PySide6.QtCore import QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QVBoxLayout, QWidget)
@@ -13,7 +15,7 @@ from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
 from .map_view import MapView
-from .worker import PipelineWorker, start
+from .worker import PipelineRun
 
 
 class MainWindow(QMainWindow):
@@ -25,8 +27,10 @@ class MainWindow(QMainWindow):
         self.survey = None
         self.result = None
         self.survey_path: Path | None = None
-        self._thread = None
-        self._worker: PipelineWorker | None = None
+        self._run: PipelineRun | None = None
+        self._poll = QTimer(self)
+        self._poll.setInterval(40)
+        self._poll.timeout.connect(self._drain)
 
         self.map_view = MapView()
         self.status = QLabel("Open a survey (File > Open) to begin.")
@@ -68,20 +72,17 @@ class MainWindow(QMainWindow):
         return True
 
     def process(self) -> None:
-        if self.survey_path is None or self._thread is not None:
+        if self.survey_path is None or self._run is not None:
             return
-        self._worker = PipelineWorker(self.survey_path, self.config)
-        self._worker.progress.connect(self._on_progress)
-        self._worker.finished.connect(self._on_finished)
-        self._worker.failed.connect(self._on_failed)
+        self._run = PipelineRun(self.survey_path, self.config)
         self.process_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
-        self._thread = start(self._worker)
-        self._thread.finished.connect(self._on_thread_done)
+        self._run.start()
+        self._poll.start()
 
     def cancel(self) -> None:
-        if self._worker is not None:
-            self._worker.cancel()
+        if self._run is not None:
+            self._run.cancel()
 
     def export(self, outputs: list[Path]) -> list[Path]:
         """Write exactly what `navgis export` writes for the same survey and config."""
@@ -96,7 +97,7 @@ class MainWindow(QMainWindow):
 
     @property
     def busy(self) -> bool:
-        return self._thread is not None
+        return self._run is not None
 
     # -- slots ---------------------------------------------------------------------------
     def _on_progress(self, stage: str, fraction: float) -> None:
@@ -105,11 +106,28 @@ class MainWindow(QMainWindow):
         self.progress.setValue(int(100 * (k + fraction) / len(stages)))
         self.status.setText(f"{stage}…")
 
-    def _on_thread_done(self) -> None:
-        self._thread = None
-        self._worker = None
-        self.process_button.setEnabled(True)
-        self.cancel_button.setEnabled(False)
+    def _drain(self) -> None:
+        """Handle what the worker posted; when it has finished and everything is handled, stop."""
+        run = self._run
+        if run is None:
+            return
+        while True:
+            try:
+                msg = run.messages.get_nowait()
+            except Empty:
+                break
+            kind, *args = msg
+            if kind == "progress":
+                self._on_progress(*args)
+            elif kind == "finished":
+                self._on_finished(*args)
+            else:
+                self._on_failed(*args)
+        if not run.alive() and run.messages.empty():
+            self._poll.stop()
+            self._run = None
+            self.process_button.setEnabled(True)
+            self.cancel_button.setEnabled(False)
 
     def _on_finished(self, survey, result) -> None:
         self.survey, self.result = survey, result
@@ -140,8 +158,8 @@ class MainWindow(QMainWindow):
 
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
         self.cancel()
-        if self._thread is not None:
-            self._thread.wait()
+        if self._run is not None:
+            self._run.join(timeout=30)
         super().closeEvent(event)
 
 

@@ -25,9 +25,6 @@ class NmeaLog:
         return len(self.sentences)
 
 
-# GGA fix quality codes (NMEA 0183): 0 invalid, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float,
-# 6 dead reckoning, 8 simulation. Only 1, 2, 4, 5 are positions the receiver vouches for.
-FIX_QUALITY_NAMES = {0: "invalid", 1: "gps", 2: "dgps", 3: "pps", 4: "rtk", 5: "rtk-float", 6: "estimated", 7: "manual", 8: "simulation"}
 
 
 @dataclass(frozen=True, eq=False)

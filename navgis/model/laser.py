@@ -106,6 +106,3 @@ class LaserScans:
     def __len__(self) -> int:
         return len(self.stamp_ns)
 
-    def beam_stamps_ns(self) -> np.ndarray:
-        """Time of every beam (scans x beams): the sensor sweeps while the vehicle moves."""
-        return self.stamp_ns[:, None] + self.spec.beam_offsets_ns[None, :]

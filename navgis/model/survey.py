@@ -5,8 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from .gps import GpsFixes, NmeaLog
 from .laser import LaserScans
 from .odometry import PoseOdometry, WheelOdometry
@@ -53,10 +51,3 @@ class Survey:
             parts.append(f"{len(self.pose_odometry)} odometry poses")
         return ", ".join(parts)
 
-
-def stamps_sorted(name: str, stamp_ns: np.ndarray) -> None:
-    """Streams must be in time order; say where they are not."""
-    if len(stamp_ns) > 1:
-        bad = np.flatnonzero(np.diff(stamp_ns) < 0)
-        if len(bad):
-            raise ValueError(f"{name}: time goes backwards at record {int(bad[0]) + 1}")

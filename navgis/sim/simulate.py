@@ -60,8 +60,8 @@ def _interp_path(p: TruePath, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: LaserMount, stamps_s: np.ndarray,
                 rng: np.random.Generator, opts: SimOptions, progress: Progress, label: str
-                ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Ranges (scans x beams, ROS conventions), hit ids, and the true hit points of each chunk."""
+                ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Ranges (scans x beams, ROS conventions) and the true hit points (x, y, z, id, t) of each chunk."""
     spec = mount.spec
     beam_dir = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
     beam_dt = np.arange(spec.beam_count) * spec.time_increment_s
@@ -69,7 +69,6 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
     people = scene.people if opts.people else ()
     radii = np.array([p.radius_m for p in people])
     ranges = np.empty((len(stamps_s), spec.beam_count), dtype=np.float32)
-    ids = np.empty((len(stamps_s), spec.beam_count), dtype=np.int16)
     hits: list[np.ndarray] = []
     for c0 in range(0, len(stamps_s), SCAN_CHUNK):
         t = (stamps_s[c0:c0 + SCAN_CHUNK, None] + beam_dt[None, :]).ravel()
@@ -91,9 +90,8 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
         noisy[noisy < spec.range_min_m] = -np.inf
         noisy[rng.random(r.shape) < opts.dropout_rate] = np.nan
         ranges[c0:c0 + SCAN_CHUNK] = noisy.reshape(-1, spec.beam_count)
-        ids[c0:c0 + SCAN_CHUNK] = hit.reshape(-1, spec.beam_count)
         progress(label, min(1.0, (c0 + SCAN_CHUNK) / len(stamps_s)))
-    return ranges, ids, hits
+    return ranges, hits
 
 
 def _intensities(ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -120,8 +118,8 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     assert rig.horizontal is not None and rig.inclined is not None
     h_t = stamps(rig.horizontal.spec.scan_period_s, 0.0)
     i_t = stamps(rig.inclined.spec.scan_period_s, 0.013)
-    h_r, _h_ids, h_hits = _scan_laser(scene, raster, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser")
-    i_r, _i_ids, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
+    h_r, h_hits = _scan_laser(scene, raster, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser")
+    i_r, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
     to_ns = lambda t: START_NS + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
     horizontal = LaserScans("horizontal", rig.horizontal.spec, to_ns(h_t), h_r, _intensities(h_r, rng))
     inclined = LaserScans("inclined", rig.inclined.spec, to_ns(i_t), i_r, None)

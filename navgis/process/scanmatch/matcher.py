@@ -36,7 +36,8 @@ class MatcherSettings:
     prior_weight: float = 0.0         # pull towards the motion prior, per point (0: initial guess only)
 
 
-def _scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings) -> np.ndarray:
+def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
+    """Valid returns of scan i in base_link (x, y), within the matcher's range limits."""
     r = scans.ranges_m[i].astype(np.float64)
     ok = np.isfinite(r) & (r >= s.min_range_m) & (r <= s.max_range_m)
     a = scans.spec.angles_rad[ok]
@@ -87,10 +88,6 @@ class Mapper:
                        pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0)
 
 
-def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
-    return _scan_points(scans, mount, i, s)
-
-
 def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
              settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None) -> Trajectory:
     """base_link pose at every scan of the horizontal laser, in the local frame of the first scan.
@@ -113,7 +110,7 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
     stamps = scans.stamp_ns
     velocity = np.zeros(3)
     for i in range(n):
-        pts = _scan_points(scans, mount, i, s)
+        pts = scan_points(scans, mount, i, s)
         if i == 0:
             pose = np.zeros(3)
         else:
