@@ -12,9 +12,8 @@ from navgis.gui.app import MainWindow  # noqa: E402
 
 @pytest.fixture()
 def window(qtbot):
-    # Not shown: the logic, signals and exports are what these tests drive. Painting pyqtgraph
-    # offscreen while a worker thread runs once starved the event loop in a full-suite run
-    # (see the desktop-app issue); the screenshot test renders a shown window on its own.
+    # Not shown: the logic and exports are what these tests drive; the screenshot test in
+    # test_examples.py renders a shown window.
     w = MainWindow()
     qtbot.addWidget(w)
     return w
