@@ -28,3 +28,7 @@ class ProcessingError(NavgisError, RuntimeError):
 
 class OutputError(NavgisError, OSError):
     """An output could not be written (exists, unwritable, disk full)."""
+
+
+class DeviceError(NavgisError, OSError):
+    """A sensor is missing, unplugged, or answers outside its protocol; the message names the port."""
