@@ -272,5 +272,11 @@ def gui(survey: Path | None) -> None:
     sys.exit(gui_main([str(survey)] if survey else []))
 
 
+from .capture_cmds import capture, emulate  # noqa: E402 - after the group they join
+
+cli.add_command(capture)
+cli.add_command(emulate)
+
+
 def main() -> None:
     cli(prog_name="navgis")

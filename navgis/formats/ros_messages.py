@@ -21,6 +21,7 @@ TOPIC_NMEA = "/gps/nmea_sentence"
 TOPIC_ODOM = "/vehicle/ackermann"
 TOPIC_POSE_ODOM = "/odom"
 TOPIC_TF_STATIC = "/tf_static"
+TOPIC_EVENTS = "/navgis/capture/events"
 
 Message = tuple[str, str, Any, int]  # topic, ROS 2 type name, message, stamp (ns)
 

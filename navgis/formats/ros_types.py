@@ -25,6 +25,7 @@ NMEA_SENTENCE = "nmea_msgs/msg/Sentence"
 ACKERMANN = "ackermann_msgs/msg/AckermannDriveStamped"
 NAV_SAT_FIX = "sensor_msgs/msg/NavSatFix"
 ODOMETRY = "nav_msgs/msg/Odometry"
+STRING = "std_msgs/msg/String"
 
 
 @lru_cache(maxsize=1)

@@ -169,7 +169,7 @@ def _scans(sensor: str, topic: str, items: list[tuple[int, Any]], warnings: list
     return LaserScans(sensor, spec, np.array([t for t, _ in kept], dtype=np.int64), ranges, intens)
 
 
-def _mount_from_config(sensor: str, rig_cfg: RigConfig) -> np.ndarray | None:
+def mount_from_config(sensor: str, rig_cfg: RigConfig) -> np.ndarray | None:
     m = getattr(rig_cfg, sensor)
     return None if m is None else mount_matrix(m.xyz_m, tuple(np.deg2rad(m.rpy_deg)))
 
@@ -220,7 +220,7 @@ def read_bag(path: str | Path, config: NavgisConfig | None = None) -> Survey:
         scans = _scans(sensor, topic, c.scans[topic], warnings)
         m = mounts.get(topic)
         if m is None:
-            m = _mount_from_config(sensor, rig_cfg)
+            m = mount_from_config(sensor, rig_cfg)
             if m is None:
                 raise InputError(f"{p}: no mount for the {sensor} laser ({topic}, frame {c.frames[topic]!r}): the bag has "
                                  f"no tf for it. Give it in the config, e.g. [rig] {sensor} = "

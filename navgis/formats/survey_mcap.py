@@ -9,6 +9,7 @@ their own, so a recording cut short still reads up to its last chunk. The stream
   /vehicle/ackermann                              ackermann_msgs/msg/AckermannDriveStamped
   /odom                                           nav_msgs/msg/Odometry (integrated odometry poses)
   /tf_static                                      tf2_msgs/msg/TFMessage (sensor mounts)
+  /navgis/capture/events                          std_msgs/msg/String (JSON: a device lost, back, ...)
 
 and metadata records `navgis.rig` (the rig as JSON) and `navgis.provenance`, written first.
 """
@@ -76,6 +77,18 @@ class SurveyWriter:
     def write_odometry(self, stamp_ns: int, speed_mps: float, steering_rad: float) -> None:
         self.write(rm.TOPIC_ODOM, rt.ACKERMANN, rm.ackermann(stamp_ns, speed_mps, steering_rad), stamp_ns)
 
+    def write_event(self, stamp_ns: int, event: dict[str, Any]) -> None:
+        """A capture event (a stream lost or back, a disk error), kept as JSON so readers can mark gaps."""
+        msg = self._ts.types[rt.STRING](data=json.dumps({"t_ns": stamp_ns, **event}, sort_keys=True))
+        self.write(rm.TOPIC_EVENTS, rt.STRING, msg, stamp_ns)
+
+    def write_metadata(self, name: str, value: dict[str, Any]) -> None:
+        self._w.add_metadata(name, {"json": json.dumps(value, sort_keys=True)})
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand it to the OS: a crash after this loses nothing before it."""
+        self._w.flush()
+
     def close(self) -> None:
         self._w.finish()
 
@@ -140,6 +153,7 @@ def read_survey(path: str | Path) -> Survey:
     nmea_s: list[str] = []
     odo: list[tuple[int, float, float]] = []
     poses: list[tuple[int, float, float, float, float, float]] = []
+    events: list[dict[str, Any]] = []
     damage: list[str] = []
     for rec in _records(p, damage):
         if isinstance(rec, Schema):
@@ -162,6 +176,8 @@ def read_survey(path: str | Path) -> Survey:
             elif typename == rt.NMEA_SENTENCE:
                 nmea_t.append(rt.stamp_of(msg))
                 nmea_s.append(msg.sentence)
+            elif typename == rt.STRING and topic == rm.TOPIC_EVENTS:
+                events.append(json.loads(msg.data))
             elif typename == rt.ACKERMANN:
                 odo.append((rt.stamp_of(msg), msg.drive.speed, msg.drive.steering_angle))
             elif typename == rt.ODOMETRY:
@@ -173,6 +189,10 @@ def read_survey(path: str | Path) -> Survey:
         raise FormatError(f"{p}: no navgis.rig metadata; not a navgis survey (import other recordings with the importers)")
     rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
     provenance = json.loads(meta.get("navgis.provenance", {}).get("json", "{}"))
+    if "navgis.capture" in meta:
+        provenance = {**provenance, "capture": json.loads(meta["navgis.capture"]["json"])}
+    if events:
+        provenance = {**provenance, "capture_events": events}
     if damage:
         provenance = {**provenance, "read_warning": damage[0]}
 
