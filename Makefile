@@ -22,6 +22,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/bench_import.py
 	cd tests/benchmarks && ../../$(BIN)/python bench_export.py
 	$(BIN)/python tests/benchmarks/bench_localise.py
+	$(BIN)/python tests/benchmarks/bench_capture.py
 
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

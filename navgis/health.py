@@ -139,6 +139,18 @@ def health_report(survey: Survey) -> dict[str, Any]:
         warnings.append(f"import: {survey.provenance['skipped_lines']} lines skipped, e.g. {survey.provenance['skipped_examples'][0]}")
     if "read_warning" in survey.provenance:
         warnings.append(f"file: {survey.provenance['read_warning']}")
+    lost: dict[str, int] = {}
+    for e in survey.provenance.get("capture_events", []):
+        if e.get("event") == "lost":
+            lost[e["stream"]] = e["t_ns"]
+        elif e.get("event") == "back" and e["stream"] in lost:
+            t_lost = lost.pop(e["stream"])
+            warnings.append(f"capture: {e['stream']} lost at {(t_lost - t0) * 1e-9:.1f} s, back after {(e['t_ns'] - t_lost) * 1e-9:.1f} s")
+    for stream, t_lost in lost.items():
+        warnings.append(f"capture: {stream} lost at {(t_lost - t0) * 1e-9:.1f} s and never came back")
+    for stream, c in survey.provenance.get("capture", {}).items():
+        if isinstance(c, dict) and (c.get("dropped") or c.get("bad")):
+            warnings.append(f"capture: {stream}: {c.get('dropped', 0)} scans dropped, {c.get('bad', 0)} corrupt replies or sentences")
     report["warnings"] = warnings
     return report
 

@@ -200,6 +200,10 @@ def test_an_unplugged_device_leaves_a_marked_gap_and_the_rest_keeps_recording(tm
     assert np.diff(s.horizontal.stamp_ns).max() / 1e9 < 0.1          # the other laser never paused
     lost = next(e["t_ns"] for e in s.provenance["capture_events"] if e == {**e, "stream": "inclined", "event": "lost"})
     assert (s.inclined.stamp_ns > lost).sum() >= 15                  # it came back and recorded on
+    from navgis.health import health_report
+
+    warned = [w for w in health_report(s)["warnings"] if w.startswith("capture: inclined lost at")]
+    assert len(warned) == 1 and "back after 1." in warned[0]          # `navgis info` tells the gap
 
 
 def _capture_cmd(out: Path, h, i, g, *extra: str) -> list[str]:

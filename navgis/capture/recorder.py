@@ -279,6 +279,7 @@ class Recorder:
         mounts = {m.sensor: m for m in (self.rig.horizontal, self.rig.inclined) if m is not None}
         disk_error: str | None = None
         t0 = time.monotonic()
+        cpu0 = time.process_time()
         last_flush = last_status = t0
 
         def write(item: tuple[str, str, Any]) -> None:
@@ -313,6 +314,7 @@ class Recorder:
             while not q.empty():
                 write(q.get_nowait())
             summary = self.summary(time.monotonic() - t0)
+            summary["process_cpu_s"] = round(time.process_time() - cpu0, 3)  # the whole process: the app's too
             writer.write_metadata("navgis.capture", summary)
             writer.close()
             f.flush()
