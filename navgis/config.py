@@ -65,6 +65,14 @@ class PolygonConfig(_Section):
     simplify_m: float = Field(0.05, ge=0, le=5, description="Douglas-Peucker tolerance applied to exported polygons.")
 
 
+class ControlPointConfig(_Section):
+    name: str = Field("", description="A label, e.g. 'NE corner of the library'.")
+    x_m: float = Field(description="The point in the survey's local frame (metres, as drawn by navgis).")
+    y_m: float = Field(description="The point in the survey's local frame (metres).")
+    lon_deg: float = Field(ge=-180, le=180, description="Where it belongs: longitude read off a basemap (WGS84).")
+    lat_deg: float = Field(ge=-90, le=90, description="Where it belongs: latitude (WGS84).")
+
+
 class GeorefConfig(_Section):
     method: Literal["first-fix", "auto", "manual"] = Field(
         "first-fix", description="'first-fix': the thesis's origin at the first GPS fix plus gamma (the baseline); "
@@ -81,11 +89,21 @@ class GeorefConfig(_Section):
     offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation.")
     offset_n_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the north after rotation.")
     min_fix_quality: int = Field(1, ge=1, le=5, description="GGA quality below this is not used for georeferencing.")
+    control_points: list[ControlPointConfig] = Field(
+        [], description="Pairs of a local point and its lon/lat on a basemap. One point shifts the map; two or more "
+                        "replace gamma and the offset by a fit (then the offsets above still apply on top).")
+    control_fit: Literal["rigid", "similarity"] = Field(
+        "rigid", description="Fit to two or more control points: 'rigid' (rotation + shift, the laser's scale is "
+                             "trusted) or 'similarity' (also a scale, e.g. to match an orthophoto's).")
 
 
 class ExportConfig(_Section):
     name: str = Field("navgis survey", description="Document name written into KML and GeoPackage metadata.")
     decimals: int = Field(7, ge=5, le=12, description="Decimal places of exported longitudes/latitudes (7 = about 1 cm).")
+    crs: str = Field("EPSG:4326", description="CRS of GeoPackage layers, rasters and LAZ: EPSG:4326, 'utm' (the survey's "
+                                              "UTM zone), or any CRS pyproj knows, e.g. EPSG:3763 (Portugal's PT-TM06). "
+                                              "KML and GeoJSON are always WGS84, as their specifications require.")
+    raster_cell_m: float = Field(0.1, ge=0.01, le=10, description="Cell size of GeoTIFF exports (class, height, slope).")
 
 
 class ImportConfig(_Section):
@@ -149,10 +167,13 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> NavgisConf
         raise ConfigError(_explain(err, source, NavgisConfig)) from None
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> NavgisConfig:
-    """Read a TOML config (or the defaults) and apply `KEY=VALUE` overrides (VALUE is a TOML value)."""
-    data: dict[str, Any] = {}
-    source = "defaults"
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
+                base: dict[str, Any] | None = None, base_source: str = "defaults") -> NavgisConfig:
+    """Read a TOML config (or start from `base`, or the defaults) and apply `KEY=VALUE` overrides (TOML values)."""
+    import copy
+
+    data: dict[str, Any] = copy.deepcopy(base) if base else {}
+    source = base_source
     if path is not None:
         p = Path(path)
         source = str(p)

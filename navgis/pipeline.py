@@ -85,6 +85,23 @@ def terrain(cloud: PointCloud, config: NavgisConfig) -> TerrainLabels:
 
 
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
+    """The method's georeference, then control points (when given), then the manual offsets on top."""
+    g = config.georef
+    if not g.control_points:
+        return _method_georeference(trajectory, survey, config)
+    from dataclasses import replace
+
+    from .geometry.control_points import fit_control_points
+
+    prior = None
+    if len(g.control_points) == 1 or len(survey.gps) or g.method == "manual":
+        prior = _method_georeference(trajectory, survey, config)
+        prior = replace(prior, offset_e_m=prior.offset_e_m - g.offset_e_m, offset_n_m=prior.offset_n_m - g.offset_n_m)
+    fitted = fit_control_points(list(g.control_points), prior, g.control_fit)
+    return replace(fitted, offset_e_m=fitted.offset_e_m + g.offset_e_m, offset_n_m=fitted.offset_n_m + g.offset_n_m)
+
+
+def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
     g = config.georef
     if g.method == "manual" or (len(survey.gps) == 0 and g.origin_lat_deg is not None):
         if g.origin_lat_deg is None or g.origin_lon_deg is None:
@@ -169,33 +186,50 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
     latency = result.config.georef.gps_latency_s if result.config.georef.method == "auto" else 0.0
     residuals = gps_residuals(result.trajectory, survey.gps, survey.rig.gps_antenna_m, g, latency or 0.0)
     meta["georef_rmse_m"] = f"{g.rmse_m:.3f}" if g.rmse_m is not None else ""
+    meta["georef_projected_crs"] = g.projected_crs
+    from .geometry.control_points import control_point_residuals
+
+    points = tuple(result.config.georef.control_points)
     return build_layer_set(result.layers, result.trajectory, survey.gps, g, meta, result.config.export.decimals,
-                           gps_residuals_m=residuals)
+                           gps_residuals_m=residuals, control_points=points,
+                           control_residuals_m=control_point_residuals(list(points), g))
 
 
 def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,
            progress: Progress | None = None) -> list[Path]:
-    """Write each output by its suffix: .kml/.kmz, .gpkg, .geojson, .png."""
+    """Write each output by its suffix: .kml/.kmz, .gpkg, .geojson, .tif, .laz, .png."""
     from .export.gpkg import write_gpkg
     from .export.kml import write_kml
     from .export.preview import write_preview
 
     from .export.geojson import write_geojson
 
-    suffixes = {".kml", ".kmz", ".gpkg", ".png", ".geojson"}
+    suffixes = {".kml", ".kmz", ".gpkg", ".png", ".geojson", ".tif", ".laz"}
     for out in outputs:
         if out.suffix.lower() not in suffixes:
             raise InputError(f"{out}: unknown output format {out.suffix!r}; expected one of {', '.join(sorted(suffixes))}")
     ls = layer_set(result, survey)
+    from .geometry.georef import resolve_crs
+
+    crs = resolve_crs(result.config.export.crs, result.georef)
     written = []
     for k, out in enumerate(outputs):
         suffix = out.suffix.lower()
         if suffix in (".kml", ".kmz"):
             written.extend(write_kml(ls, out, result.config.export.name, overwrite))
         elif suffix == ".gpkg":
-            written.append(write_gpkg(ls, out, overwrite))
+            written.append(write_gpkg(ls, out, overwrite, crs))
         elif suffix == ".geojson":
             written.append(write_geojson(ls, out, result.config.export.name, overwrite))
+        elif suffix == ".tif":
+            from .export.rasters import write_geotiff
+
+            written.append(write_geotiff(out, result.layers, result.cloud, result.georef, result.config.export.crs,
+                                         result.config.export.raster_cell_m, ls.metadata, overwrite))
+        elif suffix == ".laz":
+            from .export.rasters import write_laz
+
+            written.append(write_laz(out, result.cloud, result.labels, result.georef, result.config.export.crs, overwrite))
         else:
             written.append(write_preview(out, result.layers, result.trajectory, survey.gps, result.georef,
                                          f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",

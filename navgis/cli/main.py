@@ -76,20 +76,28 @@ def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
 
 
 @cli.command("export")
-@click.argument("survey", type=click.Path(path_type=Path))
+@click.argument("survey", required=False, type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Output file; format from the suffix (.gpkg, .kml, .kmz, .geojson, .png). Repeatable.")
+              help="Output file; format from the suffix (.gpkg, .kml, .kmz, .geojson, .tif, .laz, .png). Repeatable.")
+@click.option("--project", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="A navgis project (survey + config + georeference), as the desktop app saves it.")
 @click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
 @click.option("--gamma", type=float, default=None, help="Rotation of the local frame to east, degrees (overrides config).")
 @click.option("--offset", default=None, metavar="E,N", help="Extra east,north shift in metres.")
+@click.option("--control-points", "control_csv", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="CSV of control points: name,x_m,y_m,lon_deg,lat_deg (local point, where it belongs).")
+@click.option("--crs", default=None, metavar="CRS", help="CRS of .gpkg/.tif/.laz outputs: EPSG:4326 (default), utm, EPSG:3763...")
+@click.option("--save-project", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also save the survey and the configuration in force as a project file.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
 @role_options
 @report_errors
-def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, overrides: tuple[str, ...],
-               gamma: float | None, offset: str | None, overwrite: bool, quiet: bool, **roles: str | None) -> None:
-    """Process SURVEY (any recording navgis reads) and write maps."""
+def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | None, config: Path | None,
+               overrides: tuple[str, ...], gamma: float | None, offset: str | None, control_csv: Path | None,
+               crs: str | None, save_project: Path | None, overwrite: bool, quiet: bool, **roles: str | None) -> None:
+    """Process SURVEY (any recording navgis reads) or a --project, and write maps."""
     from .. import pipeline
 
     extra = list(overrides) + _role_overrides(roles)
@@ -101,7 +109,23 @@ def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, ove
         except ValueError:
             raise click.BadParameter(f"{offset!r}: expected two numbers E,N in metres, e.g. 1.5,-2", param_hint="--offset") from None
         extra += [f"georef.offset_e_m={e!r}", f"georef.offset_n_m={n!r}"]
-    cfg = _config(config, tuple(extra))
+    if control_csv is not None:
+        from ..formats.control_points import read_control_points
+
+        extra.append(f"georef.control_points={read_control_points(control_csv)}")
+    if crs is not None:
+        extra.append(f"export.crs={json.dumps(crs)}")
+    if project is not None:
+        from ..project import load_project
+
+        if config is not None:
+            raise click.UsageError("--project carries its own configuration; give --config or --project, not both")
+        proj = load_project(project, extra)
+        survey, cfg = survey or proj.survey, proj.config
+    else:
+        if survey is None:
+            raise click.UsageError("give a SURVEY or a --project")
+        cfg = _config(config, tuple(extra))
     for out in outputs:
         if out.exists() and not overwrite:
             raise click.UsageError(f"{out} exists; add --overwrite to replace it")
@@ -115,9 +139,19 @@ def export_cmd(survey: Path, outputs: tuple[Path, ...], config: Path | None, ove
         result = pipeline.run(s, cfg, bar)
     written = pipeline.export(result, s, list(outputs), overwrite=True, progress=bar)
     bar.close()
+    if save_project is not None:
+        from ..project import save_project as save
+
+        written.append(save(save_project, survey, cfg))
     if not quiet:
         for p in written:
             click.echo(f"wrote {p}")
+        if cfg.georef.control_points:
+            from ..geometry.control_points import control_point_residuals
+
+            res = control_point_residuals(list(cfg.georef.control_points), result.georef)
+            for cp, r in zip(cfg.georef.control_points, res):
+                click.echo(f"control point {cp.name or '?'}: residual {r:.3f} m")
     parts = [p for p in written if "-part" in p.stem and p.suffix.lower() in (".kml", ".kmz")]
     if parts:
         click.echo(f"navgis: note: KML split into {len(parts)} files to stay within Google Maps' limits "

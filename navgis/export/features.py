@@ -18,7 +18,7 @@ from ..geometry.raster import as_multipolygon
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 # Layer order is drawing order in Google Earth: areas first, then lines and points on top.
-LAYER_ORDER = ("coverage", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes")
+LAYER_ORDER = ("coverage", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes", "control_points")
 # Attribute schema of each layer, so an empty layer is still written with its columns.
 LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "coverage": (("area_m2", float),),
@@ -27,6 +27,7 @@ LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "trajectory": (("length_m", float), ("source", str), ("mean_quality", float)),
     "trajectory_poses": (("time_s", float), ("heading_deg", float), ("quality", float)),
     "gps_fixes": (("time_s", float), ("quality", int), ("hdop", float), ("satellites", int), ("residual_m", float)),
+    "control_points": (("name", str), ("x_m", float), ("y_m", float), ("residual_m", float)),
 }
 
 
@@ -63,7 +64,8 @@ def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int
 
 def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
                     metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0,
-                    gps_residuals_m: np.ndarray | None = None) -> LayerSet:
+                    gps_residuals_m: np.ndarray | None = None, control_points: tuple = (),
+                    control_residuals_m: np.ndarray | None = None) -> LayerSet:
     out: dict[str, tuple[Feature, ...]] = {}
     out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
     out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
@@ -100,4 +102,11 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
                  "quality": int(gps.quality[i]), "hdop": round(float(gps.hdop[i]), 2), "satellites": int(gps.satellites[i]),
                  "residual_m": round(float(residuals[i]), 3)})
         for i in range(len(gps)))
+    # Control points are drawn where they belong (the basemap's lon/lat); residual_m says how far off the map put them.
+    cres = control_residuals_m if control_residuals_m is not None else np.full(len(control_points), np.nan)
+    out["control_points"] = tuple(
+        Feature(Point(round(p.lon_deg, decimals), round(p.lat_deg, decimals)),
+                {"name": p.name or f"control point {k + 1}", "x_m": p.x_m, "y_m": p.y_m, "residual_m": round(float(cres[k]), 3)},
+                p.name or f"control point {k + 1}")
+        for k, p in enumerate(control_points))
     return LayerSet(out, g, metadata)

@@ -30,9 +30,11 @@ STYLES: dict[str, tuple[str, str, float]] = {
     "negative": ("ff8b008b", "b38b008b", 1.5),
     "trajectory": ("ffff5500", "00000000", 3.0),
     "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
+    "control_points": ("ffff00ff", "ffff00ff", 1.2),
 }
 LAYER_TITLES = {"coverage": "Laser coverage", "navigable": "Navigable", "obstacles": "Obstacles",
-                "trajectory": "Trajectory", "gps_fixes": "GPS fixes"}
+                "trajectory": "Trajectory", "gps_fixes": "GPS fixes",
+                "control_points": "Control points"}
 KML_LAYERS = tuple(name for name in LAYER_ORDER if name in LAYER_TITLES)
 ICON = "http://maps.google.com/mapfiles/kml/shapes/placemark_circle.png"
 

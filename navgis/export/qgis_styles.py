@@ -70,6 +70,8 @@ def layer_qml(layer: str) -> str | None:
         return _single(_marker_symbol("30,80,255,180", 1.2))
     if layer == "gps_fixes":
         return _single(_marker_symbol("240,190,0,255", 1.8))
+    if layer == "control_points":
+        return _single(_marker_symbol("255,0,255,255", 2.6))
     return None
 
 

@@ -30,15 +30,25 @@ class Alignment:
     latency_s: float
 
 
-def _weighted_rigid(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising sum w |R a + t - b|^2 (weighted Kabsch)."""
+def weighted_similarity(a: np.ndarray, b: np.ndarray, w: np.ndarray, with_scale: bool = False
+                        ) -> tuple[np.ndarray, np.ndarray, float]:
+    """R, t, s minimising sum w |s R a + t - b|^2 (weighted Kabsch; Umeyama's scale when asked)."""
     sw = w.sum()
     ca, cb = (w[:, None] * a).sum(0) / sw, (w[:, None] * b).sum(0) / sw
     m = ((b - cb) * w[:, None]).T @ (a - ca)
-    u, _, vt = np.linalg.svd(m)
+    u, sv, vt = np.linalg.svd(m)
     d = np.sign(np.linalg.det(u @ vt)) or 1.0
     r = u @ np.diag([1.0, d]) @ vt
-    return r, cb - r @ ca
+    s = 1.0
+    if with_scale:
+        var_a = float((w * ((a - ca) ** 2).sum(1)).sum())
+        s = float((sv[0] + d * sv[1]) / var_a) if var_a > 0 else 1.0
+    return r, cb - s * r @ ca, s
+
+
+def _weighted_rigid(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r, t, _ = weighted_similarity(a, b, w)
+    return r, t
 
 
 def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:

@@ -22,6 +22,28 @@ def _to_wgs84(projected_crs: str) -> Transformer:
         raise InputError(f"projected CRS {projected_crs!r} is not valid: {err}") from None
 
 
+def resolve_crs(name: str, g: Georeference) -> str:
+    """An output CRS as an authority code: 'utm' becomes the UTM zone (WGS84) at the survey's origin."""
+    from pyproj import CRS
+    from pyproj.aoi import AreaOfInterest
+    from pyproj.database import query_utm_crs_info
+
+    if name.strip().lower() == "utm":
+        aoi = AreaOfInterest(g.origin_lon_deg, g.origin_lat_deg, g.origin_lon_deg, g.origin_lat_deg)
+        found = query_utm_crs_info(datum_name="WGS 84", area_of_interest=aoi)
+        if not found:
+            raise InputError(f"export.crs = utm: no UTM zone found at {g.origin_lat_deg:.5f}, {g.origin_lon_deg:.5f}")
+        return f"{found[0].auth_name}:{found[0].code}"
+    try:
+        crs = CRS.from_user_input(name)
+    except CRSError as err:
+        raise InputError(f"export.crs = {name!r}: not a CRS pyproj knows ({err}); try EPSG:4326, utm or EPSG:3763") from None
+    if not (crs.is_geographic or crs.is_projected):
+        raise InputError(f"export.crs = {name!r}: expected a geographic or projected 2D CRS")
+    auth = crs.to_authority()
+    return f"{auth[0]}:{auth[1]}" if auth else crs.to_wkt()
+
+
 def local_to_projected(xy: np.ndarray, g: Georeference) -> np.ndarray:
     c, s = np.cos(np.deg2rad(g.gamma_deg)), np.sin(np.deg2rad(g.gamma_deg))
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)

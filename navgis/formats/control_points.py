@@ -1,0 +1,34 @@
+"""Control points from a CSV file: name,x_m,y_m,lon_deg,lat_deg (a header row is required)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from ..errors import InputError
+
+COLUMNS = ("name", "x_m", "y_m", "lon_deg", "lat_deg")
+
+
+def read_control_points(path: str | Path) -> str:
+    """The points as a TOML array of inline tables, for the georef.control_points config key."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError(f"{p}: control point file not found") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a text file; expected CSV with columns {','.join(COLUMNS)}") from None
+    rows = list(csv.DictReader(text.splitlines()))
+    if not rows or set(COLUMNS[1:]) - set(rows[0]):
+        raise InputError(f"{p}: expected a header row with columns {','.join(COLUMNS)} (name is optional)")
+    items = []
+    for k, row in enumerate(rows, start=2):
+        try:
+            values = {c: float(row[c]) for c in COLUMNS[1:]}
+        except (TypeError, ValueError):
+            raise InputError(f"{p}, line {k}: {row}: x_m, y_m, lon_deg, lat_deg must be numbers") from None
+        name = json.dumps(row.get("name") or f"point {k - 1}")
+        items.append("{ name = " + name + ", " + ", ".join(f"{c} = {v!r}" for c, v in values.items()) + " }")
+    return "[" + ", ".join(items) + "]"
