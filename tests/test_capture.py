@@ -85,6 +85,23 @@ def test_the_scan_geometry_comes_from_pp(tmp_path, short_sim, model, spec):
     assert np.isposinf(scan.ranges_m).any()
 
 
+def test_intensities_come_with_me(tmp_path, short_sim):
+    survey, _ = short_sim
+    with HokuyoEmulator(tmp_path / "laser", survey.horizontal, "UTM-30LX") as emu:
+        d = Hokuyo(str(tmp_path / "laser"), intensity=True)
+        d.connect()
+        d.start()
+        scan = d.read_scan(1.0)
+        d.stop()
+        d.close()
+    assert b"ME0000108001000" in emu.commands
+    assert scan.intensities is not None and len(scan.intensities) == 1081
+    hit = np.isfinite(scan.ranges_m)
+    assert hit.sum() > 500
+    # the emulator's echo fades linearly with range: the pairs arrived matched, beam by beam
+    assert np.corrcoef(scan.ranges_m[hit], scan.intensities[hit])[0, 1] < -0.99
+
+
 @pytest.mark.parametrize("fault", ["boot_scip1", "boot_time_adjust"])
 def test_the_driver_recovers_a_sensor_in_scip11_or_stuck_in_time_adjust(tmp_path, short_sim, fault):
     survey, _ = short_sim
