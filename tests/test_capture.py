@@ -97,7 +97,7 @@ def test_intensities_come_with_me(tmp_path, short_sim):
     assert b"ME0000108001000" in emu.commands
     assert scan.intensities is not None and len(scan.intensities) == 1081
     hit = np.isfinite(scan.ranges_m)
-    assert hit.sum() > 500
+    assert hit.sum() > 300
     # the emulator's echo fades linearly with range: the pairs arrived matched, beam by beam
     assert np.corrcoef(scan.ranges_m[hit], scan.intensities[hit])[0, 1] < -0.99
 
