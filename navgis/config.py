@@ -89,6 +89,9 @@ class GeorefConfig(_Section):
     offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation.")
     offset_n_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the north after rotation.")
     min_fix_quality: int = Field(1, ge=1, le=5, description="GGA quality below this is not used for georeferencing.")
+    gps_bias_sigma_m: float = Field(1.5, gt=0, le=50, description="Auto: the receiver's slowly wandering error (1-sigma, "
+                                                                   "per axis); sets the reported uncertainty.")
+    gps_bias_tau_s: float = Field(90.0, gt=0, le=3600, description="Auto: how long that error takes to wander (correlation time).")
     control_points: list[ControlPointConfig] = Field(
         [], description="Pairs of a local point and its lon/lat on a basemap. One point shifts the map; two or more "
                         "replace gamma and the offset by a fit (then the offsets above still apply on top).")

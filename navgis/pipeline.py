@@ -119,7 +119,8 @@ def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisC
 
     from .geometry.align import align_to_gps
 
-    fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s).georef
+    fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s,
+                       bias_sigma_m=g.gps_bias_sigma_m, bias_tau_s=g.gps_bias_tau_s).georef
     return replace(fit, offset_e_m=fit.offset_e_m + g.offset_e_m, offset_n_m=fit.offset_n_m + g.offset_n_m)
 
 
@@ -186,6 +187,9 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
     latency = result.config.georef.gps_latency_s if result.config.georef.method == "auto" else 0.0
     residuals = gps_residuals(result.trajectory, survey.gps, survey.rig.gps_antenna_m, g, latency or 0.0)
     meta["georef_rmse_m"] = f"{g.rmse_m:.3f}" if g.rmse_m is not None else ""
+    if g.gamma_sigma_deg is not None:
+        meta["georef_gamma_sigma_deg"] = f"{g.gamma_sigma_deg:.3f}"
+        meta["georef_position_sigma_m"] = f"{g.position_sigma_m:.3f}"
     meta["georef_projected_crs"] = g.projected_crs
     from .geometry.control_points import control_point_residuals
 

@@ -81,3 +81,35 @@ def test_gps_fixes_layer_carries_residuals(plaza, tmp_path):
     assert len(res) == len(survey.gps)
     assert 0.5 < np.median(res) < 3.0  # the receiver's 1-3 m
     assert np.sum(res > 8.0) >= truth.gps_outliers - 1  # the injected outliers stand out
+
+
+def test_the_reported_uncertainty_is_honest_about_a_wandering_bias(plaza):
+    """Monte Carlo over receivers (sigma 2 m white, 1.5 m bias wandering over 90 s): the true
+    error falls within the reported 2-sigma about as often as 2-sigma promises. On a 100 s loop
+    that sigma is ~1.5 deg and ~1.8 m: the receiver's own bias, which no fit to it can remove."""
+    from pyproj import Transformer
+
+    from navgis.geometry.georef import local_to_projected
+    from navgis.sim.gnss import gps_errors
+
+    _, truth = plaza
+    tt = truth.trajectory
+    idx = np.flatnonzero(np.diff(tt.stamp_ns // 1_000_000_000, prepend=-1) > 0)  # 1 Hz
+    t_s = (tt.stamp_ns[idx] - tt.stamp_ns[0]) * 1e-9
+    to_ll = Transformer.from_crs(truth.georef.projected_crs, 4326, always_xy=True)
+    centre = tt.xyz_m[:, :2].mean(axis=0, keepdims=True)
+    within_gamma = within_pos = 0
+    trials = 30
+    for seed in range(trials):
+        err, _ = gps_errors(t_s, np.random.default_rng(seed), bias_sigma_m=1.5, bias_tau_s=90.0, white_sigma_m=2.0)
+        en = local_to_projected(tt.xyz_m[idx, :2], truth.georef) + err
+        lon, lat = to_ll.transform(en[:, 0], en[:, 1])
+        n = len(idx)
+        g = align_to_gps(tt, GpsFixes(tt.stamp_ns[idx], lat, lon, np.zeros(n), np.ones(n), np.ones(n), np.full(n, 9)),
+                         np.zeros(3), latency_s=0.0).georef
+        d_gamma = abs((g.gamma_deg - truth.georef.gamma_deg + 180) % 360 - 180)
+        d_pos = np.linalg.norm(lonlat_to_local(local_to_lonlat(centre, g), truth.georef) - centre)
+        within_gamma += d_gamma <= 2 * g.gamma_sigma_deg
+        within_pos += d_pos <= 2 * g.position_sigma_m
+        assert 0.5 < g.gamma_sigma_deg < 4 and 0.7 < g.position_sigma_m < 4
+    assert within_gamma >= 0.8 * trials and within_pos >= 0.85 * trials

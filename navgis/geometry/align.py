@@ -74,7 +74,8 @@ def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.nda
 
 
 def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, min_quality: int = 1,
-                 latency_s: float | None = None, seed: int = 0) -> Alignment:
+                 latency_s: float | None = None, seed: int = 0, bias_sigma_m: float = 1.5,
+                 bias_tau_s: float = 90.0) -> Alignment:
     used = np.flatnonzero((gps.quality >= min_quality) & (gps.stamp_ns >= trajectory.stamp_ns[0])
                           & (gps.stamp_ns <= trajectory.stamp_ns[-1]) if len(trajectory) else np.zeros(0, bool))
     if len(used) < 3:
@@ -100,9 +101,45 @@ def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray,
     res = np.linalg.norm(a @ r.T + t - en, axis=1)
     gamma = float(np.rad2deg(np.arctan2(r[1, 0], r[0, 0])))
     rmse = float(np.sqrt(np.mean(res[inl] ** 2)))
+    t_s = (gps.stamp_ns[used] - gps.stamp_ns[used[0]]) * 1e-9
+    sigma_gamma, sigma_pos = fit_uncertainty(a[inl], (a @ r.T + t - en)[inl], t_s[inl], bias_sigma_m, bias_tau_s)
     g = Georeference(lat0, lon0, gamma, float(t[0]), float(t[1]), 1.0,
-                     f"automatic: robust fit to {int(inl.sum())} of {len(used)} GPS fixes, latency {latency_s:.2f} s", rmse)
+                     f"automatic: robust fit to {int(inl.sum())} of {len(used)} GPS fixes, latency {latency_s:.2f} s "
+                     f"(gamma +/- {sigma_gamma:.2f} deg, position +/- {sigma_pos:.2f} m)", rmse,
+                     gamma_sigma_deg=sigma_gamma, position_sigma_m=sigma_pos)
     return Alignment(g, res, used, np.flatnonzero(inl), latency_s)
+
+
+def fit_uncertainty(a: np.ndarray, residuals: np.ndarray, t_s: np.ndarray, bias_sigma_m: float, bias_tau_s: float,
+                    trials: int = 64, seed: int = 0) -> tuple[float, float]:
+    """1-sigma of gamma (deg) and of where the survey's centre lands (m), by a parametric bootstrap.
+
+    A receiver's error is mostly a slowly wandering bias (Gauss-Markov, sigma and tau of the
+    receiver) plus white noise. The bias common to the whole drive cannot be seen in the
+    residuals (the fit absorbs it), so least squares' sigma / sqrt(N) would promise centimetres
+    that are not there. Instead, the fit is repeated on the same fix times and places with errors
+    drawn from that model (the white part measured from the residuals' first differences), and
+    the spread of the answers is the uncertainty.
+    """
+    n = len(a)
+    if n < 4:
+        return float("nan"), float("nan")
+    white = float(np.sqrt(np.mean(np.diff(residuals, axis=0) ** 2) / 2))
+    rng = np.random.default_rng(seed)
+    c = a - a.mean(axis=0)
+    gammas, shifts = [], []
+    decay = np.exp(-np.diff(t_s, prepend=t_s[0]) / max(bias_tau_s, 1e-6))
+    for _ in range(trials):
+        bias = np.empty((n, 2))
+        b = rng.normal(0.0, bias_sigma_m, 2)
+        for k in range(n):
+            b = decay[k] * b + np.sqrt(1 - decay[k] ** 2) * rng.normal(0.0, bias_sigma_m, 2)
+            bias[k] = b
+        e = bias + rng.normal(0.0, white, (n, 2))
+        r, t, _ = weighted_similarity(c, c + e, np.ones(n))
+        gammas.append(np.arctan2(r[1, 0], r[0, 0]))
+        shifts.append(t)
+    return float(np.rad2deg(np.std(gammas))), float(np.sqrt(np.mean(np.sum(np.square(shifts), axis=1))))
 
 
 def gps_residuals(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, georef: Georeference,

@@ -26,6 +26,8 @@ class Georeference:
     method: str = "manual"
     rmse_m: float | None = None
     crs: str | None = None  # a recording's own CRS (e.g. a LAS file's); None: the tangent plane above
+    gamma_sigma_deg: float | None = None   # 1-sigma of gamma, from a fit that can tell
+    position_sigma_m: float | None = None  # 1-sigma of where the survey's centre lands (east/north RMS)
 
     @property
     def projected_crs(self) -> str:
