@@ -160,3 +160,20 @@ def test_navigable_is_what_the_vehicle_can_reach_clear_of_grown_obstacles():
     assert shapely.contains_xy(reach.navigable, 2.0, 2.0)
     # the pole is grown by the half width: 0.2 m from its edge is no longer navigable
     assert shapely.contains_xy(plain.navigable, 5.0, 2.35) and not shapely.contains_xy(reach.navigable, 5.0, 2.35)
+
+
+def test_unknown_is_what_no_beam_reached_and_never_navigable(short_result, short_sim, tmp_path):
+    import fiona
+
+    from navgis import pipeline
+
+    layers = short_result.layers
+    assert layers.unknown.area > 5.0 and layers.unknown.is_valid
+    assert layers.unknown.intersection(layers.navigable).area < 0.01
+    assert layers.unknown.intersection(layers.coverage).area < 0.05 * layers.unknown.area
+    # inside the surveyed outline, with the coverage it fills the hull
+    hull = layers.coverage.convex_hull
+    assert (layers.unknown.area + layers.coverage.area) == pytest.approx(hull.area, rel=0.03)
+    pipeline.export(short_result, short_sim[0], [tmp_path / "u.gpkg"])
+    with fiona.open(tmp_path / "u.gpkg", layer="unknown") as src:
+        assert len(src) == 1 and src.schema["geometry"] == "MultiPolygon"

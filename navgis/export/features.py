@@ -18,11 +18,12 @@ from ..geometry.raster import as_multipolygon
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 # Layer order is drawing order in Google Earth: areas first, then lines and points on top.
-LAYER_ORDER = ("coverage", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes", "control_points")
+LAYER_ORDER = ("coverage", "unknown", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes", "control_points")
 # Attribute schema of each layer, so an empty layer is still written with its columns.
 LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "coverage": (("area_m2", float),),
     "navigable": (("area_m2", float),),
+    "unknown": (("area_m2", float),),
     "obstacles": (("kind", str), ("height_m", float), ("area_m2", float), ("point_count", int)),
     "trajectory": (("length_m", float), ("source", str), ("mean_quality", float)),
     "trajectory_poses": (("time_s", float), ("heading_deg", float), ("quality", float)),
@@ -69,6 +70,7 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
     out: dict[str, tuple[Feature, ...]] = {}
     out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
     out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
+    out["unknown"] = _area_features("unknown (never observed)", layers.unknown, g, decimals)
     obstacles = []
     for k, ob in enumerate(sorted(layers.obstacles, key=lambda o: (o.kind, -o.area_m2))):
         ll = shapely.orient_polygons(_rounded(geometry_to_lonlat(ob.polygon, g), decimals))

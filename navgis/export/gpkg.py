@@ -17,7 +17,7 @@ from .atomic import atomic_path
 from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
 from .qgis_styles import add_layer_styles
 
-GEOMETRY_TYPES = {"coverage": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
+GEOMETRY_TYPES = {"coverage": "MultiPolygon", "unknown": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
                   "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point",
                   "control_points": "Point"}
 

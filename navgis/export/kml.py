@@ -24,7 +24,8 @@ KML_NS = "http://www.opengis.net/kml/2.2"
 
 # (line colour, fill colour, line width) per layer; KML colours are aabbggrr.
 STYLES: dict[str, tuple[str, str, float]] = {
-    "coverage": ("ff808080", "30808080", 1.0),
+    "coverage": ("ffc0c0c0", "20c0c0c0", 1.0),
+    "unknown": ("ff505050", "99505050", 1.0),
     "navigable": ("ff00b000", "6600ff00", 1.0),
     "obstacles": ("ff0000ff", "b30000ff", 1.5),
     "negative": ("ff8b008b", "b38b008b", 1.5),
@@ -32,7 +33,7 @@ STYLES: dict[str, tuple[str, str, float]] = {
     "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
     "control_points": ("ffff00ff", "ffff00ff", 1.2),
 }
-LAYER_TITLES = {"coverage": "Laser coverage", "navigable": "Navigable", "obstacles": "Obstacles",
+LAYER_TITLES = {"coverage": "Laser coverage", "unknown": "Unknown (never observed)", "navigable": "Navigable", "obstacles": "Obstacles",
                 "trajectory": "Trajectory", "gps_fixes": "GPS fixes",
                 "control_points": "Control points"}
 KML_LAYERS = tuple(name for name in LAYER_ORDER if name in LAYER_TITLES)

@@ -14,6 +14,7 @@ from pathlib import Path
 FILL = {
     "coverage": ("200,200,200,90", "150,150,150,255"),
     "navigable": ("60,200,60,140", "20,120,20,255"),
+    "unknown": ("90,90,90,150", "60,60,60,255"),
     "obstacles_positive": ("220,30,30,200", "140,0,0,255"),
     "obstacles_negative": ("140,0,140,200", "80,0,80,255"),
 }
@@ -56,7 +57,7 @@ def _single(symbol: str) -> str:
 
 
 def layer_qml(layer: str) -> str | None:
-    if layer in ("coverage", "navigable"):
+    if layer in ("coverage", "navigable", "unknown"):
         return _single(_fill_symbol("0", *FILL[layer]))
     if layer == "obstacles":
         cats = ('<categories><category value="positive" symbol="0" label="positive (poles, walls, benches)" render="true"/>'

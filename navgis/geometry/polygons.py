@@ -96,4 +96,17 @@ def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig,
         navigable = navigable.simplify(cfg.simplify_m)
     nav = as_multipolygon(navigable)
     return MapLayers(obstacles, MultiPolygon([shapely.orient_polygons(p) for p in nav.geoms]),
-                     MultiPolygon([shapely.orient_polygons(p) for p in coverage.geoms]), MultiPolygon(), labels.method)
+                     MultiPolygon([shapely.orient_polygons(p) for p in coverage.geoms]),
+                     unknown_area(coverage, cfg.simplify_m), labels.method)
+
+
+def unknown_area(coverage: shapely.Geometry, simplify_m: float, min_area_m2: float = 0.5) -> MultiPolygon:
+    """Ground inside the surveyed area's outline (the coverage's convex hull) that no beam reached:
+    behind pillars, the middle of a loop, beyond the beams. Never navigable (navigable lies inside
+    the coverage); exported so a map reader can tell 'not seen' from 'free'."""
+    if coverage.is_empty:
+        return MultiPolygon()
+    gaps = as_multipolygon(overlay("difference", coverage.convex_hull, coverage))
+    if simplify_m > 0:
+        gaps = as_multipolygon(gaps.simplify(simplify_m))
+    return MultiPolygon([shapely.orient_polygons(p) for p in gaps.geoms if p.area >= min_area_m2])

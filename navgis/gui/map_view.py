@@ -13,6 +13,7 @@ from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
     "coverage": ((200, 200, 200, 90), (150, 150, 150, 255)),
+    "unknown": ((90, 90, 90, 150), (60, 60, 60, 255)),
     "navigable": ((60, 200, 60, 140), (20, 120, 20, 255)),
     "obstacles": ((220, 30, 30, 200), (140, 0, 0, 255)),
     "negative": ((140, 0, 140, 200), (80, 0, 80, 255)),
@@ -48,7 +49,7 @@ class MapView(QWidget):
         self.items: dict[str, object] = {}
         self.toggles: dict[str, QCheckBox] = {}
         row = QHBoxLayout()
-        for name in ("coverage", "navigable", "obstacles", "trajectory", "gps"):
+        for name in ("coverage", "unknown", "navigable", "obstacles", "trajectory", "gps"):
             box = QCheckBox(name)
             box.setChecked(True)
             box.toggled.connect(lambda on, n=name: self.set_visible(n, on))
@@ -68,7 +69,7 @@ class MapView(QWidget):
     def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference) -> None:
         self.plot.clear()
         self.items.clear()
-        for name, geoms in (("coverage", [layers.coverage]), ("navigable", [layers.navigable]),
+        for name, geoms in (("coverage", [layers.coverage]), ("unknown", [layers.unknown]), ("navigable", [layers.navigable]),
                             ("obstacles", [o.polygon for o in layers.obstacles if o.kind == "positive"]),
                             ("negative", [o.polygon for o in layers.obstacles if o.kind == "negative"])):
             fill, line = STYLE[name]
