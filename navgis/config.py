@@ -54,6 +54,10 @@ class TerrainConfig(_Section):
     plane_distance_m: float = Field(0.05, gt=0, le=1, description="RANSAC inlier distance when fitting the ground plane.")
     plane_iterations: int = Field(1000, ge=10, le=100000, description="RANSAC iterations for the ground plane.")
     seed: int = Field(0, ge=0, description="Seed of the RANSAC sampler, so runs are reproducible.")
+    remove_transients: bool = Field(True, description="Grid: drop obstacles the horizontal laser saw free at other "
+                                                      "times (people walking by).")
+    transient_scan_stride: int = Field(8, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "
+                                                                     "for free space (8: 5 Hz of a 40 Hz laser).")
 
 
 class PolygonConfig(_Section):

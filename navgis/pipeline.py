@@ -16,7 +16,7 @@ from .errors import InputError, NavgisError
 from .export.features import LayerSet, build_layer_set
 from .geometry.georef import baseline_georeference
 from .geometry.polygons import build_layers
-from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
+from .model import Georeference, LaserScans, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
 from .process.accumulate import accumulate
 from .process.dead_reckoning import dead_reckon, from_pose_odometry
 from .process.terrain_ransac import label_ransac
@@ -84,6 +84,24 @@ def terrain(cloud: PointCloud, config: NavgisConfig) -> TerrainLabels:
     return label_ransac(cloud, v.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
 
 
+def without_transients(cloud: PointCloud, labels: TerrainLabels, survey: Survey, trajectory: Trajectory,
+                       config: NavgisConfig) -> TerrainLabels:
+    """The horizontal laser's beams, as free-space evidence against obstacles that moved."""
+    from .process.transients import remove_transients
+
+    h = survey.horizontal
+    if h is None or survey.rig.horizontal is None or len(h) == 0:
+        return labels
+    k, carve_m = config.terrain.transient_scan_stride, 15.0
+    ranges = h.ranges_m[::k]
+    sub = LaserScans(h.sensor, h.spec, h.stamp_ns[::k], ranges)
+    rays = accumulate(sub, survey.rig.horizontal, trajectory, config.accumulation.min_range_m, carve_m)
+    # A beam that returned nothing (or beyond the carving range) saw free space out to that range.
+    far = np.where(np.isposinf(ranges) | (np.isfinite(ranges) & (ranges > carve_m)), carve_m, np.nan).astype(np.float32)
+    open_rays = accumulate(LaserScans(h.sensor, h.spec, h.stamp_ns[::k], far), survey.rig.horizontal, trajectory)
+    return remove_transients(cloud, labels, rays, config.vehicle.max_step_m, open_rays=open_rays)
+
+
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
     """The method's georeference, then control points (when given), then the manual offsets on top."""
     g = config.georef
@@ -142,6 +160,8 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)
     step("terrain", 0.0)
     labels = terrain(cloud, config)
+    if config.terrain.method == "grid" and config.terrain.remove_transients:
+        labels = without_transients(cloud, labels, survey, trajectory, config)
     step("polygons", 0.0)
     if config.terrain.method == "grid":  # the new model: grown obstacles and reachability
         layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])

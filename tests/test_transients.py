@@ -1,0 +1,69 @@
+"""Transient objects removed by reasoning along the beams: a post stays, a person who moved goes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navgis.model import PointCloud, TerrainClass, TerrainLabels
+from navgis.process.transients import remove_transients
+
+
+def _cloud(xyz: np.ndarray) -> PointCloud:
+    n = len(xyz)
+    return PointCloud(xyz, np.arange(n, dtype=np.int64), np.zeros(n, np.int32), np.zeros((n, 3)))
+
+
+def _rays(origins: np.ndarray, ends: np.ndarray) -> PointCloud:
+    n = len(ends)
+    return PointCloud(ends, np.arange(n, dtype=np.int64), np.zeros(n, np.int32), origins)
+
+
+def test_a_post_that_stops_the_beams_stays_and_a_person_who_walked_off_goes():
+    rng = np.random.default_rng(0)
+    # the post's face towards the lasers (both see the same side of it as the car goes by)
+    post = np.column_stack([rng.uniform(4.95, 4.97, 200), rng.uniform(-0.05, 0.05, 200), rng.uniform(0.2, 1.0, 200)])
+    person = np.column_stack([rng.uniform(4.8, 5.2, 300), rng.uniform(1.8, 2.2, 300), rng.uniform(0.2, 1.7, 300)])
+    ground = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(-3, 3, 2000), np.zeros(2000)])
+    xyz = np.vstack([post, person, ground])
+    lab = np.r_[np.full(500, TerrainClass.OBSTACLE), np.full(2000, TerrainClass.GROUND)].astype(np.uint8)
+    labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
+    # A level laser at 0.45 m sweeping from the origin: beams towards the post end on it; beams
+    # towards where the person stood go through (they had left) and end on a wall at 10 m.
+    angles = np.linspace(-0.6, 0.6, 2001)
+    o = np.zeros((len(angles), 3))
+    o[:, 2] = 0.45
+    d = np.column_stack([np.cos(angles), np.sin(angles)])
+    to_post = np.abs(np.arctan2(0.0, 5.0) - angles) < np.arctan2(0.05, 5.0)
+    r = np.where(to_post, 4.96 / np.cos(angles), 10.0 / np.cos(angles))  # on the post's face
+    ends = np.column_stack([d * r[:, None], np.full(len(angles), 0.45)])
+    out = remove_transients(_cloud(xyz), labels, _rays(o, ends), max_step_m=0.15)
+    assert (out.labels[:200] == TerrainClass.OBSTACLE).all()           # the post: every beam stopped on it
+    assert (out.labels[200:500] == TerrainClass.TRANSIENT).mean() > 0.95  # the person: seen through
+    assert (out.labels[500:] == TerrainClass.GROUND).all()             # the ground is not eaten
+    # without any free-space evidence nothing changes
+    none = remove_transients(_cloud(xyz), labels, _rays(o[:0], ends[:0]), max_step_m=0.15)
+    assert (none.labels == labels.labels).all()
+
+
+def test_people_leave_less_phantom_obstacle_and_real_obstacles_stay(tmp_path):
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.evaluate import evaluate
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="open", seed=0, duration_s=60.0))  # people cross the path here
+    scores = {}
+    for flag in ("true", "false"):
+        cfg = load_config(None, ["terrain.method=grid", f"terrain.remove_transients={flag}"])
+        tr = truth.trajectory
+        cloud = pipeline.accumulate(survey.inclined, survey.rig.inclined, tr, 0.1, 5.6)
+        labels = pipeline.terrain(cloud, cfg)
+        if flag == "true":
+            labels = pipeline.without_transients(cloud, labels, survey, tr, cfg)
+        layers = pipeline.build_layers(cloud, labels, cfg.polygons, cfg.vehicle.width_m / 2, tr.xyz_m[:, :2])
+        res = pipeline.Result(tr, cloud, labels, layers, truth.georef, cfg, "x")
+        pipeline.export(res, survey, [tmp_path / f"{flag}.gpkg"])
+        scores[flag] = evaluate(tmp_path / f"{flag}.gpkg", truth)
+    on, off = scores["true"], scores["false"]
+    assert off.phantom_people_area_m2 > 0.5 and on.phantom_people_area_m2 < 0.6 * off.phantom_people_area_m2
+    assert on.obstacle_recall == off.obstacle_recall == 1.0
