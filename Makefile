@@ -23,6 +23,7 @@ bench: install
 	cd tests/benchmarks && ../../$(BIN)/python bench_export.py
 	$(BIN)/python tests/benchmarks/bench_localise.py
 	$(BIN)/python tests/benchmarks/bench_capture.py
+	$(BIN)/python tests/benchmarks/bench_terrain.py
 
 system:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

@@ -32,7 +32,10 @@ def _fill_unobserved(z: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return z[tuple(idx)]
 
 
-def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_m: float = CELL_M) -> TerrainLabels:
+def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_m: float = CELL_M,
+               windows_m: tuple[float, ...] = WINDOWS_M) -> TerrainLabels:
+    """`cell_m`/`windows_m`: 0.2 m and up to 2.4 m for a car's laser; an airborne survey (roofs of
+    20 m) wants about 1 m cells and windows up to the largest building."""
     n = len(cloud)
     if n == 0:
         return TerrainLabels(np.zeros(0, np.uint8), "grid", np.zeros(0, np.float32))
@@ -51,7 +54,7 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     surface = _fill_unobserved(np.where(observed, zmin, 0.0), observed)
     ground = surface.copy()
     nonground = np.zeros_like(observed)
-    for w in WINDOWS_M:
+    for w in windows_m:
         k = max(3, int(round(w / cell_m)) | 1)
         opened = ndimage.grey_opening(ground, size=(k, k))
         nonground |= (surface - opened) > (max_step_m + SLOPE_ALLOWANCE * w / 2)
