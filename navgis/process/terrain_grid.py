@@ -11,9 +11,9 @@ ground (a pit floor, a step down, a drop-off) is negative. A cell whose ground i
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
-from ..geometry.raster import Grid
 from ..model import PointCloud, TerrainClass, TerrainLabels
 
 CELL_M = 0.2
@@ -32,24 +32,65 @@ def _fill_unobserved(z: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return z[tuple(idx)]
 
 
+@njit(cache=True, nogil=True)
+def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
+    """One pass over the points: the grid's extent, each point's cell (-1 when not finite), the
+    lowest return per cell. By hand (numba) because numpy needs five passes and np.minimum.at."""
+    n = xyz.shape[0]
+    x_lo = y_lo = np.inf
+    x_hi = y_hi = -np.inf
+    for k in range(n):
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
+            x_lo, x_hi = min(x_lo, x), max(x_hi, x)
+            y_lo, y_hi = min(y_lo, y), max(y_hi, y)
+    cells = np.full(n, -1, dtype=np.int64)
+    if not np.isfinite(x_lo):
+        return cells, np.full((0, 0), np.inf), 0.0, 0.0
+    x0 = np.floor(x_lo / cell) * cell - margin * cell
+    y0 = np.floor(y_lo / cell) * cell - margin * cell
+    nx = int(np.floor((x_hi - x0) / cell)) + 1 + margin
+    ny = int(np.floor((y_hi - y0) / cell)) + 1 + margin
+    zmin = np.full((ny, nx), np.inf)
+    for k in range(n):
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
+            i, j = int((y - y0) / cell), int((x - x0) / cell)
+            cells[k] = i * nx + j
+            if z < zmin[i, j]:
+                zmin[i, j] = z
+    return cells, zmin, x0, y0
+
+
+@njit(cache=True, nogil=True)
+def _classify(xyz, cells, ground, closing, steep, negative, max_step):  # pragma: no cover - numba
+    n = xyz.shape[0]
+    labels = np.zeros(n, dtype=np.uint8)           # UNKNOWN where not finite
+    height = np.full(n, np.nan, dtype=np.float32)
+    for k in range(n):
+        c = cells[k]
+        if c < 0:
+            continue
+        h = xyz[k, 2] - ground[c]
+        lab = 1                                     # GROUND
+        if h > max_step or steep[c]:
+            lab = 2                                 # OBSTACLE
+        elif negative[c]:
+            lab = 3                                 # NEGATIVE
+        labels[k] = lab
+        height[k] = ground[c] - closing[c] if lab == 3 else h
+    return labels, height
+
+
 def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_m: float = CELL_M,
                windows_m: tuple[float, ...] = WINDOWS_M) -> TerrainLabels:
     """`cell_m`/`windows_m`: 0.2 m and up to 2.4 m for a car's laser; an airborne survey (roofs of
     20 m) wants about 1 m cells and windows up to the largest building."""
-    n = len(cloud)
-    if n == 0:
+    if len(cloud) == 0:
         return TerrainLabels(np.zeros(0, np.uint8), "grid", np.zeros(0, np.float32))
-    xyz = cloud.xyz_m.astype(np.float64)
-    finite = np.all(np.isfinite(xyz), axis=1)
-    labels = np.full(n, TerrainClass.UNKNOWN, dtype=np.uint8)
-    height = np.full(n, np.nan, dtype=np.float32)
-    if not finite.any():
-        return TerrainLabels(labels, "grid", height)
-    p = xyz[finite]
-    grid = Grid.covering(p[:, :2], cell_m)
-    i, j = grid.index(p[:, :2])
-    zmin = np.full((grid.ny, grid.nx), np.inf)
-    np.minimum.at(zmin, (i, j), p[:, 2])
+    cells, zmin, _, _ = _bin_lowest(cloud.xyz_m, float(cell_m), 1)
+    if zmin.size == 0:
+        return TerrainLabels(np.zeros(len(cloud), np.uint8), "grid", np.full(len(cloud), np.nan, np.float32))
     observed = np.isfinite(zmin)
     surface = _fill_unobserved(np.where(observed, zmin, 0.0), observed)
     ground = surface.copy()
@@ -66,13 +107,6 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     gy, gx = np.gradient(ndimage.uniform_filter(ground, 3), cell_m)
     near_drop = ndimage.binary_dilation(negative, iterations=2)  # a drop's walls are the drop, not a slope
     steep = observed & ~near_drop & (np.hypot(gx, gy) > np.tan(np.deg2rad(max_slope_deg)))
-    h = p[:, 2] - ground[i, j]
-    lab = np.full(len(p), TerrainClass.GROUND, dtype=np.uint8)
-    lab[h > max_step_m] = TerrainClass.OBSTACLE
-    lab[steep[i, j]] = TerrainClass.OBSTACLE
-    lab[negative[i, j] & (h <= max_step_m)] = TerrainClass.NEGATIVE
-    hneg = ground[i, j] - closing[i, j]
-    height_out = np.where(lab == TerrainClass.NEGATIVE, hneg, h)
-    labels[finite] = lab
-    height[finite] = height_out
+    labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), closing.ravel(), steep.ravel(), negative.ravel(),
+                               float(max_step_m))
     return TerrainLabels(labels, "grid", height)
