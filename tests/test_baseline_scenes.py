@@ -15,7 +15,10 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 def _table() -> dict[str, list[float]]:
     rows = {}
-    for m in re.finditer(r"^\| (plaza|ramp|open) \| (.+) \|$", README.read_text(), re.M):
+    text = README.read_text()
+    section = text[text.index("The same baseline on the other scenes"):]
+    section = section[:section.index("\n\n", section.index("| scene"))]
+    for m in re.finditer(r"^\| (plaza|ramp|open) \| (.+) \|$", section, re.M):
         rows[m.group(1)] = [float(v) for v in re.findall(r"[0-9.]+", m.group(2))]
     return rows
 
