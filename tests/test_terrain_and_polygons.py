@@ -177,3 +177,22 @@ def test_unknown_is_what_no_beam_reached_and_never_navigable(short_result, short
     pipeline.export(short_result, short_sim[0], [tmp_path / "u.gpkg"])
     with fiona.open(tmp_path / "u.gpkg", layer="unknown") as src:
         assert len(src) == 1 and src.schema["geometry"] == "MultiPolygon"
+
+
+def test_grid_terrain_takes_nans_and_empty_clouds_and_transients_take_no_rays():
+    from navgis.process.terrain_grid import label_grid
+    from navgis.process.transients import remove_transients
+
+    rng = np.random.default_rng(2)
+    xyz = np.column_stack([rng.uniform(0, 10, 5000), rng.uniform(0, 10, 5000), rng.normal(0, 0.01, 5000)])
+    xyz[:3000:7] = np.nan                                    # a few NaN rows among good points
+    xyz[10, 2] = np.inf
+    n = len(xyz)
+    cloud = PointCloud(xyz, np.arange(n), np.zeros(n, np.int32), np.zeros((n, 3)))
+    lab = label_grid(cloud, 0.15, 15.0)
+    bad = ~np.isfinite(xyz).all(axis=1)
+    assert (lab.labels[bad] == TerrainClass.UNKNOWN).all() and (lab.labels[~bad] == TerrainClass.GROUND).all()
+    assert len(label_grid(PointCloud.empty(), 0.15, 15.0).labels) == 0
+    all_nan = PointCloud(np.full((4, 3), np.nan), np.arange(4), np.zeros(4, np.int32), np.zeros((4, 3)))
+    assert (label_grid(all_nan, 0.15, 15.0).labels == TerrainClass.UNKNOWN).all()
+    assert remove_transients(cloud, lab, PointCloud.empty(), 0.15) is lab   # nothing to reason with: unchanged
