@@ -16,7 +16,7 @@ from .errors import InputError, NavgisError
 from .export.features import LayerSet, build_layer_set
 from .geometry.georef import baseline_georeference
 from .geometry.polygons import build_layers
-from .model import Georeference, LaserScans, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
+from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
 from .process.accumulate import accumulate
 from .process.dead_reckoning import dead_reckon, from_pose_odometry
 from .process.terrain_ransac import label_ransac
@@ -89,17 +89,9 @@ def without_transients(cloud: PointCloud, labels: TerrainLabels, survey: Survey,
     """The horizontal laser's beams, as free-space evidence against obstacles that moved."""
     from .process.transients import remove_transients
 
-    h = survey.horizontal
-    if h is None or survey.rig.horizontal is None or len(h) == 0:
-        return labels
-    k, carve_m = config.terrain.transient_scan_stride, 15.0
-    ranges = h.ranges_m[::k]
-    sub = LaserScans(h.sensor, h.spec, h.stamp_ns[::k], ranges)
-    rays = accumulate(sub, survey.rig.horizontal, trajectory, config.accumulation.min_range_m, carve_m)
-    # A beam that returned nothing (or beyond the carving range) saw free space out to that range.
-    far = np.where(np.isposinf(ranges) | (np.isfinite(ranges) & (ranges > carve_m)), carve_m, np.nan).astype(np.float32)
-    open_rays = accumulate(LaserScans(h.sensor, h.spec, h.stamp_ns[::k], far), survey.rig.horizontal, trajectory)
-    return remove_transients(cloud, labels, rays, config.vehicle.max_step_m, open_rays=open_rays)
+    k = config.terrain.transient_scan_stride
+    lasers = [(survey.horizontal, survey.rig.horizontal, k), (survey.inclined, survey.rig.inclined, 1)]
+    return remove_transients(cloud, labels, lasers, trajectory, config.vehicle.max_step_m)
 
 
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:

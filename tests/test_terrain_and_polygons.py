@@ -195,4 +195,3 @@ def test_grid_terrain_takes_nans_and_empty_clouds_and_transients_take_no_rays():
     assert len(label_grid(PointCloud.empty(), 0.15, 15.0).labels) == 0
     all_nan = PointCloud(np.full((4, 3), np.nan), np.arange(4), np.zeros(4, np.int32), np.zeros((4, 3)))
     assert (label_grid(all_nan, 0.15, 15.0).labels == TerrainClass.UNKNOWN).all()
-    assert remove_transients(cloud, lab, PointCloud.empty(), 0.15) is lab   # nothing to reason with: unchanged

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from navgis.model import PointCloud, TerrainClass, TerrainLabels
+from navgis.model import (UTM_30LX, LaserMount, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory,
+                          mount_matrix)
 from navgis.process.transients import remove_transients
 
 
@@ -13,36 +14,32 @@ def _cloud(xyz: np.ndarray) -> PointCloud:
     return PointCloud(xyz, np.arange(n, dtype=np.int64), np.zeros(n, np.int32), np.zeros((n, 3)))
 
 
-def _rays(origins: np.ndarray, ends: np.ndarray) -> PointCloud:
-    n = len(ends)
-    return PointCloud(ends, np.arange(n, dtype=np.int64), np.zeros(n, np.int32), origins)
-
-
 def test_a_post_that_stops_the_beams_stays_and_a_person_who_walked_off_goes():
     rng = np.random.default_rng(0)
-    # the post's face towards the lasers (both see the same side of it as the car goes by)
+    # the post's face towards the laser (both lasers see the same side of it as the car goes by)
     post = np.column_stack([rng.uniform(4.95, 4.97, 200), rng.uniform(-0.05, 0.05, 200), rng.uniform(0.2, 1.0, 200)])
     person = np.column_stack([rng.uniform(4.8, 5.2, 300), rng.uniform(1.8, 2.2, 300), rng.uniform(0.2, 1.7, 300)])
     ground = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(-3, 3, 2000), np.zeros(2000)])
     xyz = np.vstack([post, person, ground])
     lab = np.r_[np.full(500, TerrainClass.OBSTACLE), np.full(2000, TerrainClass.GROUND)].astype(np.uint8)
     labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
-    # A level laser at 0.45 m sweeping from the origin: beams towards the post end on it; beams
-    # towards where the person stood go through (they had left) and end on a wall at 10 m.
-    angles = np.linspace(-0.6, 0.6, 2001)
-    o = np.zeros((len(angles), 3))
-    o[:, 2] = 0.45
-    d = np.column_stack([np.cos(angles), np.sin(angles)])
-    to_post = np.abs(np.arctan2(0.0, 5.0) - angles) < np.arctan2(0.05, 5.0)
-    r = np.where(to_post, 4.96 / np.cos(angles), 10.0 / np.cos(angles))  # on the post's face
-    ends = np.column_stack([d * r[:, None], np.full(len(angles), 0.45)])
-    out = remove_transients(_cloud(xyz), labels, _rays(o, ends), max_step_m=0.15)
-    assert (out.labels[:200] == TerrainClass.OBSTACLE).all()           # the post: every beam stopped on it
+    # A car standing still for a second; a level UTM-30LX at 0.45 m. Beams towards the post end on
+    # it; beams towards where the person stood go through (they had left) to a wall at x = 10 m;
+    # beyond 60 degrees nothing returns (+inf).
+    mount = LaserMount("horizontal", UTM_30LX, mount_matrix((0.0, 0.0, 0.45), (0.0, 0.0, 0.0)))
+    a = UTM_30LX.angles_rad
+    to_post = np.abs(a) < np.arctan2(0.05, 4.96)
+    r = np.where(to_post, 4.96 / np.cos(a), np.where(np.abs(a) < np.deg2rad(60), 10.0 / np.cos(a), np.inf))
+    stamps = np.arange(20, dtype=np.int64) * 25_000_000
+    scans = LaserScans("horizontal", UTM_30LX, stamps, np.tile(r.astype(np.float32), (20, 1)))
+    t = np.array([0, 1_000_000_000], dtype=np.int64)
+    still = Trajectory(t, np.zeros((2, 3)), np.zeros((2, 3)), np.ones(2))
+    out = remove_transients(_cloud(xyz), labels, [(scans, mount, 1)], still, max_step_m=0.15)
+    assert (out.labels[:200] == TerrainClass.OBSTACLE).all()             # the post: every beam stopped on it
     assert (out.labels[200:500] == TerrainClass.TRANSIENT).mean() > 0.95  # the person: seen through
-    assert (out.labels[500:] == TerrainClass.GROUND).all()             # the ground is not eaten
-    # without any free-space evidence nothing changes
-    none = remove_transients(_cloud(xyz), labels, _rays(o[:0], ends[:0]), max_step_m=0.15)
-    assert (none.labels == labels.labels).all()
+    assert (out.labels[500:] == TerrainClass.GROUND).all()               # the ground is not eaten
+    # no laser, no evidence: nothing changes
+    assert remove_transients(_cloud(xyz), labels, [(None, None, 1)], still, 0.15) is labels
 
 
 def test_people_leave_less_phantom_obstacle_and_real_obstacles_stay(tmp_path):
@@ -60,6 +57,7 @@ def test_people_leave_less_phantom_obstacle_and_real_obstacles_stay(tmp_path):
         labels = pipeline.terrain(cloud, cfg)
         if flag == "true":
             labels = pipeline.without_transients(cloud, labels, survey, tr, cfg)
+            assert (labels.labels == TerrainClass.TRANSIENT).sum() > 500
         layers = pipeline.build_layers(cloud, labels, cfg.polygons, cfg.vehicle.width_m / 2, tr.xyz_m[:, :2])
         res = pipeline.Result(tr, cloud, labels, layers, truth.georef, cfg, "x")
         pipeline.export(res, survey, [tmp_path / f"{flag}.gpkg"])

@@ -2,134 +2,153 @@
 
 A pole stops every beam aimed at it; a person standing somewhere for a moment lets the beams
 through before and after. The horizontal laser sweeps the whole site at knee height 40 times a
-second, so it says, for each cell where the inclined laser found an obstacle, how often that
-cell's obstacle band (from the step height to the obstacle's top) was crossed by a beam that went
-on to hit something farther away (seen free), and how often a beam ended there (seen occupied).
-A cell seen free more than twice as often as occupied held something that moved; its points
-become TRANSIENT and leave no phantom obstacle. The ground under it stays as it was, so nothing
-real is eaten: only obstacle points are relabelled.
+second, so for each cell where the inclined laser found an obstacle it says how often the cell's
+obstacle band (from the step height to the obstacle's top) was crossed by a beam that went on
+(seen free), and how often a beam ended there (seen occupied). A cell seen free more than twice
+as often as occupied held something that moved; its points become TRANSIENT and leave no phantom
+obstacle. Only obstacle points are relabelled, so no real ground is eaten.
 
-The traversal is written by hand (numba): no library walks rays through a 2D grid against a
-sparse set of cells at this rate; open3d's and OctoMap's ray casting build full 3D voxel maps.
+The test runs backwards, like a z-buffer. Each obstacle cell is projected into each scan's polar
+frame, and the beam aimed at it says whether it ended short of, in, or beyond the cell. That
+costs scans × obstacle cells, not beams × cells walked, and a no-return beam (+inf) is free
+space with no special case. Written by hand (numba): open3d and OctoMap ray-cast into full 3D
+voxel maps, which is far more work than this question needs.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
-from ..geometry.raster import Grid
-from ..model import PointCloud, TerrainClass, TerrainLabels
+from ..model import LaserMount, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory
+from ..model.rotation import rpy_matrices
 
 CELL_M = 0.2        # a person's footprint: enough beams per cell to tell
-FINE_CELL_M = 0.05  # fine enough that a beam passing a 10 cm post misses the post's cells
-COARSE_M = 0.4      # cells that mark where any obstacle is, so beams cross open ground in big steps
+FINE_CELL_M = 0.05  # fine enough that a beam passing a 10 cm post is not aimed at the post's cells
 TOP_MARGIN_M = 0.05   # a beam grazing an obstacle's top is no evidence that it moved
+FREE_RANGE_M = 15.0   # a beam that returned nothing saw free space this far, or to the laser's range
 
 
 @njit(cache=True, nogil=True)
-def _walk(origin, end, ends_on_return, cell_id, coarse, x0, y0, cell, big, band_lo, band_hi, passes, hits):  # pragma: no cover - numba
-    """Step along each beam: across open ground by the distance to the nearest big cell holding an
-    obstacle (`coarse`, a chessboard distance transform), finely (a third of a cell) inside big
-    cells that hold one, so thin posts are not stepped over."""
-    ny, nx = cell_id.shape
-    cny, cnx = coarse.shape
-    for r in range(origin.shape[0]):
-        ox, oy, oz = origin[r, 0], origin[r, 1], origin[r, 2]
-        ex, ey, ez = end[r, 0], end[r, 1], end[r, 2]
-        dx, dy = ex - ox, ey - oy
-        length = np.sqrt(dx * dx + dy * dy)
-        if length < 1e-6:
-            continue
-        ux, uy = dx / length, dy / length
-        s = 0.0
-        last = -1
-        while s < length:
-            px, py = ox + s * ux - x0, oy + s * uy - y0
-            if px < 0 or py < 0:
-                s += 0.5 * big
+def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_min, inc, free_m, passes, hits):  # pragma: no cover
+    """origins (S, K, 3), rots (S, K, 3, 3): K poses along each sweep, so each beam is placed with
+    the pose of its own time (the URG sweeps for 67 ms while the car moves and turns). A beam
+    that returned nothing saw free space out to `free_m` (no farther than the laser's range)."""
+    n_scans, n_beams = ranges.shape
+    n_sub = origins.shape[1]
+    for s in range(n_scans):
+        mx, my = origins[s, n_sub // 2, 0], origins[s, n_sub // 2, 1]
+        for c in range(cell_xy.shape[0]):
+            ddx, ddy = cell_xy[c, 0] - mx, cell_xy[c, 1] - my
+            if ddx * ddx + ddy * ddy > (free_m + 1.0) ** 2:  # out of reach this scan: skip the trigonometry
                 continue
-            ci, cj = int(py / big), int(px / big)
-            if ci >= cny or cj >= cnx:
-                s += 0.5 * big
+            k = n_sub // 2
+            b = -1
+            for _ in range(2):  # aim with the mid-sweep pose, then again with the aimed beam's own pose
+                dx, dy = cell_xy[c, 0] - origins[s, k, 0], cell_xy[c, 1] - origins[s, k, 1]
+                theta = np.arctan2(rots[s, k, 0, 1] * dx + rots[s, k, 1, 1] * dy, rots[s, k, 0, 0] * dx + rots[s, k, 1, 0] * dy)
+                b = int(np.floor((theta - angle_min) / inc + 0.5))
+                if b < 0 or b >= n_beams:
+                    break
+                k = min(n_sub - 1, b * n_sub // n_beams)
+            if b < 0 or b >= n_beams:
                 continue
-            d = coarse[ci, cj]  # chessboard distance (big cells) to the nearest cell holding an obstacle
-            if d > 0:
-                s += max(0.5, d - 1.0) * big
+            ox, oy, oz = origins[s, k, 0], origins[s, k, 1], origins[s, k, 2]
+            dx, dy = cell_xy[c, 0] - ox, cell_xy[c, 1] - oy
+            rho = np.sqrt(dx * dx + dy * dy)
+            if rho < 3 * half or rho > free_m:
                 continue
-            i, j = int(py / cell), int(px / cell)
-            s += cell / 3.0
-            if i >= ny or j >= nx:
+            r = ranges[s, b]
+            if np.isnan(r) or r < 0:
                 continue
-            c = cell_id[i, j]
-            if c < 0 or c == last:
+            a = angle_min + b * inc
+            ca, sa = np.cos(a), np.sin(a)
+            wx = rots[s, k, 0, 0] * ca + rots[s, k, 0, 1] * sa
+            wy = rots[s, k, 1, 0] * ca + rots[s, k, 1, 1] * sa
+            wz = rots[s, k, 2, 0] * ca + rots[s, k, 2, 1] * sa
+            wxy = np.sqrt(wx * wx + wy * wy)
+            if wxy < 1e-6:
                 continue
-            last = c
-            if ends_on_return and length - s < 1.5 * cell:  # it ends here or next door: not a pass
+            z = oz + rho * wz / wxy
+            if z <= band_lo[c] or z >= band_hi[c] + TOP_MARGIN_M:
                 continue
-            z = oz + (s / length) * (ez - oz)
-            if band_lo[c] < z < band_hi[c]:
-                passes[c] += 1
-        if not ends_on_return:
-            continue
-        fx, fy = (ex - x0) / cell, (ey - y0) / cell
-        j, i = int(fx), int(fy)
-        if fx >= 0 and fy >= 0 and i < ny and j < nx:
-            c = cell_id[i, j]
-            if c >= 0 and band_lo[c] < ez < band_hi[c] + TOP_MARGIN_M:
+            reach = np.inf if np.isinf(r) else r * wxy
+            if reach > rho + 1.5 * half:
+                if z < band_hi[c]:
+                    passes[c] += 1
+            elif reach >= rho - 1.5 * half:
                 hits[c] += 1
 
 
-def _evidence(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float,
-              ray_sets: list[tuple[PointCloud, bool]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per obstacle point's cell at `cell_m`: (passes, hits) and the point -> cell map."""
-    grid = Grid.covering(p[:, :2], cell_m)
-    i, j = grid.index(p[:, :2])
-    cells, inverse = np.unique(i * grid.nx + j, return_inverse=True)
-    cell_id = np.full(grid.ny * grid.nx, -1, dtype=np.int64)
-    cell_id[cells] = np.arange(len(cells))
+def _cells(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float):
+    ij = np.floor(p[:, :2] / cell_m).astype(np.int64)
+    lo = ij.min(axis=0)
+    width = int(ij[:, 1].max() - lo[1]) + 1
+    keys, inverse = np.unique((ij[:, 0] - lo[0]) * width + (ij[:, 1] - lo[1]), return_inverse=True)
+    cells = np.column_stack([keys // width + lo[0], keys % width + lo[1]])
     top = np.full(len(cells), -np.inf)
     np.maximum.at(top, inverse, p[:, 2])
     base = np.full(len(cells), np.inf)
     np.minimum.at(base, inverse, ground)
-    band_lo, band_hi = base + max_step_m, top - TOP_MARGIN_M
-    k = max(1, int(round(COARSE_M / cell_m)))
-    cny, cnx = -(-grid.ny // k), -(-grid.nx // k)
-    coarse = np.zeros((cny * k, cnx * k), dtype=bool)
-    coarse[:grid.ny, :grid.nx] = (cell_id >= 0).reshape(grid.ny, grid.nx)
-    coarse = ndimage.distance_transform_cdt(~coarse.reshape(cny, k, cnx, k).any(axis=(1, 3)), metric="chessboard")
-    passes = np.zeros(len(cells), dtype=np.int64)
-    hits = np.zeros(len(cells), dtype=np.int64)
-    for rays, ends in ray_sets:
-        if rays is not None and len(rays):
-            _walk(rays.origin_m.astype(np.float64), rays.xyz_m.astype(np.float64), ends, cell_id.reshape(grid.ny, grid.nx),
-                  coarse, float(grid.x0), float(grid.y0), float(cell_m), float(k * cell_m), band_lo, band_hi, passes, hits)
+    return (cells + 0.5) * cell_m, base + max_step_m, top - TOP_MARGIN_M, inverse
+
+
+def scan_frames(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, stride: int = 1, sub: int = 8):
+    """Sensor origins (S, sub, 3) and rotations (S, sub, 3, 3) at `sub` instants along the sweep of
+    every `stride`-th scan inside the trajectory, and those scans' ranges."""
+    idx = np.arange(0, len(scans), max(1, stride))
+    sweep_ns = scans.spec.sweep_duration_s * 1e9
+    offsets = ((np.arange(sub) + 0.5) / sub * sweep_ns).astype(np.int64)
+    keep = (scans.stamp_ns[idx] >= trajectory.stamp_ns[0]) & (scans.stamp_ns[idx] + int(sweep_ns) <= trajectory.stamp_ns[-1])
+    idx = idx[keep]
+    t = (scans.stamp_ns[idx, None] + offsets[None, :]).ravel()
+    pos, rpy = trajectory.interpolate(t)
+    rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
+    origins = (pos + rot @ mount.mount[:3, 3]).reshape(len(idx), sub, 3)
+    rots = (rot @ mount.mount[:3, :3]).reshape(len(idx), sub, 3, 3)
+    return np.ascontiguousarray(origins), np.ascontiguousarray(rots), np.ascontiguousarray(scans.ranges_m[idx])
+
+
+def _evidence(p, ground, max_step_m, cell_m, sources):
+    xy, lo, hi, inverse = _cells(p, ground, max_step_m, cell_m)
+    passes = np.zeros(len(xy), dtype=np.int64)
+    hits = np.zeros(len(xy), dtype=np.int64)
+    for (origins, rots, ranges), spec in sources:
+        if len(origins):
+            _visibility(xy, lo, hi, cell_m / 2, origins, rots, ranges, spec.angle_min_rad, spec.angle_increment_rad,
+                        min(FREE_RANGE_M, spec.range_max_m), passes, hits)
     return passes, hits, inverse
 
 
-def remove_transients(cloud: PointCloud, labels: TerrainLabels, rays: PointCloud, max_step_m: float,
-                      ratio: float = 2.0, min_passes: int = 3, open_rays: PointCloud | None = None) -> TerrainLabels:
-    """Relabel positive-obstacle points in cells the beams of `rays` (origin -> return) saw free.
+Laser = tuple[LaserScans | None, LaserMount | None, int]  # scans, mount, stride
 
-    `open_rays`: beams that returned nothing (REP 117 +inf), cut at a carving range: free all along.
+
+def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Laser], trajectory: Trajectory,
+                      max_step_m: float, ratio: float = 2.0, min_passes: int = 3) -> TerrainLabels:
+    """Relabel positive-obstacle points in cells the lasers' beams saw free.
+
+    The horizontal laser crosses obstacle bands at knee height; the inclined one, whose line moves
+    on past what it just hit, crosses low ones (a person's legs were often all it saw of them).
     Evidence is gathered at two scales. At 20 cm a person's footprint collects enough beams to
-    tell; but a beam passing a 10 cm post crosses the post's 20 cm cell too, so a point whose 5 cm
-    cell keeps stopping beams stays, whatever the coarse scale says.
+    tell; but the beam aimed at a 20 cm cell can miss the 10 cm post inside it, so a point whose
+    5 cm cell keeps stopping beams stays, whatever the coarse scale says.
     """
     lab = labels.labels
     obstacle = np.flatnonzero(lab == TerrainClass.OBSTACLE)
-    if len(obstacle) == 0 or labels.height_above_ground_m is None:
+    usable = [(s, m, k) for s, m, k in lasers if s is not None and m is not None and len(s)]
+    if len(obstacle) == 0 or labels.height_above_ground_m is None or not usable or len(trajectory) < 2:
         return labels
     p = cloud.xyz_m[obstacle].astype(np.float64)
     ground = p[:, 2] - labels.height_above_ground_m[obstacle]
-    sets = [(rays, True), (open_rays, False)]
-    passes, hits, inv = _evidence(p, ground, max_step_m, CELL_M, sets)
+    sources = [(scan_frames(s, m, trajectory, k), s.spec) for s, m, k in usable]
+    passes, hits, inv = _evidence(p, ground, max_step_m, CELL_M, sources)
     moved = ((passes >= min_passes) & (passes > ratio * hits))[inv]
     if moved.any():
-        fp, fh, finv = _evidence(p[moved], ground[moved], max_step_m, FINE_CELL_M, sets)
+        fp, fh, finv = _evidence(p[moved], ground[moved], max_step_m, FINE_CELL_M, sources)
         static = ((fh >= 2) & (fp <= ratio * fh))[finv]
         moved[np.flatnonzero(moved)[static]] = False
+    if not moved.any():
+        return labels
     out = lab.copy()
     out[obstacle[moved]] = TerrainClass.TRANSIENT
     return TerrainLabels(out, labels.method, labels.height_above_ground_m)
