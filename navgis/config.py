@@ -56,6 +56,8 @@ class TerrainConfig(_Section):
     seed: int = Field(0, ge=0, description="Seed of the RANSAC sampler, so runs are reproducible.")
     remove_transients: bool = Field(True, description="Grid: drop obstacles the horizontal laser saw free at other "
                                                       "times (people walking by).")
+    missing_ground: bool = Field(True, description="Grid: inclined beams that should have met drivable ground but "
+                                                   "returned long or nothing mark a drop (a negative obstacle).")
     transient_scan_stride: int = Field(4, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "
                                                                      "for free space (4: 10 Hz of a 40 Hz laser).")
 

@@ -154,6 +154,11 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     labels = terrain(cloud, config)
     if config.terrain.method == "grid" and config.terrain.remove_transients:
         labels = without_transients(cloud, labels, survey, trajectory, config)
+    if config.terrain.method == "grid" and config.terrain.missing_ground:
+        from .process.missing_ground import add_missing_ground
+
+        cloud, labels = add_missing_ground(cloud, labels, survey.inclined, survey.rig.inclined, trajectory,
+                                           config.vehicle.max_slope_deg, config.vehicle.max_step_m)
     step("polygons", 0.0)
     if config.terrain.method == "grid":  # the new model: grown obstacles and reachability
         layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])

@@ -34,16 +34,23 @@ def _fill_unobserved(z: np.ndarray, observed: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
-    """One pass over the points: the grid's extent, each point's cell (-1 when not finite), the
-    lowest return per cell. By hand (numba) because numpy needs five passes and np.minimum.at."""
+    """Two passes over the points: the grid's extent, then each point's cell (-1 when not finite)
+    and the lowest return per cell. By hand (numba) because numpy needs more passes and the slow
+    np.minimum.at; `(x + y + z) * 0 == 0` is the branch-light test for all three being finite."""
     n = xyz.shape[0]
-    x_lo = y_lo = np.inf
-    x_hi = y_hi = -np.inf
+    x_lo = y_lo = np.float32(np.inf)
+    x_hi = y_hi = np.float32(-np.inf)
     for k in range(n):
         x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
-        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
-            x_lo, x_hi = min(x_lo, x), max(x_hi, x)
-            y_lo, y_hi = min(y_lo, y), max(y_hi, y)
+        if (x + y + z) * 0 == 0:
+            if x < x_lo:
+                x_lo = x
+            if x > x_hi:
+                x_hi = x
+            if y < y_lo:
+                y_lo = y
+            if y > y_hi:
+                y_hi = y
     cells = np.full(n, -1, dtype=np.int64)
     if not np.isfinite(x_lo):
         return cells, np.full((0, 0), np.inf), 0.0, 0.0
@@ -51,15 +58,16 @@ def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
     y0 = np.floor(y_lo / cell) * cell - margin * cell
     nx = int(np.floor((x_hi - x0) / cell)) + 1 + margin
     ny = int(np.floor((y_hi - y0) / cell)) + 1 + margin
-    zmin = np.full((ny, nx), np.inf)
+    zmin = np.full(ny * nx, np.inf)
+    inv = 1.0 / cell
     for k in range(n):
         x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
-        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
-            i, j = int((y - y0) / cell), int((x - x0) / cell)
-            cells[k] = i * nx + j
-            if z < zmin[i, j]:
-                zmin[i, j] = z
-    return cells, zmin, x0, y0
+        if (x + y + z) * 0 == 0:
+            c = int((y - y0) * inv) * nx + int((x - x0) * inv)
+            cells[k] = c
+            if z < zmin[c]:
+                zmin[c] = z
+    return cells, zmin.reshape(ny, nx), x0, y0
 
 
 @njit(cache=True, nogil=True)

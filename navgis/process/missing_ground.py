@@ -1,0 +1,92 @@
+"""Negative obstacles from ground that is missing: beams of the inclined laser that should have
+met the ground but returned long, or nothing at all.
+
+Points below the local ground mark a pit or a drop only when the laser reaches the bottom. A
+cliff, a deep stairwell or a quay edge returns nothing (REP 117 +inf), and a drop that is too
+steep returns long. For every beam, the range at which it would meet ground falling away at the
+vehicle's `max_slope_deg` is computed; a beam that went farther (or returned nothing) while that
+range was within the laser's reach crossed an edge the vehicle must not pass. The place where it
+would have met drivable ground becomes a NEGATIVE point, unless real ground was seen there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import LaserMount, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory
+from ..model.rotation import rpy_matrices
+
+MARGIN_M = 0.3  # range noise, and ground a little rougher than a plane
+CELL_M = 0.2
+
+
+def missing_ground_points(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, max_slope_deg: float,
+                          chunk: int = 256) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(xyz, stamp_ns, scan index, sensor origin, depth) of the points where ground went missing: each
+    at the place the beam would have met level ground, with how far the ground fell away beyond
+    the drivable slope (a lower bound: the beam found no bottom, or found it that deep)."""
+    spec = scans.spec
+    tan_s = np.tan(np.deg2rad(max_slope_deg))
+    beam = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
+    out = [[], [], [], [], []]
+    t0, t1 = trajectory.stamp_ns[0], trajectory.stamp_ns[-1]
+    for c0 in range(0, len(scans), chunk):
+        r = scans.ranges_m[c0:c0 + chunk].astype(np.float64)
+        stamps = scans.stamp_ns[c0:c0 + chunk, None] + spec.beam_offsets_ns[None, :]
+        cand = (np.isposinf(r) | (np.isfinite(r) & (r > spec.range_min_m))) & (stamps >= t0) & (stamps <= t1)
+        si, bi = np.nonzero(cand)
+        if len(si) == 0:
+            continue
+        t = stamps[si, bi]
+        pos, rpy = trajectory.interpolate(t)
+        rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
+        origin = pos + rot @ mount.mount[:3, 3]
+        d = np.einsum("nij,nj->ni", rot, beam[bi] @ mount.mount[:3, :3].T)
+        dxy = np.hypot(d[:, 0], d[:, 1])
+        h = origin[:, 2] - pos[:, 2]                     # sensor height over the ground the car stands on
+        descent = -d[:, 2] / np.maximum(dxy, 1e-9)        # how fast the beam drops per metre forward
+        steep = descent > tan_s + 1e-3
+        rho = np.where(steep, h / np.where(steep, descent - tan_s, 1.0), np.inf)  # meets ground sloping down at max
+        r_ok = rho / np.maximum(dxy, 1e-9)
+        rr = r[si, bi]
+        gone = steep & (r_ok + MARGIN_M < spec.range_max_m) & (np.isposinf(rr) | (rr > r_ok + MARGIN_M))
+        if not gone.any():
+            continue
+        g = np.flatnonzero(gone)
+        # where the beam would have met level ground: the drop lies at or before it
+        level = h[g] / descent[g]
+        at = origin[g] + d[g] * (level / dxy[g])[:, None]
+        at[:, 2] = pos[g, 2]
+        reach = np.where(np.isposinf(rr[g]), spec.range_max_m, rr[g])
+        below = pos[g, 2] - (origin[g, 2] + d[g, 2] * reach)        # how far below the car's ground it got
+        out[0].append(at)
+        out[1].append(t[g])
+        out[2].append(si[g] + c0)
+        out[3].append(origin[g])
+        out[4].append(np.maximum(below - reach * dxy[g] * tan_s, 0.0))  # beyond what the slope allows
+    if not out[0]:
+        return np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros(0)
+    return tuple(np.concatenate(x) for x in out)  # type: ignore[return-value]
+
+
+def add_missing_ground(cloud: PointCloud, labels: TerrainLabels, scans: LaserScans | None, mount: LaserMount | None,
+                       trajectory: Trajectory, max_slope_deg: float, max_step_m: float) -> tuple[PointCloud, TerrainLabels]:
+    """The cloud and labels with NEGATIVE points where ground went missing and none was seen."""
+    if scans is None or mount is None or len(scans) == 0 or len(trajectory) < 2 or labels.height_above_ground_m is None:
+        return cloud, labels
+    xyz, t, si, origin, depth = missing_ground_points(scans, mount, trajectory, max_slope_deg)
+    if len(xyz) == 0:
+        return cloud, labels
+    def cell_keys(xy: np.ndarray) -> np.ndarray:
+        ij = np.floor(xy / CELL_M).astype(np.int64) + (1 << 30)
+        return ij[:, 0] * (1 << 31) + ij[:, 1]
+
+    seen = cloud.xyz_m[labels.labels == TerrainClass.GROUND, :2].astype(np.float64)
+    keep = ~np.isin(cell_keys(xyz[:, :2]), cell_keys(seen)) & (depth > max_step_m)
+    if not keep.any():
+        return cloud, labels
+    merged = PointCloud(np.vstack([cloud.xyz_m, xyz[keep]]), np.concatenate([cloud.stamp_ns, t[keep]]),
+                        np.concatenate([cloud.scan_index, si[keep]]), np.vstack([cloud.origin_m, origin[keep]]))
+    lab = np.concatenate([labels.labels, np.full(int(keep.sum()), TerrainClass.NEGATIVE, np.uint8)])
+    height = np.concatenate([labels.height_above_ground_m, -depth[keep].astype(np.float32)])
+    return merged, TerrainLabels(lab, labels.method, height)
