@@ -30,10 +30,19 @@ def missing_ground_points(scans: LaserScans, mount: LaserMount, trajectory: Traj
     beam = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
     out = [[], [], [], [], []]
     t0, t1 = trajectory.stamp_ns[0], trajectory.stamp_ns[-1]
+    # Screen with the car level: almost every beam meets the ground well short of its r_ok, and
+    # only the rest need their own pose. 0.8 leaves room for the car's pitch and roll.
+    d0 = beam @ mount.mount[:3, :3].T
+    descent0 = -d0[:, 2] / np.maximum(np.hypot(d0[:, 0], d0[:, 1]), 1e-9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_screen = np.where(descent0 > tan_s, mount.mount[2, 3] / (descent0 - tan_s) / np.hypot(d0[:, 0], d0[:, 1]), np.inf)
+    r_screen = 0.8 * np.nan_to_num(r_screen, nan=np.inf)
+    steep0 = descent0 > 0.8 * tan_s  # beams near level never meet the ground: no ground can be missing
     for c0 in range(0, len(scans), chunk):
         r = scans.ranges_m[c0:c0 + chunk].astype(np.float64)
         stamps = scans.stamp_ns[c0:c0 + chunk, None] + spec.beam_offsets_ns[None, :]
-        cand = (np.isposinf(r) | (np.isfinite(r) & (r > spec.range_min_m))) & (stamps >= t0) & (stamps <= t1)
+        cand = ((np.isposinf(r) | (np.isfinite(r) & (r > r_screen[None, :]))) & steep0[None, :]
+                & (stamps >= t0) & (stamps <= t1))
         si, bi = np.nonzero(cand)
         if len(si) == 0:
             continue

@@ -30,7 +30,8 @@ FREE_RANGE_M = 15.0   # a beam that returned nothing saw free space this far, or
 
 
 @njit(cache=True, nogil=True)
-def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_min, inc, free_m, passes, hits):  # pragma: no cover
+def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_min, inc, cos_a, sin_a, free_m, passes,
+                hits):  # pragma: no cover
     """origins (S, K, 3), rots (S, K, 3, 3): K poses along each sweep, so each beam is placed with
     the pose of its own time (the URG sweeps for 67 ms while the car moves and turns). A beam
     that returned nothing saw free space out to `free_m` (no farther than the laser's range)."""
@@ -61,8 +62,7 @@ def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_mi
             r = ranges[s, b]
             if np.isnan(r) or r < 0:
                 continue
-            a = angle_min + b * inc
-            ca, sa = np.cos(a), np.sin(a)
+            ca, sa = cos_a[b], sin_a[b]
             wx = rots[s, k, 0, 0] * ca + rots[s, k, 0, 1] * sa
             wy = rots[s, k, 1, 0] * ca + rots[s, k, 1, 1] * sa
             wz = rots[s, k, 2, 0] * ca + rots[s, k, 2, 1] * sa
@@ -115,8 +115,9 @@ def _evidence(p, ground, max_step_m, cell_m, sources):
     hits = np.zeros(len(xy), dtype=np.int64)
     for (origins, rots, ranges), spec in sources:
         if len(origins):
+            a = spec.angles_rad
             _visibility(xy, lo, hi, cell_m / 2, origins, rots, ranges, spec.angle_min_rad, spec.angle_increment_rad,
-                        min(FREE_RANGE_M, spec.range_max_m), passes, hits)
+                        np.cos(a), np.sin(a), min(FREE_RANGE_M, spec.range_max_m), passes, hits)
     return passes, hits, inverse
 
 
