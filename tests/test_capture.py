@@ -305,3 +305,27 @@ def test_nmea_framing_resynchronises_after_garbage_and_split_reads():
     # the leading junk, the sentence cut off by another '$', the binary run; one wrong checksum
     assert f.counts.garbage == 3 and f.counts.bad_checksum == 1
     assert f.counts.fix_quality == 1 and f.counts.satellites == 8
+
+
+def test_emulate_then_capture_from_the_command_line(tmp_path):
+    """What a user without hardware does: `navgis emulate` in one terminal, `navgis capture` in another."""
+    devices = tmp_path / "devices"
+    emu = subprocess.Popen([sys.executable, "-m", "navgis", "emulate", "--dir", str(devices), "--duration", "5",
+                            "--gps-rate", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not all((devices / n).exists() for n in ("horizontal", "inclined", "gps")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        out = tmp_path / "try.mcap"
+        rec = subprocess.run([sys.executable, "-m", "navgis", "capture", "--horizontal", str(devices / "horizontal"),
+                              "--inclined", str(devices / "inclined"), "--gps", str(devices / "gps"), "-o", str(out),
+                              "--duration", "2"], capture_output=True, text=True, timeout=60)
+    finally:
+        emu.send_signal(signal.SIGINT)
+        emu.wait(timeout=10)
+    assert rec.returncode == 0, rec.stderr
+    assert "horizontal: SOKUIKI Sensor TOP-URG UTM-30LX serial H0900001, 1081 beams, 40 Hz, 60 m" in rec.stderr
+    assert "horizontal ok" in rec.stderr and "fix 1" in rec.stderr  # the live status lines
+    s = read_survey(out)
+    assert 60 <= len(s.horizontal) <= 90 and 15 <= len(s.inclined) <= 23 and len(s.nmea) >= 4
+    assert emu.returncode == 0 and not any((devices / n).exists() for n in ("horizontal", "inclined", "gps"))
