@@ -113,3 +113,54 @@ def test_the_reported_uncertainty_is_honest_about_a_wandering_bias(plaza):
         within_pos += d_pos <= 2 * g.position_sigma_m
         assert 0.5 < g.gamma_sigma_deg < 4 and 0.7 < g.position_sigma_m < 4
     assert within_gamma >= 0.8 * trials and within_pos >= 0.85 * trials
+
+
+def _campus_drive(length_m: float = 20_000.0, speed_mps: float = 1.2, rate_hz: float = 2.0):
+    """A 20 km survey of a 600 m campus, street by street (the product's real job, not a demo loop)."""
+    from navgis.model import Trajectory
+
+    rows, row_len = int(length_m // 618), 600.0
+    pts = []
+    for k in range(rows):
+        y = 18.0 * k
+        xs = np.array([0.0, row_len]) if k % 2 == 0 else np.array([row_len, 0.0])
+        pts += [(xs[0], y), (xs[1], y)]
+    pts = np.array(pts)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.r_[0, np.cumsum(seg)]
+    t = np.arange(0, s[-1] / speed_mps, 1 / rate_hz)
+    xy = np.column_stack([np.interp(t * speed_mps, s, pts[:, 0]), np.interp(t * speed_mps, s, pts[:, 1])])
+    d = np.gradient(xy, axis=0)
+    yaw = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    n = len(t)
+    return Trajectory((t * 1e9).astype(np.int64), np.column_stack([xy, np.zeros(n)]),
+                      np.column_stack([np.zeros(n), np.zeros(n), yaw]), np.ones(n))
+
+
+def test_on_a_campus_length_survey_the_gps_fit_is_within_half_a_metre_and_half_a_degree():
+    """The same receiver (sigma 2 m white, 1.5 m bias wandering over 90 s, 3 % outliers of 8-25 m)
+    over a 20 km survey: the bias averages out, and the fit meets 0.5 m / 0.5 deg, as its reported
+    sigma says it will. (On a 100 s loop no fit can: see the test above.)"""
+    from pyproj import Transformer
+
+    from navgis.geometry.georef import local_to_projected
+    from navgis.model import Georeference
+    from navgis.sim.gnss import gps_errors
+
+    tt = _campus_drive()
+    truth = Georeference(40.63314, -8.65937, 31.0, 0.0, 0.0)
+    idx = np.arange(0, len(tt), 2)  # 1 Hz fixes
+    t_s = (tt.stamp_ns[idx] - tt.stamp_ns[0]) * 1e-9
+    to_ll = Transformer.from_crs(truth.projected_crs, 4326, always_xy=True)
+    centre = tt.xyz_m[:, :2].mean(axis=0, keepdims=True)
+    for seed in range(3):
+        err, outliers = gps_errors(t_s, np.random.default_rng(seed), bias_sigma_m=1.5, bias_tau_s=90.0, white_sigma_m=2.0)
+        en = local_to_projected(tt.xyz_m[idx, :2], truth) + err
+        lon, lat = to_ll.transform(en[:, 0], en[:, 1])
+        n = len(idx)
+        g = align_to_gps(tt, GpsFixes(tt.stamp_ns[idx], lat, lon, np.zeros(n), np.ones(n), np.ones(n), np.full(n, 9)),
+                         np.zeros(3), latency_s=0.0).georef
+        d_gamma = abs((g.gamma_deg - truth.gamma_deg + 180) % 360 - 180)
+        d_pos = np.linalg.norm(lonlat_to_local(local_to_lonlat(centre, g), truth) - centre)
+        assert outliers.sum() > 300 and d_gamma < 0.5 and d_pos < 0.5
+        assert g.position_sigma_m < 0.25 and g.gamma_sigma_deg < 0.05

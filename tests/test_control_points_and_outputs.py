@@ -170,3 +170,29 @@ def test_control_points_from_csv(short_survey_file, tmp_path):
     csv.write_text("x,y\n1,2\n")
     with pytest.raises(InputError, match="expected a header row with columns name,x_m,y_m,lon_deg,lat_deg"):
         read_control_points(csv)
+
+
+def test_control_points_put_the_exported_obstacles_within_half_a_metre_of_the_truth(short_sim, tmp_path):
+    """A user clicks three places in the survey and where they are on an orthophoto (here: the
+    simulator's truth); the obstacles then land where they are, which GPS alone cannot do."""
+    from navgis import pipeline
+    from navgis.evaluate import evaluate
+
+    survey, truth = short_sim
+    first = pipeline.run(survey, load_config(None, ["localisation.method=scan-matching", "terrain.method=grid"]))
+    est, tt = first.trajectory, truth.trajectory
+    picks = np.linspace(0, len(est) - 1, 3).astype(int)
+    true_xy, _ = tt.interpolate(est.stamp_ns[picks])
+    pts = _points(truth.georef, true_xy[:, :2])
+    pts = [p.model_copy(update={"x_m": float(x), "y_m": float(y)}) for p, (x, y) in zip(pts, est.xyz_m[picks, :2])]
+    sets = ["localisation.method=scan-matching", "terrain.method=grid", "georef.control_points=[" + ", ".join(
+        f"{{ x_m = {p.x_m!r}, y_m = {p.y_m!r}, lon_deg = {p.lon_deg!r}, lat_deg = {p.lat_deg!r} }}" for p in pts) + "]"]
+    scores = {}
+    for name, cfg in (("gps", load_config(None, sets[:2] + ["georef.method=auto"])), ("control", load_config(None, sets))):
+        result = pipeline.run(survey, cfg)
+        pipeline.export(result, survey, [tmp_path / f"{name}.gpkg"])
+        scores[name] = evaluate(tmp_path / f"{name}.gpkg", truth)
+    cp = scores["control"]
+    assert cp.georef_error_m < 0.1 and cp.ate_m < 0.1
+    assert cp.obstacle_recall >= 0.95                      # every observed obstacle within 0.25 m of where it is
+    assert scores["gps"].georef_error_m > 3 * cp.georef_error_m

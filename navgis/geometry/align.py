@@ -127,16 +127,18 @@ def fit_uncertainty(a: np.ndarray, residuals: np.ndarray, t_s: np.ndarray, bias_
     white = float(np.sqrt(np.mean(np.diff(residuals, axis=0) ** 2) / 2))
     rng = np.random.default_rng(seed)
     c = a - a.mean(axis=0)
-    gammas, shifts = [], []
     decay = np.exp(-np.diff(t_s, prepend=t_s[0]) / max(bias_tau_s, 1e-6))
-    for _ in range(trials):
-        bias = np.empty((n, 2))
-        b = rng.normal(0.0, bias_sigma_m, 2)
-        for k in range(n):
-            b = decay[k] * b + np.sqrt(1 - decay[k] ** 2) * rng.normal(0.0, bias_sigma_m, 2)
-            bias[k] = b
-        e = bias + rng.normal(0.0, white, (n, 2))
-        r, t, _ = weighted_similarity(c, c + e, np.ones(n))
+    # All trials at once: the Gauss-Markov recursion steps through time, vectorised over trials.
+    bias = np.empty((n, trials, 2))
+    b = rng.normal(0.0, bias_sigma_m, (trials, 2))
+    kicks = rng.normal(0.0, bias_sigma_m, (n, trials, 2)) * np.sqrt(1 - decay ** 2)[:, None, None]
+    for k in range(n):
+        b = decay[k] * b + kicks[k]
+        bias[k] = b
+    e = bias + rng.normal(0.0, white, (n, trials, 2))
+    gammas, shifts = [], []
+    for j in range(trials):
+        r, t, _ = weighted_similarity(c, c + e[:, j], np.ones(n))
         gammas.append(np.arctan2(r[1, 0], r[0, 0]))
         shifts.append(t)
     return float(np.rad2deg(np.std(gammas))), float(np.sqrt(np.mean(np.sum(np.square(shifts), axis=1))))
