@@ -58,8 +58,9 @@ class TerrainConfig(_Section):
                                                       "times (people walking by).")
     missing_ground: bool = Field(True, description="Grid: inclined beams that should have met drivable ground but "
                                                    "returned long or nothing mark a drop (a negative obstacle).")
-    transient_scan_stride: int = Field(4, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "
-                                                                     "for free space (4: 10 Hz of a 40 Hz laser).")
+    transient_scan_stride: int = Field(8, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "
+                                                                     "for free space (8: 5 Hz of a 40 Hz laser; "
+                                                                     "the inclined laser's scans are all used).")
 
 
 class PolygonConfig(_Section):

@@ -8,7 +8,7 @@
   ground precision / recall / F1.
 - Obstacle clustering: navgis's 8-connected grid components against open3d's `cluster_dbscan`
   on the same obstacle points: time, and agreement (adjusted Rand index) between the two.
-- The whole terrain stage (labels + transient removal), points per second on one core.
+- The whole terrain stage (labels, transient removal, missing ground), points per second on one core.
 Medians of `--runs`, after a warm-up (numba compiles once).
 """
 
@@ -84,9 +84,15 @@ def main() -> None:
     t_o3d, _ = _median_time(lambda: pc.segment_plane(0.05, 3, 1000), args.runs)
     report["ground_sim_plaza"] = {"points": len(cloud), "navgis_grid_s": round(t_grid, 4), "open3d_segment_plane_s": round(t_o3d, 4),
                                   "speedup": round(t_o3d / t_grid, 1)}
-    t_all, _ = _median_time(lambda: pipeline.without_transients(cloud, label_grid(cloud, 0.15, 15.0), survey,
-                                                               truth.trajectory, cfg), args.runs)
-    report["terrain_stage_points_per_s"] = {"labels_only": round(len(cloud) / t_grid), "with_transient_removal": round(len(cloud) / t_all)}
+    from navgis.process.missing_ground import add_missing_ground
+
+    def whole_stage():
+        lab = pipeline.without_transients(cloud, label_grid(cloud, 0.15, 15.0), survey, truth.trajectory, cfg)
+        return add_missing_ground(cloud, lab, survey.inclined, survey.rig.inclined, truth.trajectory, 15.0, 0.15)
+
+    t_all, _ = _median_time(whole_stage, args.runs)
+    report["terrain_stage_points_per_s"] = {"labels_only": round(len(cloud) / t_grid),
+                                            "labels_transients_missing_ground": round(len(cloud) / t_all)}
     obstacle = cloud.xyz_m[labels.labels == TerrainClass.OBSTACLE].astype(np.float64)
     t_ours, (ours, n_ours) = _median_time(lambda: cluster_points(obstacle[:, :2], cfg.polygons.cluster_cell_m), args.runs)
     po = o3d.geometry.PointCloud()
