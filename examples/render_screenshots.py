@@ -15,7 +15,7 @@ from navgis.gui.app import MainWindow
 def main(survey: str, out_dir: str) -> None:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     w = MainWindow()
-    w.resize(1000, 760)
+    w.resize(1400, 800)
     w.show()
     if not w.open_survey(Path(survey)):
         sys.exit(w.status.text())

@@ -66,3 +66,51 @@ def test_bad_survey_shows_a_message_and_keeps_the_window(window, qtbot, tmp_path
     assert "not a format navgis reads" in window.status.text()
     assert not window.open_survey(tmp_path / "missing.mcap")
     assert "no such survey" in window.status.text()
+
+
+def test_the_parameters_panel_is_generated_from_the_config_models(window):
+    from PySide6.QtWidgets import QComboBox, QDoubleSpinBox, QSpinBox
+
+    from navgis.config import NavgisConfig
+
+    editors = window.parameters.editors
+    # every scalar key of every section has an editor; the description is its tooltip
+    for section in NavgisConfig.model_fields:
+        for key, field in type(getattr(window.config, section)).model_fields.items():
+            if field.annotation in (bool, int, float, str) or key == "method":
+                assert f"{section}.{key}" in editors, key
+                assert editors[f"{section}.{key}"].toolTip() == field.description
+    step = editors["vehicle.max_step_m"]
+    assert isinstance(step, QDoubleSpinBox) and (step.minimum(), step.maximum()) == (0.0001, 2.0)  # Field(gt=0, le=2)
+    assert isinstance(editors["terrain.method"], QComboBox) and editors["terrain.method"].count() == 2
+    assert isinstance(editors["terrain.transient_scan_stride"], QSpinBox)
+    assert editors["georef.gamma_deg"].text() == "unset"  # optional keys show their unset state
+    editors["terrain.method"].setCurrentText("grid")
+    step.setValue(0.2)
+    editors["georef.gamma_deg"].setValue(12.5)
+    assert window.config.terrain.method == "grid" and window.config.vehicle.max_step_m == 0.2
+    assert window.config.georef.gamma_deg == 12.5
+
+
+def test_a_project_saved_by_the_app_exports_in_the_cli_exactly_as_in_the_app(window, qtbot, short_survey_file, tmp_path):
+    assert window.open_survey(short_survey_file)
+    window.parameters.editors["polygons.hull"].setCurrentText("concave")
+    window.parameters.editors["georef.gamma_deg"].setValue(-7.25)
+    project = window.save_project(tmp_path / "plaza.navgis.toml")
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None, timeout=60_000)
+    window.export([tmp_path / "gui.kml"])
+    r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()
+    # a fresh window opens the project with the same settings
+    other = MainWindow()
+    qtbot.addWidget(other)
+    assert other.open_project(project)
+    assert other.config == window.config and other.survey_path == short_survey_file.resolve()
+    assert other.parameters.editors["georef.gamma_deg"].value() == -7.25
+    # a project whose survey moved: a message, and the open project is untouched
+    moved = tmp_path / "moved.navgis.toml"
+    moved.write_text(project.read_text().replace('survey = "', 'survey = "gone/'))
+    assert not other.open_project(moved)
+    assert "is not there any more" in other.status.text() and other.project_path == project

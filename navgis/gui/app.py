@@ -6,15 +6,16 @@ import sys
 from queue import Empty
 from pathlib import Path
 
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QAction
-from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QVBoxLayout, QWidget)
 
 from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
 from .map_view import MapView
+from .parameters import ParametersPanel
 from .worker import PipelineRun
 
 
@@ -54,9 +55,18 @@ class MainWindow(QMainWindow):
         central = QWidget()
         central.setLayout(box)
         self.setCentralWidget(central)
-        open_action = QAction("&Open survey…", self)
-        open_action.triggered.connect(self._open_dialog)
-        self.menuBar().addMenu("&File").addAction(open_action)
+        self.parameters = ParametersPanel(self.config)
+        self.parameters.changed.connect(self._on_parameters)
+        dock = QDockWidget("Parameters", self)
+        dock.setWidget(self.parameters)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, dock)
+        self.project_path: Path | None = None
+        menu = self.menuBar().addMenu("&File")
+        for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
+                           ("&Save project as…", self._save_project_dialog)):
+            action = QAction(text, self)
+            action.triggered.connect(slot)
+            menu.addAction(action)
 
     # -- actions -------------------------------------------------------------------------
     def open_survey(self, path: Path) -> bool:
@@ -70,6 +80,38 @@ class MainWindow(QMainWindow):
         self.process_button.setEnabled(True)
         self.export_button.setEnabled(False)
         return True
+
+    def open_project(self, path: Path) -> bool:
+        """Load a project (survey + config); a bad one leaves the open project as it was."""
+        from ..project import load_project
+
+        try:
+            proj = load_project(path)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return False
+        self.config = proj.config
+        self.parameters.set_config(proj.config)
+        self.project_path = Path(path)
+        self.open_survey(proj.survey)
+        self.status.setText(f"project: {path} (survey {proj.survey})")
+        return True
+
+    def save_project(self, path: Path) -> Path | None:
+        """What `navgis export --project` reads: the survey and the configuration in force."""
+        from ..project import save_project
+
+        if self.survey_path is None:
+            self.show_error("nothing to save: open a survey first")
+            return None
+        try:
+            written = save_project(path, self.survey_path, self.config)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return None
+        self.project_path = written
+        self.status.setText(f"saved {written}")
+        return written
 
     def process(self) -> None:
         if self.survey_path is None or self._run is not None:
@@ -140,6 +182,21 @@ class MainWindow(QMainWindow):
     def _on_failed(self, message: str) -> None:
         self.progress.setValue(0)
         self.show_error(message)
+
+    def _on_parameters(self, config: NavgisConfig) -> None:
+        self.config = config
+        if self.result is not None:
+            self.status.setText("parameters changed: Process again to see them")
+
+    def _open_project_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Open project", "", "navgis projects (*.toml);;All files (*)")
+        if path:
+            self.open_project(Path(path))
+
+    def _save_project_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save project", "", "navgis projects (*.toml)")
+        if path:
+            self.save_project(Path(path))
 
     def _open_dialog(self) -> None:
         path, _ = QFileDialog.getOpenFileName(

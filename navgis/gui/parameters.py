@@ -1,0 +1,151 @@
+"""The Parameters panel, generated from the config models: one editor per key, the key's
+description as its tooltip, its pydantic limits as the editor's bounds. Nothing here names a
+key, so a key added to config.py appears here by itself."""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any, Literal, get_args, get_origin
+
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGroupBox, QLineEdit, QScrollArea,
+                               QSpinBox, QVBoxLayout, QWidget)
+
+from ..config import NavgisConfig, config_from_dict
+from ..errors import ConfigError
+
+UNSET = "unset"
+
+
+def _bounds(field: Any, step: float) -> tuple[float | None, float | None]:
+    """pydantic's Field(ge=, gt=, le=, lt=) as inclusive spin-box limits (a strict one moves by `step`)."""
+    lo = hi = None
+    for m in field.metadata:
+        if getattr(m, "ge", None) is not None:
+            lo = float(m.ge)
+        if getattr(m, "gt", None) is not None:
+            lo = float(m.gt) + step
+        if getattr(m, "le", None) is not None:
+            hi = float(m.le)
+        if getattr(m, "lt", None) is not None:
+            hi = float(m.lt) - step
+    return lo, hi
+
+
+def _scalar(annotation: Any) -> tuple[Any, bool]:
+    """(the scalar type, whether None is allowed), or (None, _) for what the panel does not edit."""
+    optional = False
+    if get_origin(annotation) in (typing.Union, types.UnionType):
+        args = [a for a in get_args(annotation) if a is not type(None)]
+        optional = len(args) < len(get_args(annotation))
+        annotation = args[0] if len(args) == 1 else None
+    if annotation in (bool, int, float, str) or get_origin(annotation) is Literal:
+        return annotation, optional
+    return None, optional
+
+
+class ParametersPanel(QScrollArea):
+    changed = Signal(object)  # the new NavgisConfig
+
+    def __init__(self, config: NavgisConfig) -> None:
+        super().__init__()
+        self.setWidgetResizable(True)
+        self.editors: dict[str, QWidget] = {}
+        self._config = config
+        body = QWidget()
+        lay = QVBoxLayout(body)
+        for section_name in NavgisConfig.model_fields:
+            section = getattr(config, section_name)
+            box = QGroupBox(section_name)
+            form = QFormLayout(box)
+            for key, field in type(section).model_fields.items():
+                editor = self._editor(field, getattr(section, key))
+                if editor is None:
+                    continue
+                editor.setToolTip(field.description or "")
+                self.editors[f"{section_name}.{key}"] = editor
+                form.addRow(key, editor)
+            lay.addWidget(box)
+        lay.addStretch(1)
+        self.setWidget(body)
+
+    def _editor(self, field: Any, value: Any) -> QWidget | None:
+        kind, optional = _scalar(field.annotation)
+        lo, hi = _bounds(field, 1.0 if kind is int else 1e-4)
+        if kind is bool:
+            w = QCheckBox()
+            w.setChecked(bool(value))
+            w.toggled.connect(self._emit)
+        elif get_origin(kind) is Literal:
+            w = QComboBox()
+            w.addItems([str(v) for v in get_args(kind)])
+            w.setCurrentText(str(value))
+            w.currentTextChanged.connect(self._emit)
+        elif kind in (int, float):
+            w = QSpinBox() if kind is int else QDoubleSpinBox()
+            if kind is float:
+                w.setDecimals(4)
+            big = 2_000_000_000 if kind is int else 1e9
+            lo_, hi_ = (lo if lo is not None else -big), (hi if hi is not None else big)
+            if optional:  # the lowest value stands for "unset", as Qt spin boxes do it
+                lo_ -= 1
+                w.setSpecialValueText(UNSET)
+            w.setRange(int(lo_) if kind is int else lo_, int(hi_) if kind is int else hi_)
+            w.setValue((int(lo_) if kind is int else lo_) if value is None else value)
+            w.valueChanged.connect(self._emit)
+        elif kind is str:
+            w = QLineEdit(str(value))
+            w.editingFinished.connect(self._emit)
+        else:
+            return None
+        w.setProperty("optional", optional)
+        return w
+
+    def values(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, w in self.editors.items():
+            if isinstance(w, QCheckBox):
+                v: Any = w.isChecked()
+            elif isinstance(w, QComboBox):
+                v = w.currentText()
+            elif isinstance(w, (QSpinBox, QDoubleSpinBox)):
+                v = None if w.property("optional") and w.value() == w.minimum() else w.value()
+            else:
+                v = w.text()
+            out[key] = v
+        return out
+
+    def config(self) -> NavgisConfig:
+        """The config in force with the panel's values (what the panel does not edit is kept)."""
+        data = self._config.model_dump(mode="python")
+        for key, v in self.values().items():
+            section, name = key.split(".")
+            data[section][name] = v
+        return config_from_dict(data, "the Parameters panel")
+
+    def set_config(self, config: NavgisConfig) -> None:
+        self._config = config
+        for key, w in self.editors.items():
+            section, name = key.split(".")
+            v = getattr(getattr(config, section), name)
+            w.blockSignals(True)
+            if isinstance(w, QCheckBox):
+                w.setChecked(bool(v))
+            elif isinstance(w, QComboBox):
+                w.setCurrentText(str(v))
+            elif isinstance(w, (QSpinBox, QDoubleSpinBox)):
+                w.setValue(w.minimum() if v is None else v)
+            else:
+                w.setText(str(v))
+            w.blockSignals(False)
+
+    def _emit(self, *_: Any) -> None:
+        try:
+            self._config = self.config()
+        except ConfigError as err:  # a combination the models refuse: say so, keep the last good config
+            self.setToolTip(str(err))
+            return
+        self.setToolTip("")
+        self.changed.emit(self._config)
+
