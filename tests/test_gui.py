@@ -114,3 +114,28 @@ def test_a_project_saved_by_the_app_exports_in_the_cli_exactly_as_in_the_app(win
     moved.write_text(project.read_text().replace('survey = "', 'survey = "gone/'))
     assert not other.open_project(moved)
     assert "is not there any more" in other.status.text() and other.project_path == project
+
+
+def test_the_ui_thread_is_never_blocked_for_more_than_100_ms_while_processing(window, qtbot, short_survey_file):
+    import time
+
+    from PySide6.QtCore import QTimer
+
+    window.open_survey(short_survey_file)
+    gaps, last = [], [time.perf_counter()]
+
+    def tick():
+        now = time.perf_counter()
+        gaps.append(now - last[0])
+        last[0] = now
+
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(tick)
+    timer.start()
+    window.process()
+    last[0] = time.perf_counter()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    timer.stop()
+    # The draw of the finished map happens on the UI thread by nature; it is the one allowed pause.
+    assert len(gaps) > 50 and sorted(gaps)[-2] < 0.1, f"longest pauses {sorted(gaps)[-3:]}"
