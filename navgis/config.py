@@ -91,7 +91,8 @@ class GeorefConfig(_Section):
                                                                       "Unset: estimated (weak at walking speed).")
     gamma_deg: float | None = Field(
         None, ge=-360, le=360,
-        description="Rotation from the local frame's x axis to east, counter-clockwise. Unset: estimated from the GPS track's overall heading.",
+        description="Rotation from the local frame's x axis to east, counter-clockwise. Unset: estimated (first-fix: from "
+                    "two fixes; auto: by the fit). Set with auto: kept as given, and only the offset is fitted to GPS.",
     )
     offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation.")
     offset_n_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the north after rotation.")

@@ -130,7 +130,7 @@ def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisC
     from .geometry.align import align_to_gps
 
     fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s,
-                       bias_sigma_m=g.gps_bias_sigma_m, bias_tau_s=g.gps_bias_tau_s).georef
+                       bias_sigma_m=g.gps_bias_sigma_m, bias_tau_s=g.gps_bias_tau_s, gamma_deg=g.gamma_deg).georef
     return replace(fit, offset_e_m=fit.offset_e_m + g.offset_e_m, offset_n_m=fit.offset_n_m + g.offset_n_m)
 
 

@@ -164,3 +164,24 @@ def test_on_a_campus_length_survey_the_gps_fit_is_within_half_a_metre_and_half_a
         d_pos = np.linalg.norm(lonlat_to_local(local_to_lonlat(centre, g), truth) - centre)
         assert outliers.sum() > 300 and d_gamma < 0.5 and d_pos < 0.5
         assert g.position_sigma_m < 0.25 and g.gamma_sigma_deg < 0.05
+
+
+def test_a_given_gamma_is_kept_and_only_the_offset_is_fitted(plaza):
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    survey, truth = plaza
+    tt = truth.trajectory
+    for given in (truth.georef.gamma_deg, truth.georef.gamma_deg + 3.0):
+        al = align_to_gps(tt, survey.gps, survey.rig.gps_antenna_m, gamma_deg=given)
+        assert al.georef.gamma_deg == given  # exactly as specified
+    # with the true gamma, the offset fit is as good as the free fit's, or better
+    free = align_to_gps(tt, survey.gps, survey.rig.gps_antenna_m)
+    fixed = align_to_gps(tt, survey.gps, survey.rig.gps_antenna_m, gamma_deg=truth.georef.gamma_deg)
+    centre = tt.xyz_m[:, :2].mean(axis=0, keepdims=True)
+    err = lambda g: np.linalg.norm(lonlat_to_local(local_to_lonlat(centre, g), truth.georef) - centre)  # noqa: E731
+    assert err(fixed.georef) <= err(free.georef) + 0.2
+    # and through the pipeline: --gamma with georef.method=auto
+    cfg = load_config(None, ["georef.method=auto", f"georef.gamma_deg={truth.georef.gamma_deg + 3.0!r}"])
+    g = pipeline.georeference(tt, survey, cfg)
+    assert g.gamma_deg == pytest.approx(truth.georef.gamma_deg + 3.0, abs=1e-12)

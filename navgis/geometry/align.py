@@ -51,22 +51,30 @@ def _weighted_rigid(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> tuple[np.nda
     return r, t
 
 
-def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, rot: np.ndarray | None = None
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Robust rigid fit b ~ R a + t; with `rot` given, only the translation is fitted."""
     n = len(a)
+
+    def solve(a_: np.ndarray, b_: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if rot is None:
+            return _weighted_rigid(a_, b_, w)
+        return rot, ((b_ - a_ @ rot.T) * w[:, None]).sum(0) / w.sum()
+
     best_inl, best = None, -1
     if n >= 2:
         for _ in range(RANSAC_TRIALS):
             i, j = rng.choice(n, 2, replace=False)
-            if np.linalg.norm(a[i] - a[j]) < 3.0:
+            if rot is None and np.linalg.norm(a[i] - a[j]) < 3.0:
                 continue
-            r, t = _weighted_rigid(a[[i, j]], b[[i, j]], np.ones(2))
+            r, t = solve(a[[i, j]], b[[i, j]], np.ones(2))
             inl = np.linalg.norm(a @ r.T + t - b, axis=1) < RANSAC_INLIER_M
             if inl.sum() > best:
                 best, best_inl = int(inl.sum()), inl
     inl = best_inl if best_inl is not None else np.ones(n, bool)
     w = inl.astype(float)
     for _ in range(20):  # IRLS with Huber weights on the RANSAC inliers
-        r, t = _weighted_rigid(a, b, np.maximum(w, 1e-9))
+        r, t = solve(a, b, np.maximum(w, 1e-9))
         res = np.linalg.norm(a @ r.T + t - b, axis=1)
         w = np.where(inl, np.where(res <= HUBER_M, 1.0, HUBER_M / np.maximum(res, 1e-9)), 0.0)
     cost = float(np.sum(np.where(res[inl] <= HUBER_M, 0.5 * res[inl] ** 2, HUBER_M * (res[inl] - 0.5 * HUBER_M))))
@@ -75,7 +83,8 @@ def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.nda
 
 def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, min_quality: int = 1,
                  latency_s: float | None = None, seed: int = 0, bias_sigma_m: float = 1.5,
-                 bias_tau_s: float = 90.0) -> Alignment:
+                 bias_tau_s: float = 90.0, gamma_deg: float | None = None) -> Alignment:
+    """`gamma_deg`: a rotation the user knows (from an orthophoto, a compass): then only the offset is fitted."""
     used = np.flatnonzero((gps.quality >= min_quality) & (gps.stamp_ns >= trajectory.stamp_ns[0])
                           & (gps.stamp_ns <= trajectory.stamp_ns[-1]) if len(trajectory) else np.zeros(0, bool))
     if len(used) < 3:
@@ -92,14 +101,18 @@ def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray,
         return pos[:, :2] + np.column_stack([c * lever_arm_m[0] - s * lever_arm_m[1], s * lever_arm_m[0] + c * lever_arm_m[1]])
 
     rng = np.random.default_rng(seed)
+    rot = None
+    if gamma_deg is not None:
+        c, s_ = np.cos(np.deg2rad(gamma_deg)), np.sin(np.deg2rad(gamma_deg))
+        rot = np.array([[c, -s_], [s_, c]])
     if latency_s is None:
         candidates = np.arange(0.0, 1.0001, 0.02)
-        costs = [_fit(antenna(c), en, np.random.default_rng(seed))[3] for c in candidates]
+        costs = [_fit(antenna(c), en, np.random.default_rng(seed), rot)[3] for c in candidates]
         latency_s = float(candidates[int(np.argmin(costs))])
     a = antenna(latency_s)
-    r, t, inl, _ = _fit(a, en, rng)
+    r, t, inl, _ = _fit(a, en, rng, rot)
     res = np.linalg.norm(a @ r.T + t - en, axis=1)
-    gamma = float(np.rad2deg(np.arctan2(r[1, 0], r[0, 0])))
+    gamma = float(gamma_deg) if gamma_deg is not None else float(np.rad2deg(np.arctan2(r[1, 0], r[0, 0])))
     rmse = float(np.sqrt(np.mean(res[inl] ** 2)))
     t_s = (gps.stamp_ns[used] - gps.stamp_ns[used[0]]) * 1e-9
     sigma_gamma, sigma_pos = fit_uncertainty(a[inl], (a @ r.T + t - en)[inl], t_s[inl], bias_sigma_m, bias_tau_s)
