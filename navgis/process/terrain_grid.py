@@ -16,6 +16,8 @@ from scipy import ndimage
 
 from ..model import PointCloud, TerrainClass, TerrainLabels
 
+# numba freezes module-level ints at compile time: the classes as plain ints, one source of truth
+_GROUND, _OBSTACLE, _NEGATIVE = int(TerrainClass.GROUND), int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE)
 CELL_M = 0.2
 WINDOWS_M = (0.6, 1.2, 2.4)
 SLOPE_ALLOWANCE = 0.15  # SMRF's default slope: how far non-planar ground may rise within a window
@@ -73,20 +75,20 @@ def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
 @njit(cache=True, nogil=True)
 def _classify(xyz, cells, ground, closing, steep, negative, max_step):  # pragma: no cover - numba
     n = xyz.shape[0]
-    labels = np.zeros(n, dtype=np.uint8)           # UNKNOWN where not finite
+    labels = np.zeros(n, dtype=np.uint8)           # UNKNOWN (0) where not finite
     height = np.full(n, np.nan, dtype=np.float32)
     for k in range(n):
         c = cells[k]
         if c < 0:
             continue
         h = xyz[k, 2] - ground[c]
-        lab = 1                                     # GROUND
+        lab = _GROUND
         if h > max_step or steep[c]:
-            lab = 2                                 # OBSTACLE
+            lab = _OBSTACLE
         elif negative[c]:
-            lab = 3                                 # NEGATIVE
+            lab = _NEGATIVE
         labels[k] = lab
-        height[k] = ground[c] - closing[c] if lab == 3 else h
+        height[k] = ground[c] - closing[c] if lab == _NEGATIVE else h
     return labels, height
 
 
