@@ -177,6 +177,39 @@ def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
 
 
 @cli.command()
+@click.argument("survey", type=click.Path(path_type=Path))
+@click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Trajectory file: .tum (timestamp x y z qx qy qz qw, for evo) or .csv. Repeatable.")
+@click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
+@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+@click.option("-q", "--quiet", is_flag=True)
+@role_options
+@report_errors
+def localise(survey: Path, outputs: tuple[Path, ...], config: Path | None, overrides: tuple[str, ...], overwrite: bool,
+             quiet: bool, **roles: str | None) -> None:
+    """Localise SURVEY and write its trajectory (TUM or CSV), without the terrain stages."""
+    from .. import pipeline
+    from ..formats.trajectory_io import write_trajectory_csv, write_tum
+
+    for out in outputs:
+        if out.suffix.lower() not in (".tum", ".csv"):
+            raise click.BadParameter(f"{out}: expected a .tum or .csv file", param_hint="-o/--output")
+        if out.exists() and not overwrite:
+            raise click.UsageError(f"{out} exists; add --overwrite to replace it")
+    cfg = _config(config, tuple(overrides) + tuple(_role_overrides(roles)))
+    s = load_survey(survey, cfg)
+    bar = StageBar(quiet)
+    t0, t1 = s.time_span_ns()
+    trajectory = pipeline.localise(s, cfg, t0, t1, bar)
+    bar.close()
+    for out in outputs:
+        written = (write_tum if out.suffix.lower() == ".tum" else write_trajectory_csv)(trajectory, out, overwrite=True)
+        if not quiet:
+            click.echo(f"wrote {written} ({len(trajectory)} poses, {trajectory.length_m():.1f} m, {trajectory.source})")
+
+
+@cli.command()
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("navgis-demo"),
               show_default=True, help="Folder for the demo's survey and maps.")
 @click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
