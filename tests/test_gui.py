@@ -1,6 +1,7 @@
 """The desktop window, driven offscreen with pytest-qt: open, process, cancel, export like the CLI."""
 
 import fiona
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -139,3 +140,37 @@ def test_the_ui_thread_is_never_blocked_for_more_than_100_ms_while_processing(wi
     timer.stop()
     # The draw of the finished map happens on the UI thread by nature; it is the one allowed pause.
     assert len(gaps) > 50 and sorted(gaps)[-2] < 0.1, f"longest pauses {sorted(gaps)[-3:]}"
+
+
+def test_the_alignment_tool_moves_the_map_with_undo_and_the_cli_exports_the_same(window, qtbot, short_survey_file, tmp_path):
+    from navgis.geometry.georef import local_to_projected
+
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    start = window.result.georef
+    nav = window.map_view.items["navigable"]
+    a = window.alignment
+    a.gamma.setValue(start.gamma_deg + 5.0)
+    a.east.setValue(start.offset_e_m + 2.0)
+    g = window.result.georef
+    assert g.gamma_deg == pytest.approx(start.gamma_deg + 5.0, abs=1e-6)
+    assert g.offset_e_m == pytest.approx(start.offset_e_m + 2.0, abs=1e-4)
+    # the preview: the drawn layer sits exactly where the new georeference puts it
+    x, y = 10.0, 3.0
+    p = nav.transform().map(x, y)
+    assert (p[0], p[1]) == pytest.approx(tuple(local_to_projected(np.array([[x, y]]), g)[0]), abs=1e-6)
+    a.stack.undo()
+    assert window.result.georef.offset_e_m == pytest.approx(start.offset_e_m, abs=1e-4)
+    assert a.east.value() == pytest.approx(start.offset_e_m, abs=1e-4)
+    a.stack.redo()
+    assert window.result.georef.offset_e_m == pytest.approx(start.offset_e_m + 2.0, abs=1e-4)
+    window.auto_align()  # GPS fit, undoable
+    assert window.result.georef.gamma_deg != pytest.approx(start.gamma_deg + 5.0, abs=0.5)
+    a.stack.undo()
+    assert window.result.georef.gamma_deg == pytest.approx(start.gamma_deg + 5.0, abs=1e-6)
+    project = window.save_project(tmp_path / "aligned.navgis.toml")
+    window.export([tmp_path / "gui.kml"])
+    r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()

@@ -14,6 +14,7 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayo
 from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
+from .alignment import AlignmentPanel
 from .map_view import MapView
 from .parameters import ParametersPanel
 from .worker import PipelineRun
@@ -60,6 +61,12 @@ class MainWindow(QMainWindow):
         dock = QDockWidget("Parameters", self)
         dock.setWidget(self.parameters)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, dock)
+        self.alignment = AlignmentPanel()
+        self.alignment.changed.connect(self._on_alignment)
+        self.alignment.auto_requested.connect(self.auto_align)
+        align_dock = QDockWidget("Alignment", self)
+        align_dock.setWidget(self.alignment)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
         self.project_path: Path | None = None
         menu = self.menuBar().addMenu("&File")
         for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
@@ -112,6 +119,35 @@ class MainWindow(QMainWindow):
         self.project_path = written
         self.status.setText(f"saved {written}")
         return written
+
+    def auto_align(self) -> None:
+        """Fit the current trajectory to the GPS fixes (georef.method = auto), as one undoable edit."""
+        if self.result is None or self.survey is None:
+            return
+        g = self.config.georef
+        cfg = self.config.model_copy(update={"georef": g.model_copy(update={
+            "method": "auto", "gamma_deg": None, "offset_e_m": 0.0, "offset_n_m": 0.0})})
+        try:
+            self.alignment.propose(pipeline.georeference(self.result.trajectory, self.survey, cfg))
+        except NavgisError as err:
+            self.show_error(str(err))
+
+    def _on_alignment(self, g) -> None:  # noqa: ANN001 - a Georeference
+        """An edit in the alignment tool becomes the config (manual: this origin, gamma, offset),
+        and the georeference is recomputed from it exactly as `navgis export` will."""
+        if self.result is None or self.survey is None:
+            return
+        from dataclasses import replace
+
+        geo = self.config.georef.model_copy(update={
+            "method": "manual", "origin_lat_deg": g.origin_lat_deg, "origin_lon_deg": g.origin_lon_deg,
+            "gamma_deg": g.gamma_deg, "offset_e_m": g.offset_e_m, "offset_n_m": g.offset_n_m})
+        self.config = self.config.model_copy(update={"georef": geo})
+        self.parameters.set_config(self.config)
+        georef = pipeline.georeference(self.result.trajectory, self.survey, self.config)
+        self.result = replace(self.result, georef=georef, config=self.config)
+        self.map_view.set_georef(georef)
+        self.status.setText(f"aligned: γ {georef.gamma_deg:.3f}°, offset {georef.offset_e_m:.2f}, {georef.offset_n_m:.2f} m")
 
     def process(self) -> None:
         if self.survey_path is None or self._run is not None:
@@ -174,6 +210,7 @@ class MainWindow(QMainWindow):
     def _on_finished(self, survey, result) -> None:
         self.survey, self.result = survey, result
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef)
+        self.alignment.set_georef(result.georef)
         self.progress.setValue(100)
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
                             f"{result.layers.navigable.area:.0f} m² navigable")

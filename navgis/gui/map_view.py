@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 import shapely
-from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen
+from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
 from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QVBoxLayout, QWidget
 
-from ..geometry.georef import local_to_projected
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
@@ -20,7 +19,8 @@ STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
 }
 
 
-def _path(geoms: list[shapely.Geometry], g: Georeference) -> QPainterPath:
+def _path(geoms: list[shapely.Geometry]) -> QPainterPath:
+    """The polygons in the survey's local frame; the georeference is the item's transform."""
     path = QPainterPath()
     path.setFillRule(pg.QtCore.Qt.FillRule.OddEvenFill)
     for geom in geoms:
@@ -28,7 +28,7 @@ def _path(geoms: list[shapely.Geometry], g: Georeference) -> QPainterPath:
             if poly.is_empty or poly.geom_type != "Polygon":
                 continue
             for ring in [poly.exterior, *poly.interiors]:
-                xy = local_to_projected(np.asarray(ring.coords)[:, :2], g)
+                xy = np.asarray(ring.coords)[:, :2]
                 path.moveTo(*xy[0])
                 for x, y in xy[1:]:
                     path.lineTo(x, y)
@@ -73,7 +73,7 @@ class MapView(QWidget):
                             ("obstacles", [o.polygon for o in layers.obstacles if o.kind == "positive"]),
                             ("negative", [o.polygon for o in layers.obstacles if o.kind == "negative"])):
             fill, line = STYLE[name]
-            item = QGraphicsPathItem(_path(geoms, g))
+            item = QGraphicsPathItem(_path(geoms))
             item.setBrush(QBrush(QColor(*fill)))
             pen = QPen(QColor(*line))
             pen.setCosmetic(True)
@@ -81,13 +81,16 @@ class MapView(QWidget):
             self.plot.addItem(item)
             self.items[name] = item
         self.items["obstacles"] = _Group([self.items["obstacles"], self.items.pop("negative")])
+        self._survey_items = [self.items[n] for n in ("coverage", "unknown", "navigable")] + self.items["obstacles"].members
         if len(trajectory):
-            xy = local_to_projected(trajectory.xyz_m[:, :2], g)
+            xy = trajectory.xyz_m[:, :2]
             # the track coloured by quality: red where the pose is poorly constrained, blue where good
             q = np.clip(trajectory.quality, 0, 1)
             brushes = [pg.mkBrush(int(255 * (1 - v)), 60, int(255 * v), 220) for v in q[::4]]
             self.items["trajectory"] = pg.ScatterPlotItem(xy[::4, 0], xy[::4, 1], size=3, pen=None, brush=brushes)
             self.plot.addItem(self.items["trajectory"])
+            self._survey_items.append(self.items["trajectory"])
+        self.set_georef(g)
         if len(gps):
             from pyproj import Transformer
 
@@ -97,6 +100,14 @@ class MapView(QWidget):
         for name, box in self.toggles.items():
             self.set_visible(name, box.isChecked())
         self.plot.autoRange()
+
+
+    def set_georef(self, g: Georeference) -> None:
+        """Place the survey's layers by `g`: only their transform changes, so a preview is instant."""
+        c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
+        t = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)  # (x, y) -> (c x - s y + e, s x + c y + n)
+        for item in getattr(self, "_survey_items", []):
+            item.setTransform(t)
 
 
 class _Group:

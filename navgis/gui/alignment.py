@@ -1,0 +1,102 @@
+"""The alignment tool, numeric part: rotate (gamma) and move (east/north) the survey over the map,
+with a live preview, undo/redo, and an "auto-align to GPS" button. Every edit is a georeference;
+the window turns it into the config (`georef.method = manual` with that origin, gamma and
+offset), so a saved project reproduces it exactly in `navgis export --project`."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from PySide6.QtCore import Signal
+from PySide6.QtGui import QUndoCommand, QUndoStack
+from PySide6.QtWidgets import QDoubleSpinBox, QFormLayout, QHBoxLayout, QPushButton, QVBoxLayout, QWidget
+
+from ..model import Georeference
+
+
+class _Edit(QUndoCommand):
+    def __init__(self, panel: "AlignmentPanel", before: Georeference, after: Georeference) -> None:
+        super().__init__("align")
+        self.panel, self.before, self.after = panel, before, after
+
+    def redo(self) -> None:
+        self.panel._apply(self.after)
+
+    def undo(self) -> None:
+        self.panel._apply(self.before)
+
+
+class AlignmentPanel(QWidget):
+    changed = Signal(object)        # the new Georeference
+    auto_requested = Signal()
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.georef: Georeference | None = None
+        self.stack = QUndoStack(self)
+        # enough decimals that reading the boxes back does not round an automatic fit (1e-6 deg, 0.1 mm)
+        self.gamma = self._spin(-360.0, 360.0, 0.1, 6, " °")
+        self.east = self._spin(-1e5, 1e5, 0.1, 4, " m")
+        self.north = self._spin(-1e5, 1e5, 0.1, 4, " m")
+        form = QFormLayout()
+        form.addRow("γ (rotation)", self.gamma)
+        form.addRow("east offset", self.east)
+        form.addRow("north offset", self.north)
+        self.auto_button = QPushButton("Auto-align to GPS")
+        self.undo_button = QPushButton("Undo")
+        self.redo_button = QPushButton("Redo")
+        self.auto_button.clicked.connect(self.auto_requested)
+        self.undo_button.clicked.connect(self.stack.undo)
+        self.redo_button.clicked.connect(self.stack.redo)
+        self.stack.canUndoChanged.connect(self.undo_button.setEnabled)
+        self.stack.canRedoChanged.connect(self.redo_button.setEnabled)
+        row = QHBoxLayout()
+        for b in (self.auto_button, self.undo_button, self.redo_button):
+            row.addWidget(b)
+        lay = QVBoxLayout(self)
+        lay.addLayout(form)
+        lay.addLayout(row)
+        lay.addStretch(1)
+        self.setEnabled(False)
+        self.undo_button.setEnabled(False)
+        self.redo_button.setEnabled(False)
+
+    def _spin(self, lo: float, hi: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
+        w = QDoubleSpinBox()
+        w.setRange(lo, hi)
+        w.setSingleStep(step)
+        w.setDecimals(decimals)
+        w.setSuffix(suffix)
+        w.setKeyboardTracking(False)  # one edit per typed value, not per keystroke
+        w.valueChanged.connect(self._edited)
+        return w
+
+    def set_georef(self, g: Georeference) -> None:
+        """A new starting point (a fresh result): shown, with no undo history."""
+        self.stack.clear()
+        self._show(g)
+        self.setEnabled(True)
+
+    def propose(self, g: Georeference) -> None:
+        """A georeference from elsewhere (the auto-align button), as one undoable edit."""
+        if self.georef is not None:
+            self.stack.push(_Edit(self, self.georef, g))
+
+    def _show(self, g: Georeference) -> None:
+        self.georef = g
+        for w, v in ((self.gamma, g.gamma_deg), (self.east, g.offset_e_m), (self.north, g.offset_n_m)):
+            w.blockSignals(True)
+            w.setValue(v)
+            w.blockSignals(False)
+
+    def _apply(self, g: Georeference) -> None:
+        self._show(g)
+        self.changed.emit(g)
+
+    def _edited(self, *_: float) -> None:
+        if self.georef is None:
+            return
+        after = replace(self.georef, gamma_deg=self.gamma.value(), offset_e_m=self.east.value(),
+                        offset_n_m=self.north.value(), method="manual: aligned in the app", rmse_m=None,
+                        gamma_sigma_deg=None, position_sigma_m=None)
+        self.stack.push(_Edit(self, self.georef, after))
