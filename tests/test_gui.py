@@ -174,3 +174,39 @@ def test_the_alignment_tool_moves_the_map_with_undo_and_the_cli_exports_the_same
     r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()
+
+
+def test_control_points_by_clicking_place_the_map_and_export_like_the_cli(window, qtbot, short_survey_file, short_sim, tmp_path):
+    from pyproj import Transformer
+
+    from navgis.geometry.georef import local_to_lonlat, local_to_projected
+
+    _, truth = short_sim
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    est = window.result.trajectory
+    window.alignment.pick_button.setChecked(True)
+    for k in np.linspace(0, len(est) - 1, 3).astype(int):
+        g = window.result.georef
+        here = local_to_projected(est.xyz_m[k:k + 1, :2], g)[0]             # click the survey's pose...
+        window.map_clicked(*here)
+        true_xy, _ = truth.trajectory.interpolate(est.stamp_ns[k:k + 1])
+        lon, lat = local_to_lonlat(true_xy[:, :2], truth.georef)[0]           # ...then where it really is
+        e, n = Transformer.from_crs(4326, g.projected_crs, always_xy=True).transform(lon, lat)
+        window.map_clicked(e, n)
+    g = window.result.georef
+    assert g.method.startswith("control points: rigid fit to 3 points")
+    assert window.alignment.points.rowCount() == 3
+    residuals = [float(window.alignment.points.item(r, 3).text()) for r in range(3)]
+    assert max(residuals) < 0.3                                  # dead reckoning over 20 s, fitted rigidly
+    from navgis.geometry.georef import lonlat_to_local
+
+    start_true, _ = truth.trajectory.interpolate(est.stamp_ns[:1])
+    start_placed = lonlat_to_local(local_to_lonlat(est.xyz_m[:1, :2], g), truth.georef)
+    assert np.linalg.norm(start_placed[0] - start_true[0, :2]) < 0.3   # the map now sits where the survey was
+    project = window.save_project(tmp_path / "cp.navgis.toml")
+    window.export([tmp_path / "gui.kml"])
+    r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()

@@ -9,7 +9,8 @@ from dataclasses import replace
 
 from PySide6.QtCore import Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
-from PySide6.QtWidgets import QDoubleSpinBox, QFormLayout, QHBoxLayout, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QDoubleSpinBox, QFormLayout, QHBoxLayout, QPushButton, QTableWidget,
+                               QTableWidgetItem, QVBoxLayout, QWidget)
 
 from ..model import Georeference
 
@@ -53,13 +54,27 @@ class AlignmentPanel(QWidget):
         row = QHBoxLayout()
         for b in (self.auto_button, self.undo_button, self.redo_button):
             row.addWidget(b)
+        # Control points: click a place in the survey, then where it belongs on the map.
+        self.pick_button = QPushButton("Add control point")
+        self.pick_button.setCheckable(True)
+        self.points = QTableWidget(0, 4)
+        self.points.setHorizontalHeaderLabels(["x (m)", "y (m)", "lon, lat", "residual (m)"])
+        self.points.verticalHeader().setVisible(False)
         lay = QVBoxLayout(self)
         lay.addLayout(form)
         lay.addLayout(row)
-        lay.addStretch(1)
+        lay.addWidget(self.pick_button)
+        lay.addWidget(self.points, 1)
         self.setEnabled(False)
         self.undo_button.setEnabled(False)
         self.redo_button.setEnabled(False)
+
+    def show_points(self, rows: list[tuple[float, float, float, float, float]]) -> None:
+        """(x, y, lon, lat, residual) per control point."""
+        self.points.setRowCount(len(rows))
+        for k, (x, y, lon, lat, res) in enumerate(rows):
+            for col, text in enumerate((f"{x:.2f}", f"{y:.2f}", f"{lon:.7f}, {lat:.7f}", f"{res:.3f}")):
+                self.points.setItem(k, col, QTableWidgetItem(text))
 
     def _spin(self, lo: float, hi: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
         w = QDoubleSpinBox()

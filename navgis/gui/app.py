@@ -6,6 +6,8 @@ import sys
 from queue import Empty
 from pathlib import Path
 
+import numpy as np
+
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
@@ -68,6 +70,8 @@ class MainWindow(QMainWindow):
         align_dock.setWidget(self.alignment)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
         self.project_path: Path | None = None
+        self._pick = None
+        self.map_view.plot.scene().sigMouseClicked.connect(self._on_scene_click)
         menu = self.menuBar().addMenu("&File")
         for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
                            ("&Save project as…", self._save_project_dialog)):
@@ -149,6 +153,47 @@ class MainWindow(QMainWindow):
         self.map_view.set_georef(georef)
         self.status.setText(f"aligned: γ {georef.gamma_deg:.3f}°, offset {georef.offset_e_m:.2f}, {georef.offset_n_m:.2f} m")
 
+    def map_clicked(self, east: float, north: float) -> None:
+        """In control-point mode: the first click picks a place in the survey, the second where it
+        belongs on the map (east/north in the map's frame). The pair joins georef.control_points
+        and the map is placed by them, as `navgis export` will place it."""
+        if not self.alignment.pick_button.isChecked() or self.result is None:
+            return
+        from pyproj import Transformer
+
+        from ..geometry.georef import projected_to_local
+
+        g = self.result.georef
+        if self._pick is None:
+            self._pick = projected_to_local(np.array([[east, north]]), g)[0]
+            self.status.setText(f"survey point {self._pick[0]:.2f}, {self._pick[1]:.2f} m: now click where it belongs")
+            return
+        lon, lat = Transformer.from_crs(g.projected_crs, "EPSG:4326", always_xy=True).transform(east, north)
+        self.add_control_point(float(self._pick[0]), float(self._pick[1]), float(lon), float(lat))
+        self._pick = None
+
+    def add_control_point(self, x_m: float, y_m: float, lon_deg: float, lat_deg: float) -> None:
+        from dataclasses import replace
+
+        from ..config import ControlPointConfig
+        from ..geometry.control_points import control_point_residuals
+
+        geo = self.config.georef
+        points = list(geo.control_points) + [ControlPointConfig(name=f"point {len(geo.control_points) + 1}", x_m=x_m,
+                                                                  y_m=y_m, lon_deg=lon_deg, lat_deg=lat_deg)]
+        self.config = self.config.model_copy(update={"georef": geo.model_copy(update={"control_points": points})})
+        try:
+            georef = pipeline.georeference(self.result.trajectory, self.survey, self.config)
+        except NavgisError as err:  # one point and nothing else to give a rotation: wait for the next
+            self.status.setText(f"control point added; {err}")
+            georef = self.result.georef
+        self.result = replace(self.result, georef=georef, config=self.config)
+        self.map_view.set_georef(georef)
+        self.alignment.stack.clear()  # the points now place the map; undo would fight them
+        self.alignment._show(georef)
+        res = control_point_residuals(points, georef)
+        self.alignment.show_points([(p.x_m, p.y_m, p.lon_deg, p.lat_deg, r) for p, r in zip(points, res)])
+
     def process(self) -> None:
         if self.survey_path is None or self._run is not None:
             return
@@ -219,6 +264,10 @@ class MainWindow(QMainWindow):
     def _on_failed(self, message: str) -> None:
         self.progress.setValue(0)
         self.show_error(message)
+
+    def _on_scene_click(self, event) -> None:  # noqa: ANN001 - a pyqtgraph mouse event
+        p = self.map_view.plot.plotItem.vb.mapSceneToView(event.scenePos())
+        self.map_clicked(p.x(), p.y())
 
     def _on_parameters(self, config: NavgisConfig) -> None:
         self.config = config
