@@ -134,6 +134,31 @@ def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisC
     return replace(fit, offset_e_m=fit.offset_e_m + g.offset_e_m, offset_n_m=fit.offset_n_m + g.offset_n_m)
 
 
+def map_terrain(survey: Survey, trajectory: Trajectory, config: NavgisConfig,
+                step: Callable[[str, float], None] | None = None) -> tuple[PointCloud, TerrainLabels, MapLayers]:
+    """Accumulate the inclined laser along `trajectory`, label the terrain, build the polygons."""
+    step = step or (lambda stage, fraction: None)
+    step("accumulate", 0.0)
+    a = config.accumulation
+    cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)
+    step("terrain", 0.0)
+    labels = terrain(cloud, config)
+    grid = config.terrain.method == "grid"
+    if grid and config.terrain.remove_transients:
+        labels = without_transients(cloud, labels, survey, trajectory, config)
+    if grid and config.terrain.missing_ground:
+        from .process.missing_ground import add_missing_ground
+
+        cloud, labels = add_missing_ground(cloud, labels, survey.inclined, survey.rig.inclined, trajectory,
+                                           config.vehicle.max_slope_deg, config.vehicle.max_step_m)
+    step("polygons", 0.0)
+    if grid:  # the new model: grown obstacles and reachability
+        layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])
+    else:  # the thesis: coverage minus obstacles
+        layers = build_layers(cloud, labels, config.polygons)
+    return cloud, labels, layers
+
+
 def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         cancelled: Callable[[], bool] | None = None) -> Result:
     def step(stage: str, fraction: float) -> None:
@@ -147,23 +172,7 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     step("localise", 0.0)
     t0, t1 = survey.time_span_ns()
     trajectory = localise(survey, config, t0, t1, progress)
-    step("accumulate", 0.0)
-    a = config.accumulation
-    cloud = accumulate(survey.inclined, survey.rig.inclined, trajectory, a.min_range_m, a.max_range_m)
-    step("terrain", 0.0)
-    labels = terrain(cloud, config)
-    if config.terrain.method == "grid" and config.terrain.remove_transients:
-        labels = without_transients(cloud, labels, survey, trajectory, config)
-    if config.terrain.method == "grid" and config.terrain.missing_ground:
-        from .process.missing_ground import add_missing_ground
-
-        cloud, labels = add_missing_ground(cloud, labels, survey.inclined, survey.rig.inclined, trajectory,
-                                           config.vehicle.max_slope_deg, config.vehicle.max_step_m)
-    step("polygons", 0.0)
-    if config.terrain.method == "grid":  # the new model: grown obstacles and reachability
-        layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])
-    else:  # the thesis: coverage minus obstacles
-        layers = build_layers(cloud, labels, config.polygons)
+    cloud, labels, layers = map_terrain(survey, trajectory, config, step)
     step("georeference", 0.0)
     georef = georeference(trajectory, survey, config)
     step("georeference", 1.0)

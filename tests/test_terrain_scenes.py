@@ -16,17 +16,11 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def terrain_scores(survey, truth, method: str, out: Path):
-    """Accumulate, label, (remove transients,) build polygons and export on the true trajectory."""
+    """The pipeline's terrain stages on the true trajectory, exported with the true georeference."""
     cfg = load_config(None, [f"terrain.method={method}"])
-    tr, a = truth.trajectory, cfg.accumulation
-    cloud = pipeline.accumulate(survey.inclined, survey.rig.inclined, tr, a.min_range_m, a.max_range_m)
-    labels = pipeline.terrain(cloud, cfg)
-    if method == "grid":
-        labels = pipeline.without_transients(cloud, labels, survey, tr, cfg)
-        layers = pipeline.build_layers(cloud, labels, cfg.polygons, cfg.vehicle.width_m / 2, tr.xyz_m[:, :2])
-    else:
-        layers = pipeline.build_layers(cloud, labels, cfg.polygons)
-    pipeline.export(pipeline.Result(tr, cloud, labels, layers, truth.georef, cfg, "truth"), survey, [out])
+    cloud, labels, layers = pipeline.map_terrain(survey, truth.trajectory, cfg)
+    result = pipeline.Result(truth.trajectory, cloud, labels, layers, truth.georef, cfg, "truth")
+    pipeline.export(result, survey, [out])
     return evaluate(out, truth)
 
 

@@ -53,12 +53,9 @@ def test_people_leave_less_phantom_obstacle_and_real_obstacles_stay(tmp_path):
     for flag in ("true", "false"):
         cfg = load_config(None, ["terrain.method=grid", f"terrain.remove_transients={flag}"])
         tr = truth.trajectory
-        cloud = pipeline.accumulate(survey.inclined, survey.rig.inclined, tr, 0.1, 5.6)
-        labels = pipeline.terrain(cloud, cfg)
+        cloud, labels, layers = pipeline.map_terrain(survey, tr, cfg)
         if flag == "true":
-            labels = pipeline.without_transients(cloud, labels, survey, tr, cfg)
             assert (labels.labels == TerrainClass.TRANSIENT).sum() > 500
-        layers = pipeline.build_layers(cloud, labels, cfg.polygons, cfg.vehicle.width_m / 2, tr.xyz_m[:, :2])
         res = pipeline.Result(tr, cloud, labels, layers, truth.georef, cfg, "x")
         pipeline.export(res, survey, [tmp_path / f"{flag}.gpkg"])
         scores[flag] = evaluate(tmp_path / f"{flag}.gpkg", truth)

@@ -173,7 +173,6 @@ class HokuyoEmulator(PtyDevice):
         self.name = model
         self._pp = dict(self.model.pp)
         self._ranges = scans.ranges_m
-        self._values = None
         self.drift_ppm, self.clock_start_ms = drift_ppm, clock_start_ms
         self.boot_scip1, self.boot_time_adjust, self.fixed_baud = boot_scip1, boot_time_adjust, baud
         self.corrupt_every = corrupt_every
@@ -303,16 +302,17 @@ class HokuyoEmulator(PtyDevice):
         step0_ns = end_of_sweep - int(self.period_ns * (int(self._pp["AMAX"]) + 1) / ares)
         r = self._ranges[self._scan_index % len(self._ranges)]
         self._scan_index += 1
-        v = scip.values_of_ranges(r, self.name)[first - amin:last - amin + 1]
-        if cluster > 1:
-            pad = (-len(v)) % cluster
-            v = np.concatenate([v, np.full(pad, v[-1])]).reshape(-1, cluster).min(axis=1)
         kind = line[:2]
-        echo = line if not left else line[:13] + f"{left - 1:02d}".encode() + line[15:]
-        inten = (np.clip(3000 - 80 * np.nan_to_num(r[first - amin:last - amin + 1], posinf=0), 0, 4000).astype(np.int64)
+        sel = slice(first - amin, last - amin + 1)
+        v = scip.values_of_ranges(r, self.name)[sel]
+        # the emulator's echo strength: fading with range, nothing for no-returns
+        inten = (np.clip(3000 - 80 * np.nan_to_num(r[sel], posinf=0), 0, 4000).astype(np.int64)
                  if kind == b"ME" else None)
-        if kind == b"ME" and cluster > 1:
-            inten = None  # intensities with clusters: not needed by any caller
+        if cluster > 1:  # the sensor reports each group's nearest range (and its strongest echo)
+            groups = lambda a, fill: np.concatenate([a, np.full((-len(a)) % cluster, fill)]).reshape(-1, cluster)  # noqa: E731
+            v = groups(v, v[-1]).min(axis=1)
+            inten = None if inten is None else groups(inten, 0).max(axis=1)
+        echo = line if not left else line[:13] + f"{left - 1:02d}".encode() + line[15:]
         stamp_ms = self.sensor_ms(step0_ns)
         out = scip.encode_measurement(echo, v, stamp_ms, chars=2 if kind == b"MS" else 3, intensities=inten)
         if self.corrupt_every and self._scan_index % self.corrupt_every == 0:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -81,11 +81,8 @@ class SensorInfo:
 @dataclass(frozen=True)
 class Scan:
     stamp_ns: int            # host time of the first beam
-    recv_ns: int
-    sensor_ms: int
     ranges_m: np.ndarray
     intensities: np.ndarray | None
-    dropped_before: int      # scans missing between this one and the previous (from sensor time)
 
 
 @dataclass
@@ -93,7 +90,6 @@ class LinkStats:
     scans: int = 0
     dropped: int = 0
     bad_replies: int = 0
-    errors: list[str] = field(default_factory=list)
 
 
 class Hokuyo:
@@ -224,10 +220,8 @@ class Hokuyo:
                 continue
             try:
                 m = scip.decode_measurement(raw)
-            except FormatError as err:
+            except FormatError:
                 self.stats.bad_replies += 1
-                if len(self.stats.errors) < 20:
-                    self.stats.errors.append(str(err))
                 continue
             if m.status != "99" or len(m.values) != self.info.amax - self.info.amin + 1:
                 self.stats.bad_replies += 1
@@ -248,7 +242,7 @@ class Hokuyo:
         ranges = scip.ranges_m(m.values, self.info.dmin_mm, self.info.dmax_mm, self.info.model)
         inten = None if m.intensities is None else m.intensities.astype(np.float32)
         stamp = self.clock.stamp(m.timestamp_ms, recv) + self.info.step0_to_amin_ns
-        return Scan(stamp, recv, m.timestamp_ms, ranges, inten, dropped)
+        return Scan(stamp, ranges, inten)
 
     def stop(self) -> list[Scan]:
         """`QT`, and the scans that were already on their way."""

@@ -123,10 +123,6 @@ class Reply:
     status: str
     lines: tuple[bytes, ...]  # payload lines, sum checks verified and removed
 
-    @property
-    def ok(self) -> bool:
-        return self.status in ("00", "99")
-
 
 def parse_reply(raw: bytes) -> Reply:
     """Split a reply (up to and including its blank line) and verify every sum check."""

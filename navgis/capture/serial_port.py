@@ -21,7 +21,6 @@ class SerialPort:
         except serial.SerialException as err:
             raise DeviceError(f"{where}: cannot open the port: {_reason(err)}") from None
         self._buf = bytearray()
-        self.bytes_read = 0
 
     @property
     def baudrate(self) -> int:
@@ -51,7 +50,6 @@ class SerialPort:
         except (serial.SerialException, OSError) as err:
             raise DeviceError(f"{self.where}: read failed, device unplugged? {_reason(err)}") from None
         self._buf += data
-        self.bytes_read += len(data)
         return bool(data)
 
     def take_until(self, sep: bytes, timeout_s: float) -> bytes | None:

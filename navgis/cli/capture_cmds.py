@@ -5,7 +5,6 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-import time
 from pathlib import Path
 
 import click
@@ -92,4 +91,3 @@ def emulate(folder: Path, scene: str, duration: float, gps_rate: float) -> None:
         pass
     for d in devices:
         d.close()
-    time.sleep(0.1)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..model import LaserMount, Rig, Survey
-from ..model.rotation import matrix_rpy
+from ..model.rotation import matrix_rpy, rpy_quaternions
 from . import ros_types as rt
 
 TOPIC_SCAN = "/navgis/{sensor}/scan"
@@ -27,10 +27,8 @@ Message = tuple[str, str, Any, int]  # topic, ROS 2 type name, message, stamp (n
 
 
 def quaternion(m: np.ndarray) -> tuple[float, float, float, float]:
-    r, p, y = matrix_rpy(m)
-    cr, sr, cp, sp, cy, sy = np.cos(r / 2), np.sin(r / 2), np.cos(p / 2), np.sin(p / 2), np.cos(y / 2), np.sin(y / 2)
-    return (float(sr * cp * cy - cr * sp * sy), float(cr * sp * cy + sr * cp * sy),
-            float(cr * cp * sy - sr * sp * cy), float(cr * cp * cy + sr * sp * sy))
+    qx, qy, qz, qw = rpy_quaternions(np.array(matrix_rpy(m)))[0]
+    return float(qx), float(qy), float(qz), float(qw)
 
 
 def tf_static(rig: Rig, stamp_ns: int) -> Any:

@@ -13,18 +13,11 @@ import numpy as np
 
 from ..export.atomic import atomic_write_bytes
 from ..model import Trajectory
-
-
-def quaternions(rpy: np.ndarray) -> np.ndarray:
-    """(N, 3) roll, pitch, yaw (ROS fixed-axis XYZ) to (N, 4) qx, qy, qz, qw."""
-    r, p, y = (rpy[:, k] / 2 for k in range(3))
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.column_stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
+from ..model.rotation import rpy_quaternions
 
 
 def write_tum(trajectory: Trajectory, path: str | Path, overwrite: bool = True) -> Path:
-    q = quaternions(trajectory.rpy_rad)
+    q = rpy_quaternions(trajectory.rpy_rad)
     t = trajectory.stamp_ns.astype(np.float64) * 1e-9
     buf = io.StringIO()
     buf.write(f"# navgis trajectory ({trajectory.source}): timestamp tx ty tz qx qy qz qw\n")

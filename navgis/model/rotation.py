@@ -28,3 +28,12 @@ def matrix_rpy(m: np.ndarray) -> tuple[float, float, float]:
     roll = float(np.arctan2(m[2, 1], m[2, 2]))
     yaw = float(np.arctan2(m[1, 0], m[0, 0]))
     return roll, pitch, yaw
+
+
+def rpy_quaternions(rpy: np.ndarray) -> np.ndarray:
+    """(N, 3) roll, pitch, yaw to (N, 4) quaternions qx, qy, qz, qw (the same rotations)."""
+    rpy = np.atleast_2d(np.asarray(rpy, dtype=np.float64))
+    r, p, y = (rpy[:, k] / 2 for k in range(3))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.column_stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])

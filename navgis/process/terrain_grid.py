@@ -55,7 +55,7 @@ def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
                 y_hi = y
     cells = np.full(n, -1, dtype=np.int64)
     if not np.isfinite(x_lo):
-        return cells, np.full((0, 0), np.inf), 0.0, 0.0
+        return cells, np.full((0, 0), np.inf)
     x0 = np.floor(x_lo / cell) * cell - margin * cell
     y0 = np.floor(y_lo / cell) * cell - margin * cell
     nx = int(np.floor((x_hi - x0) / cell)) + 1 + margin
@@ -69,7 +69,7 @@ def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
             cells[k] = c
             if z < zmin[c]:
                 zmin[c] = z
-    return cells, zmin.reshape(ny, nx), x0, y0
+    return cells, zmin.reshape(ny, nx)
 
 
 @njit(cache=True, nogil=True)
@@ -98,7 +98,7 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     20 m) wants about 1 m cells and windows up to the largest building."""
     if len(cloud) == 0:
         return TerrainLabels(np.zeros(0, np.uint8), "grid", np.zeros(0, np.float32))
-    cells, zmin, _, _ = _bin_lowest(cloud.xyz_m, float(cell_m), 1)
+    cells, zmin = _bin_lowest(cloud.xyz_m, float(cell_m), 1)
     if zmin.size == 0:
         return TerrainLabels(np.zeros(len(cloud), np.uint8), "grid", np.full(len(cloud), np.nan, np.float32))
     observed = np.isfinite(zmin)
