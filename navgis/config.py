@@ -31,6 +31,13 @@ class LocalisationConfig(_Section):
     prior_weight: float = Field(0.0, ge=0, le=1e5, description="Scan matching: pull towards the odometry prior, per point "
                                                                 "(0: the prior only starts each match).")
     map_update_distance_m: float = Field(0.2, gt=0, le=10, description="Scan matching: motion between map updates.")
+    loop_closure: bool = Field(True, description="Scan matching: look for revisits and close the loops in a pose graph.")
+    gps_priors: bool = Field(False, description="Scan matching: GPS fixes as robust priors in the pose graph, for long "
+                                                "open stretches; off by default: on a 100 m loop the receiver's wandering "
+                                                "bias bends a well-matched drive (plaza: ATE 2.2 cm without, 4.7 cm with).")
+    gps_sigma_m: float = Field(2.5, gt=0, le=100, description="Scan matching: GPS fix standard deviation in the pose graph.")
+    ground_filter: bool = Field(True, description="Scan matching: leave out horizontal returns that ended on ground "
+                                                  "the inclined laser saw flat (ramps, banks, people who moved).")
 
 
 class AccumulationConfig(_Section):

@@ -6,7 +6,7 @@ import pytest
 from navgis.errors import InputError
 from navgis.model import LaserScans
 from navgis.process.scanmatch.grid import GridLevel
-from navgis.process.scanmatch.matcher import Mapper, MatcherSettings, localise, scan_points
+from navgis.process.scanmatch.matcher import Mapper, MatcherSettings, localise, scan_xy
 from navgis.sim.simulate import SimOptions, simulate
 
 
@@ -37,14 +37,14 @@ def test_relocalisation_from_start_errors(plaza60):
     pos, rpy = tt.interpolate(scans.stamp_ns)
     mapper = Mapper(MatcherSettings(), mount.mount[:2, 3])
     for i in range(0, 1200, 8):
-        mapper.update(scan_points(scans, mount, i), np.array([pos[i, 0], pos[i, 1], rpy[i, 2]]))
+        mapper.update(scan_xy(scans, mount, i), np.array([pos[i, 0], pos[i, 1], rpy[i, 2]]))
     rng = np.random.default_rng(0)
     ok = 0
     trials = range(100, 1200, 11)
     for i in trials:
         true = np.array([pos[i, 0], pos[i, 1], rpy[i, 2]])
         guess = true + np.array([rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), np.deg2rad(rng.uniform(-5, 5))])
-        est, _, _ = mapper.match(scan_points(scans, mount, i), guess)
+        est, _, _ = mapper.match(scan_xy(scans, mount, i), guess)
         ok += np.hypot(*(est[:2] - true[:2])) < 0.03 and abs(est[2] - true[2]) < np.deg2rad(0.5)
     assert ok / len(trials) >= 0.95
 
@@ -87,5 +87,5 @@ def test_pipeline_option_uses_the_matcher(short_sim):
 
     survey, truth = short_sim
     result = pipeline.run(survey, load_config(None, ["localisation.method=scan-matching"]))
-    assert result.trajectory.source == "scan matching"
+    assert result.trajectory.source.startswith("scan matching")
     assert _ate(result.trajectory, truth) < 0.05

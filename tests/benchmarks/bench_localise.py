@@ -20,7 +20,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     from navgis.process.dead_reckoning import dead_reckon
-    from navgis.process.scanmatch.matcher import localise
+    from navgis.process.scanmatch.matcher import GroundInputs, localise
+    from navgis.process.scanmatch.offline import localise_offline
     from navgis.sim.simulate import SimOptions, simulate
 
     survey, truth = simulate(SimOptions(scene="plaza"))
@@ -37,11 +38,20 @@ def main() -> None:
         p, _ = tr.interpolate(tt.stamp_ns)
         return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
 
+    g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+    full_times = []
+    for _ in range(args.runs):
+        t = time.perf_counter()
+        full = localise_offline(survey.horizontal, survey.rig.horizontal, ground=g)
+        full_times.append(time.perf_counter() - t)
     m = statistics.median(times)
     n = len(survey.horizontal)
     print(f"scan matching, plaza {survey.duration_s:.0f} s, {n} scans x 1081 beams: {m:.2f} s = "
           f"{survey.duration_s / m:.0f}x real time ({1000 * m / n:.2f} ms/scan); ATE {100 * ate(traj):.1f} cm "
           f"against dead reckoning's {100 * ate(dr):.0f} cm")
+    mf = statistics.median(full_times)
+    print(f"whole localisation (ground filter, loop closures, pose graph): {mf:.2f} s = "
+          f"{survey.duration_s / mf:.0f}x real time, {full.closures} closures, ATE {100 * ate(full.trajectory):.1f} cm")
 
 
 if __name__ == "__main__":

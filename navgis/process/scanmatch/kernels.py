@@ -116,3 +116,76 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
             l = min(logodds[i1, j1] + l_occ, l_max)
             logodds[i1, j1] = l
             prob[i1, j1] = 1.0 - 1.0 / (1.0 + math.exp(l))
+
+
+@numba.njit(cache=True)
+def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th):
+    """Brute-force best pose on a window around (x, y, th): the sum of occupancy at the endpoints.
+
+    Olson's correlative matching, used where Gauss-Newton cannot be trusted to converge: a loop
+    closure starts from a guess that can be off by a metre after a long drive.
+    """
+    ny, nx = prob.shape
+    inv = 1.0 / res
+    best, bx, by, bth = -1.0, x, y, th
+    n_xy = int(round(half_xy / step_xy))
+    n_th = int(round(half_th / step_th))
+    rx = np.empty(pts.shape[0])
+    ry = np.empty(pts.shape[0])
+    for a in range(-n_th, n_th + 1):
+        t = th + a * step_th
+        c, s = math.cos(t), math.sin(t)
+        for k in range(pts.shape[0]):
+            rx[k] = c * pts[k, 0] - s * pts[k, 1]
+            ry[k] = s * pts[k, 0] + c * pts[k, 1]
+        for u in range(-n_xy, n_xy + 1):
+            cx = x + u * step_xy
+            for v in range(-n_xy, n_xy + 1):
+                cy = y + v * step_xy
+                sc = 0.0
+                for k in range(pts.shape[0]):
+                    j = int(math.floor((rx[k] + cx - ox) * inv))
+                    i = int(math.floor((ry[k] + cy - oy) * inv))
+                    if i >= 0 and j >= 0 and i < ny and j < nx:
+                        sc += prob[i, j]
+                if sc > best:
+                    best, bx, by, bth = sc, cx, cy, t
+    return bx, by, bth, best / max(pts.shape[0], 1)
+
+
+@numba.njit(cache=True)
+def _solve3(a, b):
+    """3x3 solve by Cramer's rule (a Python-level np.linalg.solve costs more than the whole GN step)."""
+    det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]) - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+           + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+    out = np.zeros(3)
+    if abs(det) <= 1e-12:
+        return out, False
+    for c in range(3):
+        m = a.copy()
+        for r in range(3):
+            m[r, c] = b[r]
+        out[c] = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+                  + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0])) / det
+    return out, True
+
+
+@numba.njit(cache=True)
+def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
+    """n_iter Gauss-Newton steps on one level, with the prior Lambda (xi_prior - xi) in the normal equations."""
+    H = np.zeros((3, 3))
+    sq = 0.0
+    for _ in range(n_iter):
+        H, b, sq, used = gauss_newton_step(prob, ox, oy, res, pts, x, y, th)
+        if used < 10:
+            break
+        rhs = b.copy()
+        rhs[0] += lam[0, 0] * (gx - x)
+        rhs[1] += lam[1, 1] * (gy - y)
+        rhs[2] += lam[2, 2] * (gth - th)
+        d, ok = _solve3(H + lam, rhs)
+        if not ok:
+            break
+        d[2] = max(-max_angle_step, min(max_angle_step, d[2]))
+        x, y, th = x + d[0], y + d[1], th + d[2]
+    return x, y, th, H, sq

@@ -15,8 +15,10 @@ import numpy as np
 
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
+from ...model.rotation import rpy_matrices
 from .grid import GridLevel, logit
-from .kernels import gauss_newton_step, update_map
+from .ground import ReliefMap
+from .kernels import gauss_newton_level, update_map
 
 Progress = Callable[[str, float], None]
 
@@ -32,26 +34,54 @@ class MatcherSettings:
     p_hit: float = 0.9   # hector's update_factor_occupied
     p_miss: float = 0.4  # hector's update_factor_free
     max_angle_step_rad: float = 0.2
-    max_correction_m: float = 1.0     # a match further than this from the prior is rejected
+    max_correction_m: float = 0.5     # a match further than this from the prior is rejected
+    max_step_correction_m: float = 0.02     # per scan, away from the motion prior's prediction (0: no gate)
+    max_step_correction_rad: float = 0.01
+    correction_per_s_m: float = 0.5         # the gate widens with the time since the previous scan
+    correction_per_s_rad: float = 0.3
+    max_speed_mps: float = 4.0        # constant-velocity prior: faster than this is a failed match, not motion
+    max_yaw_rate_rps: float = 2.0
     prior_weight: float = 0.0         # pull towards the motion prior, per point (0: initial guess only)
+    ground_cell_m: float = 0.2
+    ground_relief_m: float = 0.3      # a place the inclined laser saw with less relief cannot stop a level beam
+    voxel_m: float = 0.1              # one point per cell for matching, so near objects (people) do not outvote far ones
 
 
 def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
-    """Valid returns of scan i in base_link (x, y), within the matcher's range limits."""
+    """Valid returns of scan i in base_link (x, y, z), within the matcher's range limits."""
     r = scans.ranges_m[i].astype(np.float64)
     ok = np.isfinite(r) & (r >= s.min_range_m) & (r <= s.max_range_m)
     a = scans.spec.angles_rad[ok]
     local = np.column_stack([r[ok] * np.cos(a), r[ok] * np.sin(a), np.zeros(ok.sum())])
-    base = local @ mount.mount[:3, :3].T + mount.mount[:3, 3]
-    return np.ascontiguousarray(base[:, :2])
+    return local @ mount.mount[:3, :3].T + mount.mount[:3, 3]
+
+
+def scan_xy(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
+    return np.ascontiguousarray(scan_points(scans, mount, i, s)[:, :2])
+
+
+def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
+    """One point per cell (the first): uniform density in space, as Cartographer's voxel filter.
+
+    A person 2 m away covers 40 beams and a wall 25 m away the same 40 beams over 10 times the
+    length; without this the person, which moves, outvotes the wall.
+    """
+    if cell_m <= 0 or len(pts) == 0:
+        return pts
+    key = np.floor(pts / cell_m).astype(np.int64)
+    _, first = np.unique(key[:, 0] * 1_000_003 + key[:, 1], return_index=True)
+    return np.ascontiguousarray(pts[np.sort(first)])
 
 
 class Mapper:
     """The growing multi-resolution map, and matching a scan against it."""
 
-    def __init__(self, settings: MatcherSettings, sensor_xy: np.ndarray) -> None:
+    def __init__(self, settings: MatcherSettings, sensor_xy: np.ndarray, centre: tuple[float, float] = (0.0, 0.0),
+                 half_m: float = 40.0, grow: bool = True) -> None:
         self.s = settings
-        self.levels = [GridLevel(r, -40.0, -40.0, 40.0, 40.0) for r in settings.resolutions_m]
+        cx, cy = centre
+        self.levels = [GridLevel(r, cx - half_m, cy - half_m, cx + half_m, cy + half_m) for r in settings.resolutions_m]
+        self.grow = grow
         self.sensor = np.asarray(sensor_xy, dtype=np.float64)
         self.l_occ, self.l_free = logit(settings.p_hit), logit(settings.p_miss)
         self.updates = 0
@@ -65,16 +95,8 @@ class Mapper:
         # The motion prior as a Gaussian factor: Lambda (xi_prior - xi) joins the normal equations.
         lam = np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts)
         for level, n_iter in zip(self.levels, s.iterations):
-            for _ in range(n_iter):
-                H, b, sq, used = gauss_newton_step(level.prob, level.ox, level.oy, level.res, pts, x, y, th)
-                if used < 10:
-                    break
-                Hp = H + lam
-                if np.linalg.det(Hp) <= 1e-12:
-                    break
-                d = np.linalg.solve(Hp, b + lam @ (guess - np.array([x, y, th])))
-                d[2] = max(-s.max_angle_step_rad, min(s.max_angle_step_rad, d[2]))
-                x, y, th = x + d[0], y + d[1], th + d[2]
+            x, y, th, H, sq = gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
+                                                 guess[0], guess[1], guess[2], s.max_angle_step_rad)
         return np.array([x, y, th]), H, sq
 
     def update(self, pts: np.ndarray, pose: np.ndarray) -> None:
@@ -83,17 +105,87 @@ class Mapper:
         lo, hi = w.min(axis=0), w.max(axis=0)
         self.updates += 1
         for level in self.levels:
-            level.ensure(lo[0], lo[1], hi[0], hi[1])
+            if self.grow:
+                level.ensure(lo[0], lo[1], hi[0], hi[1])
             update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
                        pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0)
 
 
+@dataclass(frozen=True)
+class GroundInputs:
+    """What the ground model needs: the inclined laser and where the wheels are."""
+
+    scans: LaserScans
+    mount: LaserMount
+    wheelbase_m: float
+    track_m: float
+
+
+class _Inclined:
+    """Feeds the inclined laser's sweeps into the height map once their poses are known."""
+
+    def __init__(self, g: GroundInputs, s: MatcherSettings) -> None:
+        self.g = g
+        spec = g.scans.spec
+        self.beam = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
+        self.beam = self.beam @ g.mount.mount[:3, :3].T
+        self.origin = g.mount.mount[:3, 3]
+        self.offsets = spec.beam_offsets_ns
+        self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
+        self.next = 0
+        self.relief = ReliefMap(s.ground_cell_m)
+
+    def feed(self, upto_ns: int, t: np.ndarray, pose6: np.ndarray) -> None:
+        """Insert every sweep that ended before `upto_ns`, each beam at its own time's pose (planar)."""
+        sc = self.g.scans
+        while self.next < len(sc) and sc.stamp_ns[self.next] + self.offsets[-1] <= upto_ns:
+            k = self.next
+            self.next += 1
+            r = sc.ranges_m[k].astype(np.float64)
+            ok = np.isfinite(r) & (r >= self.lo) & (r <= self.hi)
+            if not ok.any() or sc.stamp_ns[k] < t[0]:
+                continue
+            bt = (sc.stamp_ns[k] + self.offsets[ok] - t[0]).astype(np.float64)
+            tk = (t - t[0]).astype(np.float64)
+            p = np.column_stack([np.interp(bt, tk, pose6[:, j]) for j in range(6)])
+            rot = rpy_matrices(p[:, 3], p[:, 4], p[:, 5])
+            local = self.beam[ok] * r[ok, None] + self.origin
+            self.relief.insert(p[:, :3] + np.einsum("nij,nj->ni", rot, local))
+
+
+@dataclass(frozen=True, eq=False)
+class FrontEnd:
+    """What the incremental matcher found: a pose per scan, and the scans it put into the map."""
+
+    stamp_ns: np.ndarray
+    poses: np.ndarray            # (n, 3) x, y, theta
+    quality: np.ndarray          # (n,) in [0, 1]; 0 where the laser gave no information
+    flagged: np.ndarray          # (n,) poses carried by the motion prior alone
+    key_index: np.ndarray        # (m,) scans that updated the map
+    key_points: list[np.ndarray]  # their points in base_link (voxel-filtered, float32)
+    ground_beams: np.ndarray     # (n,) horizontal returns left out as ground
+
+    def trajectory(self, source: str = "scan matching") -> Trajectory:
+        return Trajectory.planar(self.stamp_ns, self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], self.quality, source)
+
+
 def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
-             settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None) -> Trajectory:
+             settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None,
+             ground: GroundInputs | None = None) -> Trajectory:
+    """The front end alone, as a trajectory (see front_end)."""
+    fe = front_end(scans, mount, prior, settings, progress, ground)
+    return fe.trajectory("scan matching" + (" + ground" if ground is not None else ""))
+
+
+def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
+              settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None,
+              ground: GroundInputs | None = None) -> FrontEnd:
     """base_link pose at every scan of the horizontal laser, in the local frame of the first scan.
 
     `prior` (e.g. dead reckoning) supplies the motion between scans; without it the last motion
-    is repeated (constant velocity).
+    is repeated (constant velocity). With `ground` (the inclined laser), the car's height, pitch
+    and roll follow the ground under its wheels and horizontal beams that end on the ground are
+    not matched (see ground.py); without it the trajectory is planar.
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
@@ -101,23 +193,30 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
     mapper = Mapper(s, mount.mount[:2, 3])
     n = len(scans)
     poses = np.zeros((n, 3))
+    pose6 = np.zeros((n, 6))  # x y z roll pitch yaw, for placing the inclined sweeps (planar)
     quality = np.zeros(n, dtype=np.float32)
     flagged = np.zeros(n, dtype=bool)
+    ground_beams = np.zeros(n, dtype=np.int32)
     last_update = None
     prior_xyz = prior_rpy = None
     if prior is not None and len(prior) >= 2:
         prior_xyz, prior_rpy = prior.interpolate(scans.stamp_ns)
     stamps = scans.stamp_ns
+    if np.any(np.diff(stamps) < 0):
+        k = int(np.flatnonzero(np.diff(stamps) < 0)[0]) + 1
+        raise InputError(f"horizontal laser: time goes backwards at scan {k}")
+    inclined = _Inclined(ground, s) if ground is not None and ground.scans is not None and len(ground.scans) else None
     velocity = np.zeros(3)
+    key_index: list[int] = []
+    key_points: list[np.ndarray] = []
+
     for i in range(n):
-        pts = scan_points(scans, mount, i, s)
+        base = scan_points(scans, mount, i, s)
         if i == 0:
-            pose = np.zeros(3)
+            guess = np.zeros(3)
         else:
             prev = poses[i - 1]
             dt = (stamps[i] - stamps[i - 1]) * 1e-9
-            if dt < 0:
-                raise InputError(f"horizontal laser: time goes backwards at scan {i}")
             if prior_xyz is not None:
                 # the prior's motion, expressed in the previous pose's frame, applied to our estimate
                 d = prior_xyz[i, :2] - prior_xyz[i - 1, :2]
@@ -128,29 +227,65 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
                 dl, dth = velocity[:2] * dt, velocity[2] * dt
             c, sn = math.cos(prev[2]), math.sin(prev[2])
             guess = np.array([prev[0] + c * dl[0] - sn * dl[1], prev[1] + sn * dl[0] + c * dl[1], prev[2] + dth])
-            if len(pts) < 20:  # nothing to match: keep the prior and say so
-                pose = guess
+        if inclined is not None:
+            if i > 0:
+                inclined.feed(int(stamps[i]), stamps[:i], pose6[:i])
+            c, sn = math.cos(guess[2]), math.sin(guess[2])
+            wxy = np.column_stack([guess[0] + c * base[:, 0] - sn * base[:, 1], guess[1] + sn * base[:, 0] + c * base[:, 1]])
+            on_ground = inclined.relief.flat(wxy, s.ground_relief_m)
+            ground_beams[i] = int(on_ground.sum())
+            pts = np.ascontiguousarray(base[~on_ground, :2])
+        else:
+            pts = np.ascontiguousarray(base[:, :2])
+        vox = None
+        if i == 0:
+            pose = guess
+        elif len(pts) < 20:  # nothing to match: keep the prior and say so
+            pose = guess
+            flagged[i] = True
+        else:
+            vox = voxel_filter(pts, s.voxel_m)
+            pose, H, _ = mapper.match(vox, guess)
+            if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
+                pose = guess  # diverged: keep the prior, flag the pose
                 flagged[i] = True
-            else:
-                pose, H, _ = mapper.match(pts, guess)
-                if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
-                    pose = guess  # diverged: keep the prior, flag the pose
-                    flagged[i] = True
-                    H = np.zeros((3, 3))
-                ev = np.linalg.eigvalsh(H[:2, :2]) if np.all(np.isfinite(H)) else np.zeros(2)
-                quality[i] = float(ev[0] / (ev[0] + 200.0)) if ev[0] > 0 else 0.0
-            if dt > 0:
-                c0, s0 = math.cos(prev[2]), math.sin(prev[2])
-                dxy = pose[:2] - prev[:2]
-                velocity = np.array([(c0 * dxy[0] + s0 * dxy[1]) / dt, (-s0 * dxy[0] + c0 * dxy[1]) / dt, (pose[2] - prev[2]) / dt])
+                H = np.zeros((3, 3))
+            elif s.max_step_correction_m > 0:
+                # A car cannot leave its predicted path by more than this in one scan period; a match
+                # that says so has slid to a wrong minimum (one such step turned the ramp scene 19 degrees).
+                dt_s = max(dt if i > 0 else 0.0, 0.0)
+                gate_xy = s.max_step_correction_m + s.correction_per_s_m * dt_s
+                gate_th = s.max_step_correction_rad + s.correction_per_s_rad * dt_s
+                d = pose - guess
+                dist = float(np.hypot(d[0], d[1]))
+                if dist > gate_xy:
+                    d[:2] *= gate_xy / dist
+                d[2] = max(-gate_th, min(gate_th, d[2]))
+                pose = guess + d
+            ev = np.linalg.eigvalsh(H[:2, :2]) if np.all(np.isfinite(H)) else np.zeros(2)
+            quality[i] = float(ev[0] / (ev[0] + 200.0)) if ev[0] > 0 else 0.0
+        if i > 0 and dt > 0 and not flagged[i]:
+            c0, s0 = math.cos(prev[2]), math.sin(prev[2])
+            dxy = pose[:2] - prev[:2]
+            velocity = np.array([(c0 * dxy[0] + s0 * dxy[1]) / dt, (-s0 * dxy[0] + c0 * dxy[1]) / dt, (pose[2] - prev[2]) / dt])
+            speed = np.hypot(velocity[0], velocity[1])
+            if speed > s.max_speed_mps:
+                velocity[:2] *= s.max_speed_mps / speed
+            velocity[2] = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, velocity[2]))
         poses[i] = pose
+        pose6[i] = (pose[0], pose[1], 0.0, 0.0, 0.0, pose[2])
         moved = last_update is None or (np.hypot(*(pose[:2] - last_update[:2])) > s.update_distance_m
                                         or abs(pose[2] - last_update[2]) > s.update_angle_rad)
         if moved and len(pts) >= 20:
-            mapper.update(pts, pose)
+            if vox is None:
+                vox = voxel_filter(pts, s.voxel_m)
             last_update = pose.copy()
+            # The filtered points also carve free space: near the car the full scan's rays overlap anyway.
+            mapper.update(vox, pose)
+            key_index.append(i)
+            key_points.append(vox.astype(np.float32))
         if progress is not None and i % 200 == 0:
             progress("localise", i / n)
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
-    return Trajectory.planar(stamps, poses[:, 0], poses[:, 1], poses[:, 2], quality, "scan matching")
+    return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams)

@@ -1,0 +1,99 @@
+"""Which horizontal returns ended on the ground, from what the inclined laser saw there.
+
+A 2D matcher assumes a level laser over level ground. On a ramp or beside a grass bank half of the
+UTM-30LX's beams end on the ground (measured on the simulator's ramp scene), and where those
+endpoints fall depends on the car's pitch, so they are phantom walls that move and drag the
+match. The inclined URG-04LX sweeps the ground 1.7 m ahead across a 10 m swath. A place it swept
+and found without relief (nothing standing higher than `relief_m` above its ground within a cell
+and its neighbours) cannot have stopped a beam 0.45 m above the ground: such a return hit the
+ground, or a person who has since moved, and it is left out of matching and of the map.
+
+Relief is compared within a place, so it does not need the car's pitch, which a planar
+trajectory does not know: recovering absolute pitch from a laser looking ahead is unstable (an
+error of d in pitch reappears as 3.3 d one wheelbase on), and the rig has no IMU.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+GROW_MARGIN_M = 20.0
+
+
+@numba.njit(cache=True)
+def _insert(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
+    ny, nx = zmin.shape
+    inv = 1.0 / res
+    for k in range(xyz.shape[0]):
+        j = int(math.floor((xyz[k, 0] - ox) * inv))
+        i = int(math.floor((xyz[k, 1] - oy) * inv))
+        if i < 0 or j < 0 or i >= ny or j >= nx:
+            continue
+        z = xyz[k, 2]
+        if z < zmin[i, j]:
+            zmin[i, j] = z
+        if z > zmax[i, j]:
+            zmax[i, j] = z
+
+
+@numba.njit(cache=True)
+def _flat_places(zmin, zmax, ox, oy, res, xy, relief):  # pragma: no cover - numba
+    """True where the 3x3 cells around a point were all seen, and nothing in them stands out."""
+    ny, nx = zmin.shape
+    inv = 1.0 / res
+    out = np.zeros(xy.shape[0], dtype=np.bool_)
+    for k in range(xy.shape[0]):
+        j = int(math.floor((xy[k, 0] - ox) * inv))
+        i = int(math.floor((xy[k, 1] - oy) * inv))
+        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1:
+            continue
+        lo, hi = np.inf, -np.inf
+        seen = True
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
+                if a > b:
+                    seen = False
+                lo = min(lo, a)
+                hi = max(hi, b)
+        out[k] = seen and hi - lo < relief
+    return out
+
+
+class ReliefMap:
+    """Lowest and highest inclined return per cell, growing with the survey."""
+
+    def __init__(self, res: float = 0.2) -> None:
+        self.res = res
+        self.ox = self.oy = -40.0
+        self.zmin = np.full((int(80 / res), int(80 / res)), np.inf)
+        self.zmax = np.full_like(self.zmin, -np.inf)
+
+    def _ensure(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        ny, nx = self.zmin.shape
+        x1, y1 = self.ox + nx * self.res, self.oy + ny * self.res
+        if lo[0] >= self.ox and lo[1] >= self.oy and hi[0] < x1 and hi[1] < y1:
+            return
+        sj = int(math.ceil((self.ox - lo[0] + GROW_MARGIN_M) / self.res)) if lo[0] < self.ox else 0
+        si = int(math.ceil((self.oy - lo[1] + GROW_MARGIN_M) / self.res)) if lo[1] < self.oy else 0
+        ex = int(math.ceil((hi[0] - x1 + GROW_MARGIN_M) / self.res)) if hi[0] >= x1 else 0
+        ey = int(math.ceil((hi[1] - y1 + GROW_MARGIN_M) / self.res)) if hi[1] >= y1 else 0
+        shape = (ny + si + ey, nx + sj + ex)
+        for name, fill in (("zmin", np.inf), ("zmax", -np.inf)):
+            new = np.full(shape, fill)
+            new[si:si + ny, sj:sj + nx] = getattr(self, name)
+            setattr(self, name, new)
+        self.ox -= sj * self.res
+        self.oy -= si * self.res
+
+    def insert(self, xyz: np.ndarray) -> None:
+        xyz = np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)])
+        if len(xyz):
+            self._ensure(xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0))
+            _insert(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
+
+    def flat(self, xy: np.ndarray, relief_m: float) -> np.ndarray:
+        return _flat_places(self.zmin, self.zmax, self.ox, self.oy, self.res, np.ascontiguousarray(xy), relief_m)

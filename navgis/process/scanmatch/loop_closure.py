@@ -1,0 +1,99 @@
+"""Loop closures: a keyframe scan matched against a submap built from the scans of an earlier visit.
+
+The front end's map is one growing grid, so a revisit after drift meets a map already smeared
+by it. Here the older visit gets a fresh grid of its own (its keyframes at their front-end
+poses, about +-5 m of path), the newer scan is found in it by a brute-force correlative search
+around its front-end pose and refined by Gauss-Newton, and the result is a relative-pose edge for
+the pose graph. A closure is kept only if most of the scan lands on the submap's walls and the
+match constrains all three directions (a corridor or an open field gives none).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import correlative_search
+from .matcher import FrontEnd, Mapper, MatcherSettings
+from .pose_graph import Edge, relative
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    min_gap_s: float = 20.0      # a revisit, not the scan before
+    search_radius_m: float = 4.0
+    window_m: float = 0.8        # correlative search: +- this around the front-end guess
+    window_deg: float = 6.0
+    submap_path_m: float = 5.0   # the older visit: keyframes within this much path of the match
+    every_m: float = 2.0         # try a closure every this much of path
+    min_hit_ratio: float = 0.55  # share of points on occupied cells after the match
+    min_eigen: float = 1500.0    # smallest Hessian eigenvalue of the match (position)
+    sigma_xy_m: float = 0.03
+    sigma_theta_rad: float = 0.005
+
+
+def _path_length(poses: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+
+
+def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings = MatcherSettings(),
+                       ls: LoopSettings = LoopSettings()) -> list[tuple[int, int, np.ndarray, float]]:
+    """(key a, key b, pose of b seen from a, hit ratio) for each accepted closure, indices into fe.key_index."""
+    keys = fe.key_index
+    if len(keys) < 3:
+        return []
+    kp = fe.poses[keys]
+    kt = fe.stamp_ns[keys] * 1e-9
+    s_path = _path_length(kp)
+    out = []
+    last_try = -np.inf
+    for b in range(len(keys)):
+        if s_path[b] - last_try < ls.every_m:
+            continue
+        old = np.flatnonzero(kt < kt[b] - ls.min_gap_s)
+        if len(old) == 0:
+            continue
+        d = np.hypot(kp[old, 0] - kp[b, 0], kp[old, 1] - kp[b, 1])
+        if d.min() > ls.search_radius_m:
+            continue
+        last_try = s_path[b]
+        a = int(old[np.argmin(d)])
+        near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
+        sub = Mapper(ms, sensor_xy, centre=(kp[a, 0], kp[a, 1]), half_m=20.0, grow=False)
+        for k in near:
+            sub.update(fe.key_points[k].astype(np.float64), kp[k])
+        pts = fe.key_points[b].astype(np.float64)
+        level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
+        x, y, th, _ = correlative_search(level.prob, level.ox, level.oy, level.res, pts, kp[b, 0], kp[b, 1], kp[b, 2],
+                                         ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
+        pose, H, _ = sub.match(pts, np.array([x, y, th]))
+        fine = sub.levels[-1]
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        wx = pose[0] + c * pts[:, 0] - s * pts[:, 1]
+        wy = pose[1] + s * pts[:, 0] + c * pts[:, 1]
+        j = np.floor((wx - fine.ox) / fine.res).astype(int)
+        i = np.floor((wy - fine.oy) / fine.res).astype(int)
+        inside = (i >= 0) & (j >= 0) & (i < fine.prob.shape[0]) & (j < fine.prob.shape[1])
+        hit = float(np.mean(fine.prob[i[inside], j[inside]] > 0.6)) * inside.mean() if inside.any() else 0.0
+        if not np.all(np.isfinite(H)):
+            continue
+        ev = np.linalg.eigvalsh(H)
+        if hit < ls.min_hit_ratio or ev[0] < ls.min_eigen * 1e-3 or np.linalg.eigvalsh(H[:2, :2])[0] < ls.min_eigen:
+            continue
+        if np.hypot(*(pose[:2] - kp[b, :2])) > ls.window_m * 1.5:
+            continue
+        out.append((a, b, relative(kp[a], pose), hit))
+    return out
+
+
+def loop_edges(closures: list[tuple[int, int, np.ndarray, float]], node_of_key: np.ndarray,
+               ls: LoopSettings = LoopSettings()) -> list[Edge]:
+    edges = []
+    for a, b, rel, _ in closures:
+        na, nb = int(node_of_key[a]), int(node_of_key[b])
+        if na < 0 or nb < 0 or na == nb:
+            continue
+        edges.append(Edge(na, nb, tuple(float(v) for v in rel), (ls.sigma_xy_m, ls.sigma_xy_m, ls.sigma_theta_rad), "loop"))
+    return edges

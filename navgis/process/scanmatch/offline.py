@@ -1,0 +1,180 @@
+"""Offline localisation: the front end, then loop closures and a robust pose graph with odometry and GPS.
+
+hector_mapping stops at the front end: each scan is matched once, in order, and what drift it
+makes stays. A survey is processed after the drive, so navgis can go back: every map update is a
+keyframe, consecutive keyframes are tied by what the matcher found (trusted less where its
+Hessian was weak), by wheel odometry when the survey has it, by loop closures against earlier
+visits and by the GPS fixes; the graph is solved once, and every scan pose moves with the
+keyframes around it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...errors import InputError
+from ...model import LaserMount, LaserScans, Trajectory
+from .loop_closure import LoopSettings, find_loop_closures, loop_edges
+from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end
+from .pose_graph import Edge, GpsPriors, compose, optimise, relative, wrap
+
+Progress = Callable[[str, float], None]
+
+
+@dataclass(frozen=True)
+class GpsInput:
+    """Fixes already on a tangent plane (east, north), with the receiver's time and the antenna's place."""
+
+    stamp_ns: np.ndarray
+    en_m: np.ndarray
+    lever_arm_m: np.ndarray
+    sigma_m: float = 2.5
+    latency_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class OfflineSettings:
+    matcher: MatcherSettings = MatcherSettings()
+    loops: LoopSettings = LoopSettings()
+    loop_closure: bool = True
+    use_gps: bool = True
+    odometry_sigma_per_m: float = 0.1       # wheel odometry, metres per metre driven (its errors are systematic:
+                                            # scale and steering bias, so step by step it is trusted little)
+    odometry_sigma_rad_per_m: float = 0.05
+    match_sigma_m: float = 0.005            # front end between keyframes, at full quality (measured: ~4 cm
+                                            # over 100 m on the plaza, so about 3 mm per 0.2 m step)
+    match_sigma_per_m: float = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class OfflineResult:
+    trajectory: Trajectory
+    front: FrontEnd
+    closures: int
+    closure_candidates: int
+    report: dict = field(default_factory=dict)
+
+
+def _match_edges(fe: FrontEnd, nodes: np.ndarray, st: OfflineSettings) -> list[Edge]:
+    edges = []
+    p = fe.poses[nodes]
+    for k in range(len(nodes) - 1):
+        a, b = nodes[k], nodes[k + 1]
+        d = relative(p[k], p[k + 1])
+        dist = float(np.hypot(d[0], d[1]))
+        q = float(fe.quality[a + 1:b + 1].min()) if b > a else 1.0
+        gap = bool(fe.flagged[a + 1:b + 1].any())
+        scale = 1.0 / max(q, 0.05)
+        sxy = (st.match_sigma_m + st.match_sigma_per_m * dist) * scale
+        sth = (0.002 + 0.02 * abs(d[2])) * scale
+        if gap:  # the laser saw nothing for a while: this edge is the motion prior's guess
+            sxy, sth = max(sxy, 0.5 + 0.2 * dist), max(sth, 0.1)
+        edges.append(Edge(k, k + 1, tuple(float(v) for v in d), (sxy, sxy, sth), "match"))
+    return edges
+
+
+def _odometry_edges(prior: Trajectory, stamps: np.ndarray, st: OfflineSettings) -> list[Edge]:
+    xyz, rpy = prior.interpolate(stamps)
+    p = np.column_stack([xyz[:, :2], rpy[:, 2]])
+    inside = (stamps >= prior.stamp_ns[0]) & (stamps <= prior.stamp_ns[-1])
+    edges = []
+    for k in range(len(stamps) - 1):
+        if not (inside[k] and inside[k + 1]):
+            continue
+        d = relative(p[k], p[k + 1])
+        dist = float(np.hypot(d[0], d[1]))
+        sxy = 0.02 + st.odometry_sigma_per_m * dist
+        sth = 0.01 + st.odometry_sigma_rad_per_m * dist + 0.1 * abs(d[2])
+        edges.append(Edge(k, k + 1, tuple(float(v) for v in d), (sxy, sxy, sth), "odometry"))
+    return edges
+
+
+def _gps_priors(gps: GpsInput, stamps: np.ndarray) -> GpsPriors | None:
+    t = gps.stamp_ns - int(round(gps.latency_s * 1e9))
+    ok = (t >= stamps[0]) & (t < stamps[-1]) & np.all(np.isfinite(gps.en_m), axis=1)
+    if ok.sum() < 3:
+        return None
+    t = t[ok]
+    k = np.searchsorted(stamps, t, side="right") - 1
+    k = np.clip(k, 0, len(stamps) - 2)
+    frac = (t - stamps[k]) / np.maximum(stamps[k + 1] - stamps[k], 1)
+    return GpsPriors(k, np.clip(frac, 0.0, 1.0), gps.en_m[ok], gps.sigma_m, np.asarray(gps.lever_arm_m, float)[:2])
+
+
+def _spread(fe: FrontEnd, nodes: np.ndarray, optimised: np.ndarray) -> np.ndarray:
+    """Every scan moved with the keyframes around it, blended linearly between them."""
+    n = len(fe.poses)
+    out = np.empty_like(fe.poses)
+    idx = np.arange(n)
+    k = np.clip(np.searchsorted(nodes, idx, side="right") - 1, 0, len(nodes) - 1)
+    k1 = np.minimum(k + 1, len(nodes) - 1)
+    from_a = compose(optimised[k], relative(fe.poses[nodes[k]], fe.poses))
+    from_b = compose(optimised[k1], relative(fe.poses[nodes[k1]], fe.poses))
+    span = np.maximum(nodes[k1] - nodes[k], 1)
+    f = np.clip((idx - nodes[k]) / span, 0.0, 1.0)[:, None]
+    out[:, :2] = from_a[:, :2] * (1 - f) + from_b[:, :2] * f
+    out[:, 2] = from_a[:, 2] + wrap(from_b[:, 2] - from_a[:, 2]) * f[:, 0]
+    return out
+
+
+def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
+                     gps: GpsInput | None = None, settings: OfflineSettings = OfflineSettings(),
+                     ground: GroundInputs | None = None, progress: Progress | None = None) -> OfflineResult:
+    if scans is None or mount is None or len(scans) == 0:
+        raise InputError("scan matching needs the horizontal laser, and this survey has none")
+    st = settings
+
+    def fe_progress(stage: str, f: float) -> None:
+        if progress is not None:
+            progress("localise", 0.8 * f)
+
+    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground)
+    nodes = fe.key_index
+    if len(nodes) < 2 or nodes[0] != 0:
+        nodes = np.unique(np.concatenate([[0], nodes, [len(fe.poses) - 1]]))
+    stamps = fe.stamp_ns[nodes]
+    edges = _match_edges(fe, nodes, st)
+    if prior is not None and len(prior) >= 2:
+        edges += _odometry_edges(prior, stamps, st)
+    closures, candidates = [], 0
+    if st.loop_closure and len(fe.key_index) >= 3:
+        if progress is not None:
+            progress("localise", 0.85)
+        found = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops)
+        node_of_key = np.searchsorted(nodes, fe.key_index)
+        node_of_key[nodes[np.minimum(node_of_key, len(nodes) - 1)] != fe.key_index] = -1
+        closures = loop_edges(found, node_of_key, st.loops)
+        edges += closures
+        candidates = len(found)
+    priors = _gps_priors(gps, stamps) if (gps is not None and st.use_gps) else None
+    if progress is not None:
+        progress("localise", 0.92)
+    result = optimise(fe.poses[nodes], edges, priors)
+    poses = _spread(fe, nodes, result.poses)
+    quality = fe.quality.copy()
+    # Keyframe steps the graph pulled apart from what the matcher said: less trust in those poses.
+    match_cost = result.edge_cost[:len(nodes) - 1]
+    bad = np.flatnonzero(match_cost > 3.0)
+    for k in bad:
+        quality[nodes[k]:nodes[k + 1] + 1] *= 0.5
+    kept_loops = [k for k, e in enumerate(result.edges) if e.kind == "loop"]
+    loops_kept = int(np.sum(result.edge_cost[kept_loops] < 3.0)) if kept_loops else 0
+    report = {
+        "keyframes": int(len(nodes)),
+        "loop_closures": len(closures),
+        "loop_closures_gated_out": len(closures) - len(kept_loops),
+        "loop_closures_consistent": loops_kept,
+        "match_steps_disputed": int(len(bad)),
+        "gps_fixes": 0 if priors is None else int(len(priors.k)),
+        "gps_rms_m": float(np.sqrt(np.mean(result.gps_residual_m ** 2))) if len(result.gps_residual_m) else None,
+        "ground_beams_left_out": float(fe.ground_beams.mean()),
+    }
+    parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
+        + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
+    traj = Trajectory.planar(fe.stamp_ns, poses[:, 0], poses[:, 1], poses[:, 2], quality, " + ".join(parts))
+    if progress is not None:
+        progress("localise", 1.0)
+    return OfflineResult(traj, fe, len(closures), candidates, report)

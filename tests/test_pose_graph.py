@@ -1,0 +1,131 @@
+"""The localisation back end: pose graph, loop closures, GPS priors, the ground filter."""
+
+import numpy as np
+import pytest
+
+from navgis.process.scanmatch.matcher import GroundInputs, front_end
+from navgis.process.scanmatch.offline import OfflineSettings, localise_offline
+from navgis.process.scanmatch.pose_graph import Edge, GpsPriors, compose, optimise, relative
+from navgis.sim.simulate import SimOptions, simulate
+
+
+def _square_loop(n_side: int = 20, step: float = 0.5) -> np.ndarray:
+    poses = [np.zeros(3)]
+    for k in range(4 * n_side - 1):
+        turn = np.pi / 2 if (k + 1) % n_side == 0 else 0.0
+        poses.append(compose(poses[-1], np.array([step, 0.0, turn])))
+    return np.array(poses)
+
+
+def _chain(truth: np.ndarray, rng, drift_rad: float) -> tuple[list[Edge], np.ndarray]:
+    """Odometry-like edges with a steady heading drift, and the drifted dead-reckoned poses."""
+    edges, est = [], [truth[0]]
+    for k in range(len(truth) - 1):
+        d = relative(truth[k], truth[k + 1]) + np.array([rng.normal(0, 0.002), rng.normal(0, 0.002), drift_rad])
+        edges.append(Edge(k, k + 1, tuple(d), (0.01, 0.01, 0.005), "match"))
+        est.append(compose(est[-1], d))
+    return edges, np.array(est)
+
+
+def test_a_loop_closure_pulls_a_drifted_square_back_and_a_wrong_one_is_shrugged_off():
+    rng = np.random.default_rng(1)
+    truth = _square_loop()
+    edges, drifted = _chain(truth, rng, drift_rad=0.004)
+    end = len(truth) - 1
+    before = np.sqrt(np.mean(np.sum((drifted[:, :2] - truth[:, :2]) ** 2, axis=1)))
+    closure = Edge(end, 0, tuple(relative(truth[end], truth[0])), (0.02, 0.02, 0.005), "loop")
+    wrong = Edge(30, 70, tuple(relative(truth[30], truth[70]) + np.array([3.0, -2.0, 0.5])), (0.02, 0.02, 0.005), "loop")
+    fixed = optimise(drifted, edges + [closure, wrong]).poses
+    after = np.sqrt(np.mean(np.sum((fixed[:, :2] - truth[:, :2]) ** 2, axis=1)))
+    assert before > 0.5  # 0.23 degrees per step of heading drift bends a 40 m square by a metre
+    assert after < 0.1 * before
+    np.testing.assert_allclose(fixed[0], truth[0], atol=1e-6)  # the local frame stays on the first pose
+
+
+def test_gps_priors_place_the_frame_and_hold_a_degenerate_stretch():
+    rng = np.random.default_rng(2)
+    truth = _square_loop()
+    edges, _ = _chain(truth, rng, drift_rad=0.0)
+    # Steps 10-30 say nothing along the drive (a corridor): only GPS can fix where the car went.
+    for k in range(10, 30):
+        e = edges[k]
+        edges[k] = Edge(e.i, e.j, (e.d[0] * 0.7, e.d[1], e.d[2]), (5.0, 0.01, 0.005), "match")
+    start = np.array(truth)
+    start[11:, :2] += 3.0
+    gamma, east, north = np.deg2rad(30.0), 500.0, -200.0
+    c, s = np.cos(gamma), np.sin(gamma)
+    k = np.arange(0, len(truth) - 1)
+    en = truth[k, :2] @ np.array([[c, s], [-s, c]]) + np.array([east, north]) + rng.normal(0, 0.5, (len(k), 2))
+    gps = GpsPriors(k, np.zeros(len(k)), en, 0.5, np.zeros(2))
+    result = optimise(start, edges, gps, max_nfev=200)
+    assert abs(np.rad2deg(result.frame[0]) - 30.0) < 1.5  # 3 sigma for 0.5 m fixes over a 10 m square
+    assert np.hypot(result.frame[1] - east, result.frame[2] - north) < 0.5
+    err = np.hypot(*(result.poses[:, :2] - truth[:, :2]).T)
+    assert np.sqrt(np.mean(err ** 2)) < 0.4 and err[30] < 1.0
+    alone = optimise(start, edges).poses  # without the fixes the corridor stretch stays 30 % (3 m) short
+    assert np.hypot(*(alone[30, :2] - truth[30, :2])) > 2.0
+
+
+@pytest.fixture(scope="module")
+def plaza_full():
+    return simulate(SimOptions(scene="plaza", seed=3))
+
+
+def _ate(traj, truth) -> float:
+    tt = truth.trajectory
+    p, _ = traj.interpolate(tt.stamp_ns)
+    return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
+
+
+def test_plaza_loop_closes_with_closures_that_agree_with_the_truth(plaza_full):
+    survey, truth = plaza_full
+    assert truth.trajectory.length_m() > 95
+    r = localise_offline(survey.horizontal, survey.rig.horizontal)
+    assert r.closures >= 1 and r.report["loop_closures_consistent"] == r.closures
+    assert _ate(r.trajectory, truth) < 0.05
+    assert _ate(r.trajectory, truth) <= _ate(r.front.trajectory(), truth) + 0.005
+    assert "loop closures" in r.trajectory.source
+
+
+def test_ground_filter_flags_ground_hits_and_not_obstacles():
+    """Horizontal returns on the ramp and the bank are flagged from the inclined laser's relief map."""
+    from navgis.model.rotation import rpy_matrices
+    from navgis.process.accumulate import accumulate
+    from navgis.process.scanmatch.ground import ReliefMap
+    from navgis.sim.scene import SCENES
+
+    survey, truth = simulate(SimOptions(scene="ramp", seed=0, people=False))
+    tt = truth.trajectory
+    planar = type(tt).planar(tt.stamp_ns, tt.xyz_m[:, 0], tt.xyz_m[:, 1], tt.yaw_rad)  # as the matcher places it
+    relief = ReliefMap(0.2)
+    relief.insert(accumulate(survey.inclined, survey.rig.inclined, planar, 0.1, 5.6).xyz_m)
+    scene = SCENES["ramp"]()
+    h, m = survey.horizontal, survey.rig.horizontal
+    pos, rpy = tt.interpolate(h.stamp_ns)
+    rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
+    a = h.spec.angles_rad
+    flagged = on_ground = both = 0
+    for i in range(len(h) // 2, len(h), 40):  # the return leg: the outgoing one swept the bank
+        r = h.ranges_m[i].astype(float)
+        ok = np.isfinite(r)
+        local = np.column_stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok]), np.zeros(ok.sum())])
+        base = local @ m.mount[:3, :3].T + m.mount[:3, 3]
+        true_xyz = base @ rot[i].T + pos[i]
+        ground_z = scene.ground(true_xyz[:, 0] + scene.path[0][0], true_xyz[:, 1] + scene.path[0][1])
+        hit_ground = np.abs(true_xyz[:, 2] - ground_z) < 0.08
+        c, s_ = np.cos(rpy[i, 2]), np.sin(rpy[i, 2])
+        wxy = np.column_stack([pos[i, 0] + c * base[:, 0] - s_ * base[:, 1], pos[i, 1] + s_ * base[:, 0] + c * base[:, 1]])
+        f = relief.flat(wxy, 0.3)
+        flagged += f.sum()
+        on_ground += hit_ground.sum()
+        both += (f & hit_ground).sum()
+    assert on_ground > 0.3 * flagged > 0
+    assert both / flagged > 0.95          # what is flagged did hit the ground
+    assert both / on_ground > 0.4         # and a good share of the ground hits is caught
+    print(f"flagged {flagged}, precision {both / flagged:.3f}, recall {both / on_ground:.3f}")
+
+
+def test_offline_settings_switch_parts_off(plaza_full):
+    survey, _ = plaza_full
+    r = localise_offline(survey.horizontal, survey.rig.horizontal, settings=OfflineSettings(loop_closure=False))
+    assert r.closures == 0 and "loop closures" not in r.trajectory.source
