@@ -35,3 +35,53 @@ def test_localise_refuses_other_suffixes_and_overwriting(short_survey_file, tmp_
     (tmp_path / "t.tum").write_text("keep me")
     r = CliRunner().invoke(cli, ["localise", str(short_survey_file), "-o", str(tmp_path / "t.tum")])
     assert r.exit_code == 2 and "add --overwrite" in r.output and (tmp_path / "t.tum").read_text() == "keep me"
+
+
+def test_localise_map_png_with_world_file_lands_on_the_earth(short_survey_file, short_sim, tmp_path):
+    import rasterio
+    from pyproj import Transformer
+
+    from navgis.geometry.georef import local_to_lonlat
+
+    _, truth = short_sim
+    png = tmp_path / "map.png"
+    g = truth.georef  # placed by hand where the simulator put it, so that only the map itself is tested
+    r = CliRunner().invoke(cli, ["localise", str(short_survey_file), "-o", str(tmp_path / "t.tum"), "--map", str(png),
+                                 "--set", "localisation.method=scan-matching", "--set", "georef.method=manual",
+                                 "--set", f"georef.origin_lat_deg={g.origin_lat_deg}",
+                                 "--set", f"georef.origin_lon_deg={g.origin_lon_deg}", "--set", f"georef.gamma_deg={g.gamma_deg}",
+                                 "--set", f"georef.offset_e_m={g.offset_e_m}", "--set", f"georef.offset_n_m={g.offset_n_m}"])
+    assert r.exit_code == 0, r.output
+    assert png.with_suffix(".pgw").exists() and png.with_suffix(".prj").exists()
+    with rasterio.open(png) as src:
+        img = src.read(1)
+        assert src.crs is not None and set(np.unique(img)) <= {0, 205, 254}
+
+        to_map = Transformer.from_crs("EPSG:4326", src.crs, always_xy=True)
+
+        def pixel(local_xy):
+            lonlat = local_to_lonlat(np.asarray([local_xy]), truth.georef)
+            e, n = to_map.transform(lonlat[0, 0], lonlat[0, 1])
+            return src.index(e, n)
+
+        row, col = pixel((2.0, 0.0))  # on the drive: free
+        assert img[row, col] == 254
+        seen = [o for o in truth.obstacles if o.horizontal_hits > 20]
+        hits = 0
+        for o in seen:  # walls and pillars the horizontal laser saw: occupied within 0.25 m of their outline
+            found = False
+            for xy in o.polygon.exterior.interpolate(np.linspace(0, 1, 40), normalized=True):
+                row, col = pixel(xy.coords[0])
+                found |= bool((img[max(row - 5, 0):row + 6, max(col - 5, 0):col + 6] == 0).any())
+            hits += found
+        assert len(seen) >= 5 and hits / len(seen) > 0.9
+
+
+def test_localise_map_without_gps_stays_in_the_local_frame(short_survey_file, tmp_path):
+    png = tmp_path / "map.png"
+    r = CliRunner().invoke(cli, ["localise", str(short_survey_file), "-o", str(tmp_path / "t.tum"), "--map", str(png),
+                                 "--set", "localisation.method=scan-matching", "--set", "georef.method=manual"])
+    assert r.exit_code == 0, r.output
+    assert "local frame" in r.output and not png.with_suffix(".prj").exists()
+    a, d, b, e, c, f = (float(v) for v in png.with_suffix(".pgw").read_text().split())
+    assert a == 0.05 and e == -0.05 and d == b == 0.0

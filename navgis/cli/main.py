@@ -180,14 +180,19 @@ def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
 @click.argument("survey", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Trajectory file: .tum (timestamp x y z qx qy qz qw, for evo) or .csv. Repeatable.")
+@click.option("--map", "map_png", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the horizontal laser's occupancy grid along the trajectory: a PNG with a world file "
+                   "(.pgw, and .prj when the survey has GPS to place it).")
+@click.option("--map-cell", type=click.FloatRange(min=0.01, max=1.0), default=0.05, show_default=True,
+              help="Occupancy grid cell (m).")
 @click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
 @role_options
 @report_errors
-def localise(survey: Path, outputs: tuple[Path, ...], config: Path | None, overrides: tuple[str, ...], overwrite: bool,
-             quiet: bool, **roles: str | None) -> None:
+def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_cell: float, config: Path | None,
+             overrides: tuple[str, ...], overwrite: bool, quiet: bool, **roles: str | None) -> None:
     """Localise SURVEY and write its trajectory (TUM or CSV), without the terrain stages."""
     from .. import pipeline
     from ..formats.trajectory_io import write_trajectory_csv, write_tum
@@ -197,6 +202,11 @@ def localise(survey: Path, outputs: tuple[Path, ...], config: Path | None, overr
             raise click.BadParameter(f"{out}: expected a .tum or .csv file", param_hint="-o/--output")
         if out.exists() and not overwrite:
             raise click.UsageError(f"{out} exists; add --overwrite to replace it")
+    if map_png is not None:
+        if map_png.suffix.lower() != ".png":
+            raise click.BadParameter(f"{map_png}: expected a .png file", param_hint="--map")
+        if map_png.exists() and not overwrite:
+            raise click.UsageError(f"{map_png} exists; add --overwrite to replace it")
     cfg = _config(config, tuple(overrides) + tuple(_role_overrides(roles)))
     s = load_survey(survey, cfg)
     bar = StageBar(quiet)
@@ -207,6 +217,22 @@ def localise(survey: Path, outputs: tuple[Path, ...], config: Path | None, overr
         written = (write_tum if out.suffix.lower() == ".tum" else write_trajectory_csv)(trajectory, out, overwrite=True)
         if not quiet:
             click.echo(f"wrote {written} ({len(trajectory)} poses, {trajectory.length_m():.1f} m, {trajectory.source})")
+    if map_png is not None:
+        from ..errors import InputError
+        from ..formats.occupancy_io import write_occupancy_png
+        from ..process.occupancy import occupancy_grid
+
+        grid = occupancy_grid(s.horizontal, s.rig.horizontal, trajectory, map_cell)
+        try:
+            georef = pipeline.georeference(trajectory, s, cfg)
+        except InputError as e:
+            georef = None
+            if not quiet:
+                click.echo(f"the map stays in the survey's local frame: {e}", err=True)
+        write_occupancy_png(grid, map_png, georef, overwrite=True)
+        if not quiet:
+            where = f"placed by {georef.method.split(':')[0]}" if georef is not None else "local frame"
+            click.echo(f"wrote {map_png} ({grid.prob.shape[1]} x {grid.prob.shape[0]} cells of {map_cell} m, {where})")
 
 
 @cli.command()

@@ -20,7 +20,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     args = ap.parse_args()
     from navgis.process.dead_reckoning import dead_reckon
-    from navgis.process.scanmatch.matcher import GroundInputs, localise
+    from navgis.model import LaserScans
+    from navgis.process.scanmatch.matcher import GroundInputs, MatcherSettings, front_end, localise
     from navgis.process.scanmatch.offline import localise_offline
     from navgis.sim.simulate import SimOptions, simulate
 
@@ -49,6 +50,19 @@ def main() -> None:
     print(f"scan matching, plaza {survey.duration_s:.0f} s, {n} scans x 1081 beams: {m:.2f} s = "
           f"{survey.duration_s / m:.0f}x real time ({1000 * m / n:.2f} ms/scan); ATE {100 * ate(traj):.1f} cm "
           f"against dead reckoning's {100 * ate(dr):.0f} cm")
+    # The numpy fallback on the first 30 s (it is the slow path), against numba on the same scans.
+    part = LaserScans(survey.horizontal.sensor, survey.horizontal.spec, survey.horizontal.stamp_ns[:1200],
+                      survey.horizontal.ranges_m[:1200])
+    dur_part = (part.stamp_ns[-1] - part.stamp_ns[0]) * 1e-9
+    per_backend = {}
+    for backend in ("numba", "numpy"):
+        t = time.perf_counter()
+        fe = front_end(part, survey.rig.horizontal, settings=MatcherSettings(backend=backend), ground=g)
+        per_backend[backend] = (time.perf_counter() - t, fe.poses)
+    diff = float(np.abs(per_backend["numba"][1] - per_backend["numpy"][1])[:, :2].max())
+    print(f"front end with the ground filter, first {dur_part:.0f} s: numba {dur_part / per_backend['numba'][0]:.0f}x, "
+          f"numpy fallback {dur_part / per_backend['numpy'][0]:.1f}x real time "
+          f"({per_backend['numpy'][0] / per_backend['numba'][0]:.1f}x slower), poses agree to {diff:.1e} m")
     mf = statistics.median(full_times)
     print(f"whole localisation (ground filter, loop closures, pose graph): {mf:.2f} s = "
           f"{survey.duration_s / mf:.0f}x real time, {full.closures} closures, ATE {100 * ate(full.trajectory):.1f} cm")

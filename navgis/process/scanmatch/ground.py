@@ -17,57 +17,19 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from .backend import DEFAULT, kernels
+
 GROW_MARGIN_M = 20.0
-
-
-@numba.njit(cache=True)
-def _insert(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
-    ny, nx = zmin.shape
-    inv = 1.0 / res
-    for k in range(xyz.shape[0]):
-        j = int(math.floor((xyz[k, 0] - ox) * inv))
-        i = int(math.floor((xyz[k, 1] - oy) * inv))
-        if i < 0 or j < 0 or i >= ny or j >= nx:
-            continue
-        z = xyz[k, 2]
-        if z < zmin[i, j]:
-            zmin[i, j] = z
-        if z > zmax[i, j]:
-            zmax[i, j] = z
-
-
-@numba.njit(cache=True)
-def _flat_places(zmin, zmax, ox, oy, res, xy, relief):  # pragma: no cover - numba
-    """True where the 3x3 cells around a point were all seen, and nothing in them stands out."""
-    ny, nx = zmin.shape
-    inv = 1.0 / res
-    out = np.zeros(xy.shape[0], dtype=np.bool_)
-    for k in range(xy.shape[0]):
-        j = int(math.floor((xy[k, 0] - ox) * inv))
-        i = int(math.floor((xy[k, 1] - oy) * inv))
-        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1:
-            continue
-        lo, hi = np.inf, -np.inf
-        seen = True
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
-                if a > b:
-                    seen = False
-                lo = min(lo, a)
-                hi = max(hi, b)
-        out[k] = seen and hi - lo < relief
-    return out
 
 
 class ReliefMap:
     """Lowest and highest inclined return per cell, growing with the survey."""
 
-    def __init__(self, res: float = 0.2) -> None:
+    def __init__(self, res: float = 0.2, backend: str = DEFAULT) -> None:
         self.res = res
+        self.k = kernels(backend)
         self.ox = self.oy = -40.0
         self.zmin = np.full((int(80 / res), int(80 / res)), np.inf)
         self.zmax = np.full_like(self.zmin, -np.inf)
@@ -93,7 +55,7 @@ class ReliefMap:
         xyz = np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)])
         if len(xyz):
             self._ensure(xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0))
-            _insert(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
+            self.k.insert_relief(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
 
     def flat(self, xy: np.ndarray, relief_m: float) -> np.ndarray:
-        return _flat_places(self.zmin, self.zmax, self.ox, self.oy, self.res, np.ascontiguousarray(xy), relief_m)
+        return self.k.flat_places(self.zmin, self.zmax, self.ox, self.oy, self.res, np.ascontiguousarray(xy), relief_m)

@@ -70,10 +70,24 @@ def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
     return H, bvec, sq, used
 
 
+@numba.njit(cache=True, inline="always")
+def _dda_step(q, r, two_d, two_n):
+    r += two_d
+    if r >= two_n:
+        return q + 1, r - two_n
+    if r < 0:
+        return q - 1, r + two_n
+    return q, r
+
+
 @numba.njit(cache=True)
 def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max):
-    """Ray-trace one scan into the log-odds grid (Bresenham), each cell at most once per scan.
+    """Ray-trace one scan into the log-odds grid: every cell a ray crosses is free once, every
+    endpoint cell occupied once, and an endpoint beats a crossing (order-independent, so that the
+    numpy fallback, which works on all cells of all rays at once, gives the same grid).
 
+    Rays are walked by integer DDA: step k of n = max(|dj|, |di|) is at j0 + round(k dj / n),
+    rounded half up, in integers (exact in numba and numpy alike).
     (sx, sy): sensor origin in base_link. Keeps `prob` (1 - 1/(1+e^l)) current on touched cells only.
     """
     ny, nx = logodds.shape
@@ -83,36 +97,42 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     y0w = s * sx + c * sy + y
     j0 = int(math.floor((x0w - ox) * inv))
     i0 = int(math.floor((y0w - oy) * inv))
-    for k in range(pts.shape[0]):
+    if j0 < 0 or i0 < 0 or j0 >= nx or i0 >= ny:
+        return
+    free, end, done = 3 * scan_id, 3 * scan_id + 1, 3 * scan_id + 2  # this scan's marks, unlike any other's
+    n_pts = pts.shape[0]
+    ej = np.empty(n_pts, dtype=np.int64)
+    ei = np.empty(n_pts, dtype=np.int64)
+    for k in range(n_pts):
         px, py = pts[k, 0], pts[k, 1]
-        wx = c * px - s * py + x
-        wy = s * px + c * py + y
-        j1 = int(math.floor((wx - ox) * inv))
-        i1 = int(math.floor((wy - oy) * inv))
-        if j1 < 0 or i1 < 0 or j1 >= nx or i1 >= ny or j0 < 0 or i0 < 0 or j0 >= nx or i0 >= ny:
+        ej[k] = int(math.floor((c * px - s * py + x - ox) * inv))
+        ei[k] = int(math.floor((s * px + c * py + y - oy) * inv))
+        if 0 <= ej[k] < nx and 0 <= ei[k] < ny:
+            stamp[ei[k], ej[k]] = end
+    for k in range(n_pts):
+        j1, i1 = ej[k], ei[k]
+        if j1 < 0 or i1 < 0 or j1 >= nx or i1 >= ny:
             continue
-        dj, di = abs(j1 - j0), abs(i1 - i0)
-        sj = 1 if j1 > j0 else -1
-        si = 1 if i1 > i0 else -1
-        err = dj - di
-        j, i = j0, i0
-        while j != j1 or i != i1:
-            if stamp[i, j] != scan_id:  # free, once per scan; an endpoint this scan wins
-                stamp[i, j] = scan_id
+        dj, di = j1 - j0, i1 - i0
+        n = max(abs(dj), abs(di))
+        # floor((2 step d + n) / 2n) kept as quotient and remainder: no division per cell.
+        two_n = 2 * n
+        qj, rj = j0, n  # step 0: (0 + n) // 2n = 0, remainder n
+        qi, ri = i0, n
+        for step in range(n):
+            if step > 0:
+                qj, rj = _dda_step(qj, rj, 2 * dj, two_n)
+                qi, ri = _dda_step(qi, ri, 2 * di, two_n)
+            j, i = qj, qi
+            if stamp[i, j] != free and stamp[i, j] != end:
+                stamp[i, j] = free
                 l = max(logodds[i, j] + l_free, -l_max)
                 logodds[i, j] = l
                 prob[i, j] = 1.0 - 1.0 / (1.0 + math.exp(l))
-            e2 = 2 * err
-            if e2 > -di:
-                err -= di
-                j += sj
-            if e2 < dj:
-                err += dj
-                i += si
-        if stamp[i1, j1] != -scan_id - 2:
-            if stamp[i1, j1] == scan_id:
-                logodds[i1, j1] -= l_free  # it was freed by another beam of this scan: undo that
-            stamp[i1, j1] = -scan_id - 2
+    for k in range(n_pts):
+        j1, i1 = ej[k], ei[k]
+        if 0 <= j1 < nx and 0 <= i1 < ny and stamp[i1, j1] == end:
+            stamp[i1, j1] = done  # once per scan
             l = min(logodds[i1, j1] + l_occ, l_max)
             logodds[i1, j1] = l
             prob[i1, j1] = 1.0 - 1.0 / (1.0 + math.exp(l))
@@ -188,4 +208,46 @@ def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gt
             break
         d[2] = max(-max_angle_step, min(max_angle_step, d[2]))
         x, y, th = x + d[0], y + d[1], th + d[2]
+        if abs(d[0]) < 2e-4 and abs(d[1]) < 2e-4 and abs(d[2]) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
+            break
     return x, y, th, H, sq
+
+
+@numba.njit(cache=True)
+def insert_relief(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
+    ny, nx = zmin.shape
+    inv = 1.0 / res
+    for k in range(xyz.shape[0]):
+        j = int(math.floor((xyz[k, 0] - ox) * inv))
+        i = int(math.floor((xyz[k, 1] - oy) * inv))
+        if i < 0 or j < 0 or i >= ny or j >= nx:
+            continue
+        z = xyz[k, 2]
+        if z < zmin[i, j]:
+            zmin[i, j] = z
+        if z > zmax[i, j]:
+            zmax[i, j] = z
+
+
+@numba.njit(cache=True)
+def flat_places(zmin, zmax, ox, oy, res, xy, relief):  # pragma: no cover - numba
+    """True where the 3x3 cells around a point were all seen, and nothing in them stands out."""
+    ny, nx = zmin.shape
+    inv = 1.0 / res
+    out = np.zeros(xy.shape[0], dtype=np.bool_)
+    for k in range(xy.shape[0]):
+        j = int(math.floor((xy[k, 0] - ox) * inv))
+        i = int(math.floor((xy[k, 1] - oy) * inv))
+        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1:
+            continue
+        lo, hi = np.inf, -np.inf
+        seen = True
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
+                if a > b:
+                    seen = False
+                lo = min(lo, a)
+                hi = max(hi, b)
+        out[k] = seen and hi - lo < relief
+    return out

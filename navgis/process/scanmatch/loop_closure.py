@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kernels import correlative_search
 from .matcher import FrontEnd, Mapper, MatcherSettings
 from .pose_graph import Edge, relative
 
@@ -66,7 +65,7 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
             sub.update(fe.key_points[k].astype(np.float64), kp[k])
         pts = fe.key_points[b].astype(np.float64)
         level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
-        x, y, th, _ = correlative_search(level.prob, level.ox, level.oy, level.res, pts, kp[b, 0], kp[b, 1], kp[b, 2],
+        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, kp[b, 0], kp[b, 1], kp[b, 2],
                                          ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
         pose, H, _ = sub.match(pts, np.array([x, y, th]))
         fine = sub.levels[-1]

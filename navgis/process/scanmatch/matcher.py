@@ -18,7 +18,8 @@ from ...model import LaserMount, LaserScans, Trajectory
 from ...model.rotation import rpy_matrices
 from .grid import GridLevel, logit
 from .ground import ReliefMap
-from .kernels import gauss_newton_level, update_map
+from .backend import DEFAULT as DEFAULT_BACKEND
+from .backend import kernels
 
 Progress = Callable[[str, float], None]
 
@@ -26,6 +27,7 @@ Progress = Callable[[str, float], None]
 @dataclass(frozen=True)
 class MatcherSettings:
     resolutions_m: tuple[float, ...] = (0.2, 0.1, 0.05)
+    backend: str = DEFAULT_BACKEND    # "numba" or "numpy" (the fallback, same answers)
     iterations: tuple[int, ...] = (8, 6, 6)  # hector: 4, 4, 6; more coarse steps recover 100 % from 0.2 m / 5 deg
     min_range_m: float = 0.3
     max_range_m: float = 29.0
@@ -39,6 +41,8 @@ class MatcherSettings:
     max_step_correction_rad: float = 0.01
     correction_per_s_m: float = 0.5         # the gate widens with the time since the previous scan
     correction_per_s_rad: float = 0.3
+    max_accel_mps2: float = 3.0
+    max_yaw_accel_rps2: float = 4.0
     max_speed_mps: float = 4.0        # constant-velocity prior: faster than this is a failed match, not motion
     max_yaw_rate_rps: float = 2.0
     prior_weight: float = 0.0         # pull towards the motion prior, per point (0: initial guess only)
@@ -82,6 +86,7 @@ class Mapper:
         cx, cy = centre
         self.levels = [GridLevel(r, cx - half_m, cy - half_m, cx + half_m, cy + half_m) for r in settings.resolutions_m]
         self.grow = grow
+        self.k = kernels(settings.backend)
         self.sensor = np.asarray(sensor_xy, dtype=np.float64)
         self.l_occ, self.l_free = logit(settings.p_hit), logit(settings.p_miss)
         self.updates = 0
@@ -95,9 +100,17 @@ class Mapper:
         # The motion prior as a Gaussian factor: Lambda (xi_prior - xi) joins the normal equations.
         lam = np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts)
         for level, n_iter in zip(self.levels, s.iterations):
-            x, y, th, H, sq = gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
+            x, y, th, H, sq = self.k.gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
                                                  guess[0], guess[1], guess[2], s.max_angle_step_rad)
         return np.array([x, y, th]), H, sq
+
+    def recover(self, pts: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """When Gauss-Newton runs off: a correlative search around the guess, then Gauss-Newton from its best."""
+        level = self.levels[1] if len(self.levels) > 1 else self.levels[0]
+        x, y, th, _ = self.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, guess[0], guess[1], guess[2],
+                                         0.4, level.res / 2, math.radians(4.0), math.radians(0.5))
+        pose, H, _ = self.match(pts, np.array([x, y, th]))
+        return pose, H
 
     def update(self, pts: np.ndarray, pose: np.ndarray) -> None:
         c, sn = math.cos(pose[2]), math.sin(pose[2])
@@ -107,7 +120,7 @@ class Mapper:
         for level in self.levels:
             if self.grow:
                 level.ensure(lo[0], lo[1], hi[0], hi[1])
-            update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
+            self.k.update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
                        pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0)
 
 
@@ -133,7 +146,7 @@ class _Inclined:
         self.offsets = spec.beam_offsets_ns
         self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
         self.next = 0
-        self.relief = ReliefMap(s.ground_cell_m)
+        self.relief = ReliefMap(s.ground_cell_m, s.backend)
 
     def feed(self, upto_ns: int, t: np.ndarray, pose6: np.ndarray) -> None:
         """Insert every sweep that ended before `upto_ns`, each beam at its own time's pose (planar)."""
@@ -247,6 +260,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             vox = voxel_filter(pts, s.voxel_m)
             pose, H, _ = mapper.match(vox, guess)
             if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
+                pose, H = mapper.recover(vox, guess)
+            if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
                 pose = guess  # diverged: keep the prior, flag the pose
                 flagged[i] = True
                 H = np.zeros((3, 3))
@@ -267,7 +282,13 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         if i > 0 and dt > 0 and not flagged[i]:
             c0, s0 = math.cos(prev[2]), math.sin(prev[2])
             dxy = pose[:2] - prev[:2]
-            velocity = np.array([(c0 * dxy[0] + s0 * dxy[1]) / dt, (-s0 * dxy[0] + c0 * dxy[1]) / dt, (pose[2] - prev[2]) / dt])
+            measured = np.array([(c0 * dxy[0] + s0 * dxy[1]) / dt, (-s0 * dxy[0] + c0 * dxy[1]) / dt, (pose[2] - prev[2]) / dt])
+            # A car's speed changes by at most its acceleration times dt: a bigger jump is a bad match
+            # (one, in the open scene, sent the constant-velocity guess away at metres per second).
+            dv = measured - velocity
+            dv[:2] = np.clip(dv[:2], -s.max_accel_mps2 * dt, s.max_accel_mps2 * dt)
+            dv[2] = max(-s.max_yaw_accel_rps2 * dt, min(s.max_yaw_accel_rps2 * dt, dv[2]))
+            velocity = velocity + dv
             speed = np.hypot(velocity[0], velocity[1])
             if speed > s.max_speed_mps:
                 velocity[:2] *= s.max_speed_mps / speed

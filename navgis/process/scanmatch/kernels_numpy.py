@@ -1,0 +1,164 @@
+"""The matcher's kernels in plain numpy: the fallback where numba is not available.
+
+Same arithmetic as kernels.py, vectorised over the points (and, for the map update, over every
+cell of every ray at once), so that both give the same trajectories; tests/test_kernels_numpy.py
+checks it. Select it with MatcherSettings(backend="numpy") or NAVGIS_KERNELS=numpy.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _sample(prob: np.ndarray, fx: np.ndarray, fy: np.ndarray):
+    ny, nx = prob.shape
+    j0 = np.floor(fx).astype(np.int64)
+    i0 = np.floor(fy).astype(np.int64)
+    ok = (j0 >= 0) & (i0 >= 0) & (j0 + 1 < nx) & (i0 + 1 < ny)
+    j0, i0, fx, fy = j0[ok], i0[ok], fx[ok], fy[ok]
+    a = fx - j0
+    b = fy - i0
+    flat = prob.reshape(-1)
+    k = i0 * nx + j0
+    m00, m01 = flat[k].astype(np.float64), flat[k + 1].astype(np.float64)
+    m10, m11 = flat[k + nx].astype(np.float64), flat[k + nx + 1].astype(np.float64)
+    v = (1 - b) * ((1 - a) * m00 + a * m01) + b * ((1 - a) * m10 + a * m11)
+    gx = (1 - b) * (m01 - m00) + b * (m11 - m10)
+    gy = (1 - a) * (m10 - m00) + a * (m11 - m01)
+    return v, gx, gy, ok
+
+
+def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
+    c, s = math.cos(th), math.sin(th)
+    inv = 1.0 / res
+    px, py = pts[:, 0], pts[:, 1]
+    wx = c * px - s * py + x
+    wy = s * px + c * py + y
+    v, gx, gy, ok = _sample(prob, (wx - ox) * inv - 0.5, (wy - oy) * inv - 0.5)
+    px, py = px[ok], py[ok]
+    J = np.empty((len(v), 3))
+    J[:, 0] = gx * inv
+    J[:, 1] = gy * inv
+    J[:, 2] = J[:, 0] * (-s * px - c * py) + J[:, 1] * (c * px - s * py)
+    r = 1.0 - v
+    return J.T @ J, J.T @ r, float(r @ r), int(len(v))
+
+
+def _solve3(a, b):
+    det = float(np.linalg.det(a))
+    if abs(det) <= 1e-12:
+        return np.zeros(3), False
+    return np.linalg.solve(a, b), True
+
+
+def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
+    H = np.zeros((3, 3))
+    sq = 0.0
+    for _ in range(n_iter):
+        H, b, sq, used = gauss_newton_step(prob, ox, oy, res, pts, x, y, th)
+        if used < 10:
+            break
+        rhs = b + np.array([lam[0, 0] * (gx - x), lam[1, 1] * (gy - y), lam[2, 2] * (gth - th)])
+        d, ok = _solve3(H + lam, rhs)
+        if not ok:
+            break
+        d[2] = max(-max_angle_step, min(max_angle_step, d[2]))
+        x, y, th = x + d[0], y + d[1], th + d[2]
+        if abs(d[0]) < 2e-4 and abs(d[1]) < 2e-4 and abs(d[2]) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
+            break
+    return x, y, th, H, sq
+
+
+def _endpoint_cells(pts, x, y, th, ox, oy, inv):
+    c, s = math.cos(th), math.sin(th)
+    ej = np.floor((c * pts[:, 0] - s * pts[:, 1] + x - ox) * inv).astype(np.int64)
+    ei = np.floor((s * pts[:, 0] + c * pts[:, 1] + y - oy) * inv).astype(np.int64)
+    return ej, ei
+
+
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max):
+    """kernels.update_map on all cells of all rays at once: the same integer DDA, the same rule."""
+    ny, nx = logodds.shape
+    c, s = math.cos(th), math.sin(th)
+    inv = 1.0 / res
+    j0 = int(math.floor((c * sx - s * sy + x - ox) * inv))
+    i0 = int(math.floor((s * sx + c * sy + y - oy) * inv))
+    if j0 < 0 or i0 < 0 or j0 >= nx or i0 >= ny:
+        return
+    ej, ei = _endpoint_cells(pts, x, y, th, ox, oy, inv)
+    inside = (ej >= 0) & (ei >= 0) & (ej < nx) & (ei < ny)
+    ej, ei = ej[inside], ei[inside]
+    dj, di = ej - j0, ei - i0
+    n = np.maximum(np.abs(dj), np.abs(di))
+    ray = np.repeat(np.arange(len(n)), n)
+    step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    nn = n[ray]
+    cj = j0 + (2 * step * dj[ray] + nn) // (2 * nn)
+    ci = i0 + (2 * step * di[ray] + nn) // (2 * nn)
+    ends = ei * nx + ej
+    crossed = ci * nx + cj
+    flat_stamp, flat_l, flat_p = stamp.reshape(-1), logodds.reshape(-1), prob.reshape(-1)
+    end_mark = 3 * scan_id + 1
+    flat_stamp[ends] = end_mark
+    crossed = crossed[flat_stamp[crossed] != end_mark]
+    # A cell listed twice gets the same value twice: each is updated once, without sorting for unique.
+    lf = np.maximum(flat_l[crossed].astype(np.float64) + l_free, -l_max)  # float64 then stored, as numba does
+    flat_l[crossed] = lf
+    flat_p[crossed] = 1.0 - 1.0 / (1.0 + np.exp(lf))
+    flat_stamp[crossed] = 3 * scan_id
+    lo = np.minimum(flat_l[ends].astype(np.float64) + l_occ, l_max)
+    flat_l[ends] = lo
+    flat_p[ends] = 1.0 - 1.0 / (1.0 + np.exp(lo))
+    flat_stamp[ends] = 3 * scan_id + 2
+
+
+def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th):
+    ny, nx = prob.shape
+    inv = 1.0 / res
+    n_xy = int(round(half_xy / step_xy))
+    n_th = int(round(half_th / step_th))
+    offs = np.arange(-n_xy, n_xy + 1)
+    best, bx, by, bth = -1.0, x, y, th
+    for a in range(-n_th, n_th + 1):
+        t = th + a * step_th
+        c, s = math.cos(t), math.sin(t)
+        rx = c * pts[:, 0] - s * pts[:, 1]
+        ry = s * pts[:, 0] + c * pts[:, 1]
+        for u in offs:
+            cx = x + u * step_xy
+            j = np.floor((rx + cx - ox) * inv).astype(np.int64)
+            cy = y + offs[:, None] * step_xy
+            i = np.floor((ry[None, :] + cy - oy) * inv).astype(np.int64)
+            jj = np.broadcast_to(j, i.shape)
+            ok = (i >= 0) & (jj >= 0) & (i < ny) & (jj < nx)
+            vals = np.where(ok, prob[np.clip(i, 0, ny - 1), np.clip(jj, 0, nx - 1)], 0.0).sum(axis=1)
+            v = int(np.argmax(vals))
+            if vals[v] > best:
+                best, bx, by, bth = float(vals[v]), cx, y + offs[v] * step_xy, t
+    return bx, by, bth, best / max(pts.shape[0], 1)
+
+
+def insert_relief(zmin, zmax, ox, oy, res, xyz):
+    ny, nx = zmin.shape
+    j = np.floor((xyz[:, 0] - ox) / res).astype(np.int64)
+    i = np.floor((xyz[:, 1] - oy) / res).astype(np.int64)
+    ok = (i >= 0) & (j >= 0) & (i < ny) & (j < nx)
+    np.minimum.at(zmin, (i[ok], j[ok]), xyz[ok, 2])
+    np.maximum.at(zmax, (i[ok], j[ok]), xyz[ok, 2])
+
+
+def flat_places(zmin, zmax, ox, oy, res, xy, relief):
+    ny, nx = zmin.shape
+    inv = 1.0 / res
+    j = np.floor((xy[:, 0] - ox) * inv).astype(np.int64)
+    i = np.floor((xy[:, 1] - oy) * inv).astype(np.int64)
+    out = np.zeros(len(xy), dtype=bool)
+    ok = (i >= 1) & (j >= 1) & (i < ny - 1) & (j < nx - 1)
+    ii = i[ok][:, None] + np.repeat(np.arange(-1, 2), 3)[None, :]
+    jj = j[ok][:, None] + np.tile(np.arange(-1, 2), 3)[None, :]
+    lo, hi = zmin[ii, jj], zmax[ii, jj]
+    seen = np.all(lo <= hi, axis=1)
+    out[ok] = seen & (hi.max(axis=1) - lo.min(axis=1) < relief)
+    return out

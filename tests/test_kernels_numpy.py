@@ -1,0 +1,51 @@
+"""The pure-numpy fallback gives the numba matcher's answers."""
+
+import numpy as np
+import pytest
+
+from navgis.model import LaserScans
+from navgis.process.scanmatch import kernels as compiled
+from navgis.process.scanmatch import kernels_numpy as fallback
+from navgis.process.scanmatch.backend import kernels
+from navgis.process.scanmatch.grid import GridLevel
+from navgis.process.scanmatch.matcher import GroundInputs, MatcherSettings, front_end, scan_xy, voxel_filter
+
+
+def test_same_map_same_gauss_newton_same_search(short_sim):
+    survey, truth = short_sim
+    h, m = survey.horizontal, survey.rig.horizontal
+    pos, rpy = truth.trajectory.interpolate(h.stamp_ns)
+    a, b = GridLevel(0.05, -40, -40, 60, 40), GridLevel(0.05, -40, -40, 60, 40)
+    for n, i in enumerate(range(0, len(h) - 10, 10)):
+        pts = voxel_filter(scan_xy(h, m, i), 0.1)
+        args = (a.ox, a.oy, a.res, pts, pos[i, 0], pos[i, 1], rpy[i, 2], m.mount[0, 3], m.mount[1, 3], -0.405, 2.197, 50.0)
+        compiled.update_map(a.logodds, a.prob, a.stamp, n + 1, *args)
+        fallback.update_map(b.logodds, b.prob, b.stamp, n + 1, *args)
+    assert np.array_equal(a.logodds, b.logodds) and np.array_equal(a.prob, b.prob) and (a.logodds > 1).sum() > 1000
+    i = len(h) - 5
+    pts = voxel_filter(scan_xy(h, m, i), 0.1)
+    start = (pos[i, 0] + 0.05, pos[i, 1] - 0.03, rpy[i, 2] + 0.01)
+    r1 = compiled.gauss_newton_level(a.prob, a.ox, a.oy, a.res, pts, *start, 6, np.zeros((3, 3)), 0.0, 0.0, 0.0, 0.2)
+    r2 = fallback.gauss_newton_level(a.prob, a.ox, a.oy, a.res, pts, *start, 6, np.zeros((3, 3)), 0.0, 0.0, 0.0, 0.2)
+    np.testing.assert_allclose(r1[:3], r2[:3], atol=1e-8)
+    assert np.hypot(r1[0] - pos[i, 0], r1[1] - pos[i, 1]) < 0.02  # and it found the pose
+    c1 = compiled.correlative_search(a.prob, a.ox, a.oy, a.res, pts, *start, 0.4, 0.05, 0.07, 0.0087)
+    c2 = fallback.correlative_search(a.prob, a.ox, a.oy, a.res, pts, *start, 0.4, 0.05, 0.07, 0.0087)
+    np.testing.assert_allclose(c1, c2, atol=1e-8)
+
+
+def test_front_end_trajectories_agree_to_a_micrometre(short_sim):
+    survey, _ = short_sim
+    h = survey.horizontal
+    h = LaserScans(h.sensor, h.spec, h.stamp_ns[:400], h.ranges_m[:400])
+    g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+    a = front_end(h, survey.rig.horizontal, settings=MatcherSettings(backend="numba"), ground=g)
+    b = front_end(h, survey.rig.horizontal, settings=MatcherSettings(backend="numpy"), ground=g)
+    assert np.abs(a.poses - b.poses).max() < 1e-6 and np.array_equal(a.key_index, b.key_index)
+    assert np.array_equal(a.ground_beams, b.ground_beams)
+
+
+def test_backend_names():
+    assert kernels("numpy") is fallback and kernels("numba") is compiled
+    with pytest.raises(ValueError, match="expected 'numba' or 'numpy'"):
+        kernels("cuda")
