@@ -108,6 +108,62 @@ def gate_loops(poses0: np.ndarray, edges: list[Edge], xy_per_m: float = 0.05, ra
     return kept
 
 
+def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -> GraphResult:
+    """Relative-pose edges only: iteratively reweighted Gauss-Newton with analytic Jacobians and a
+    sparse Cholesky-like solve (scipy's splu), the same soft-L1 loss as the general path.
+
+    scipy's least_squares spends its time in LSMR iterations on this structure (2.3 s for the
+    plaza's 490 keyframes); the normal equations of a pose chain are banded plus a few loops and
+    factorise in milliseconds.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import splu
+
+    k = len(poses0)
+    ei = np.array([e.i for e in edges], dtype=np.int64)
+    ej = np.array([e.j for e in edges], dtype=np.int64)
+    ed = np.array([e.d for e in edges], dtype=np.float64)
+    w_sigma = 1.0 / np.array([e.sigma for e in edges], dtype=np.float64)
+    poses = poses0.astype(np.float64).copy()
+    m = len(edges)
+    rows = np.broadcast_to((3 * np.arange(m))[:, None, None] + np.arange(3)[None, :, None], (m, 3, 6))
+    for _ in range(iterations):
+        a, b = poses[ei], poses[ej]
+        c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+        dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+        r = np.column_stack([c * dx + s * dy - ed[:, 0], -s * dx + c * dy - ed[:, 1], wrap(b[:, 2] - a[:, 2] - ed[:, 2])])
+        z = r * w_sigma
+        w = 1.0 / np.sqrt(1.0 + z ** 2)  # soft-L1: rho'(z^2)
+        # d r / d (xi_i, xi_j), per edge: 3 x 6
+        jac = np.zeros((m, 3, 6))
+        jac[:, 0, 0], jac[:, 0, 1], jac[:, 0, 2] = -c, -s, -s * dx + c * dy
+        jac[:, 1, 0], jac[:, 1, 1], jac[:, 1, 2] = s, -c, -c * dx - s * dy
+        jac[:, 2, 2] = -1.0
+        jac[:, 0, 3], jac[:, 0, 4] = c, s
+        jac[:, 1, 3], jac[:, 1, 4] = -s, c
+        jac[:, 2, 5] = 1.0
+        jac *= (w_sigma * np.sqrt(w))[:, :, None]
+        zw = z * np.sqrt(w)
+        cols = np.concatenate([3 * ei[:, None] + np.arange(3), 3 * ej[:, None] + np.arange(3)], axis=1)  # m x 6
+        cols = np.broadcast_to(cols[:, None, :], (m, 3, 6))
+        J = coo_matrix((jac.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, 3 * k)).tocsc()
+        J = J[:, 3:]  # node 0 is the frame's anchor
+        delta = splu((J.T @ J).tocsc() + 1e-9 * _eye(3 * k - 3)).solve(-(J.T @ zw.ravel()))
+        poses[1:] += delta.reshape(-1, 3)
+        if np.abs(delta).max() < 1e-6:
+            break
+    a, b = poses[ei], poses[ej]
+    r = relative(a, b) - ed
+    r[:, 2] = wrap(r[:, 2])
+    return GraphResult(poses, None, np.linalg.norm(r * w_sigma, axis=1), np.zeros(0), edges)
+
+
+def _eye(n: int):
+    from scipy.sparse import identity
+
+    return identity(n, format="csc")
+
+
 def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None, max_nfev: int = 50,
              loss: str = "soft_l1") -> GraphResult:
     """Keyframe poses that best agree with all edges (and fixes); node 0 stays where it is.
@@ -116,6 +172,8 @@ def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None
     returned edges are those kept.
     """
     edges = gate_loops(poses0, edges)
+    if gps is None and loss == "soft_l1" and edges:
+        return _gauss_newton(poses0, edges)
     k = len(poses0)
     ei = np.array([e.i for e in edges], dtype=np.int64)
     ej = np.array([e.j for e in edges], dtype=np.int64)
