@@ -22,6 +22,7 @@ from .process.dead_reckoning import dead_reckon, from_pose_odometry
 from .process.terrain_ransac import label_ransac
 
 STAGES = ("localise", "accumulate", "terrain", "polygons", "georeference")
+EXPORT_SUFFIXES = (".gpkg", ".kmz", ".kml", ".geojson", ".tif", ".laz", ".png")
 
 Progress = Callable[[str, float], None]
 
@@ -257,7 +258,7 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
 
     from .export.geojson import write_geojson
 
-    suffixes = {".kml", ".kmz", ".gpkg", ".png", ".geojson", ".tif", ".laz"}
+    suffixes = set(EXPORT_SUFFIXES)
     for out in outputs:
         if out.suffix.lower() not in suffixes:
             raise InputError(f"{out}: unknown output format {out.suffix!r}; expected one of {', '.join(sorted(suffixes))}")

@@ -46,3 +46,15 @@ def short_result(short_sim):
 
     survey, _ = short_sim
     return pipeline.run(survey, NavgisConfig())
+
+
+@pytest.fixture(autouse=True)
+def _qt_settings_in_tmp(tmp_path_factory):
+    """The app's recent-files list (QSettings) goes to a temporary folder, not the user's home."""
+    try:
+        from PySide6.QtCore import QSettings
+    except ImportError:
+        yield
+        return
+    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(tmp_path_factory.mktemp("qsettings")))
+    yield

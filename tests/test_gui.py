@@ -210,3 +210,64 @@ def test_control_points_by_clicking_place_the_map_and_export_like_the_cli(window
     r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()
+
+
+def _drag(qtbot, view, item, to_xy):
+    """A real mouse drag (press, moves, release) on the plot's viewport, from `item` to scene point `to_xy`."""
+    from PySide6.QtCore import QPoint, QPointF, Qt
+    from PySide6.QtTest import QTest
+
+    vb = view.plot.getPlotItem().getViewBox()
+    gv = view.plot
+    qtbot.wait(50)  # let the scene take the handles' new places
+
+    def widget_point(xy):
+        scene_pt = vb.mapViewToScene(QPointF(*xy))
+        return gv.mapFromScene(scene_pt)
+
+    start = widget_point(tuple(item.pos()))
+    end = widget_point(to_xy)
+    vp = gv.viewport()
+    QTest.mousePress(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
+    for k in range(1, 11):
+        p = QPoint(start.x() + (end.x() - start.x()) * k // 10, start.y() + (end.y() - start.y()) * k // 10)
+        QTest.mouseMove(vp, p)
+        qtbot.wait(5)
+    QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end)
+    qtbot.wait(20)
+
+
+def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, short_survey_file):
+    from navgis.geometry.georef import local_to_projected
+
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    assert w.open_survey(short_survey_file)
+    w.process()
+    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
+    view = w.map_view
+    start = w.result.georef
+    move = view.handles["move"]
+    c0 = np.array(move.pos())
+    _drag(qtbot, view, move, (c0[0] + 6.0, c0[1] - 4.0))
+    g = w.result.georef
+    moved = np.array([g.offset_e_m - start.offset_e_m, g.offset_n_m - start.offset_n_m])
+    assert np.hypot(*(moved - [6.0, -4.0])) < 0.5  # within a few screen pixels of where the mouse let go
+    assert g.gamma_deg == pytest.approx(start.gamma_deg, abs=1e-9) and g.method.startswith("manual")
+    # the circle turns the survey about the cross
+    rot = view.handles["rotate"]
+    c = np.array(view.handles["move"].pos())
+    r = np.array(rot.pos()) - c
+    turn = np.deg2rad(20.0)
+    target = c + [np.cos(turn) * r[0] - np.sin(turn) * r[1], np.sin(turn) * r[0] + np.cos(turn) * r[1]]
+    _drag(qtbot, view, rot, tuple(target))
+    g2 = w.result.georef
+    assert g2.gamma_deg - g.gamma_deg == pytest.approx(20.0, abs=1.5)
+    centre_local = np.array([view._local_anchor()[0]])
+    assert np.allclose(local_to_projected(centre_local, g2), local_to_projected(centre_local, g), atol=0.05)
+    w.alignment.stack.undo()
+    w.alignment.stack.undo()
+    assert w.result.georef.offset_e_m == pytest.approx(start.offset_e_m, abs=1e-6)
+    assert np.allclose(view.handles["move"].pos(), c0, atol=1e-6)  # the handles follow undo

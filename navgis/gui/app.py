@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from PySide6.QtCore import Qt, QTimer
+from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QVBoxLayout, QWidget)
@@ -20,6 +20,12 @@ from .alignment import AlignmentPanel
 from .map_view import MapView
 from .parameters import ParametersPanel
 from .worker import PipelineRun
+
+
+RECENT_MAX = 8
+# Every format `navgis export` writes, so that the app can write what the CLI does.
+EXPORT_FILTER = ("GeoPackage (*.gpkg);;KMZ, Google Earth (*.kmz);;KML (*.kml);;GeoJSON (*.geojson);;"
+                 "GeoTIFF terrain raster (*.tif);;LAZ classified cloud (*.laz);;Map picture (*.png)")
 
 
 class MainWindow(QMainWindow):
@@ -66,6 +72,7 @@ class MainWindow(QMainWindow):
         self.alignment = AlignmentPanel()
         self.alignment.changed.connect(self._on_alignment)
         self.alignment.auto_requested.connect(self.auto_align)
+        self.map_view.handles_dragged.connect(self.alignment.propose)  # a drag is one undoable edit
         align_dock = QDockWidget("Alignment", self)
         align_dock.setWidget(self.alignment)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
@@ -74,10 +81,12 @@ class MainWindow(QMainWindow):
         self.map_view.plot.scene().sigMouseClicked.connect(self._on_scene_click)
         menu = self.menuBar().addMenu("&File")
         for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
-                           ("&Save project as…", self._save_project_dialog)):
+                           ("&Save project as…", self._save_project_dialog), ("Open &basemap…", self._basemap_dialog)):
             action = QAction(text, self)
             action.triggered.connect(slot)
             menu.addAction(action)
+        self.recent_menu = menu.addMenu("Open &recent")
+        self._refresh_recent()
 
     # -- actions -------------------------------------------------------------------------
     def open_survey(self, path: Path) -> bool:
@@ -87,6 +96,7 @@ class MainWindow(QMainWindow):
             return False
         self.survey_path = path
         self.survey = self.result = None
+        self.add_recent(path)
         self.status.setText(f"survey: {path}")
         self.process_button.setEnabled(True)
         self.export_button.setEnabled(False)
@@ -105,6 +115,7 @@ class MainWindow(QMainWindow):
         self.parameters.set_config(proj.config)
         self.project_path = Path(path)
         self.open_survey(proj.survey)
+        self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
         return True
 
@@ -123,6 +134,56 @@ class MainWindow(QMainWindow):
         self.project_path = written
         self.status.setText(f"saved {written}")
         return written
+
+    def open_basemap(self, path: Path) -> bool:
+        """Draw a georeferenced raster or a tile source under the survey; a bad one changes nothing."""
+        from ..geometry.basemap import load_basemap
+
+        extent = None
+        if self.result is not None:
+            from ..geometry.georef import local_to_lonlat
+
+            x0, y0, x1, y1 = self.result.layers.coverage.bounds
+            ll = local_to_lonlat(np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]]), self.result.georef)
+            extent = (ll[:, 0].min(), ll[:, 1].min(), ll[:, 0].max(), ll[:, 1].max())
+        try:
+            bm = load_basemap(path, extent)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return False
+        if self.result is not None:
+            self.map_view.set_basemap(bm, self.result.georef.projected_crs)
+        else:
+            self.map_view.basemap = bm  # drawn when the survey is processed, in its CRS
+        self.basemap_path = Path(path)
+        self.status.setText(f"basemap: {bm.source}")
+        return True
+
+    # -- recent files ----------------------------------------------------------------------
+    @staticmethod
+    def _settings() -> QSettings:
+        return QSettings(QSettings.Format.IniFormat, QSettings.Scope.UserScope, "navgis", "navgis")
+
+    def recent(self) -> list[str]:
+        value = self._settings().value("recent", [])
+        return [value] if isinstance(value, str) else list(value or [])
+
+    def add_recent(self, path: Path) -> None:
+        p = str(Path(path).resolve())
+        items = [p] + [r for r in self.recent() if r != p]
+        self._settings().setValue("recent", items[:RECENT_MAX])
+        self._refresh_recent()
+
+    def _refresh_recent(self) -> None:
+        self.recent_menu.clear()
+        for r in self.recent():
+            action = QAction(r, self)
+            action.triggered.connect(lambda _=False, r=r: self.open_recent(Path(r)))
+            self.recent_menu.addAction(action)
+        self.recent_menu.setEnabled(bool(self.recent()))
+
+    def open_recent(self, path: Path) -> bool:
+        return self.open_project(path) if path.suffix.lower() == ".toml" else self.open_survey(path)
 
     def auto_align(self) -> None:
         """Fit the current trajectory to the GPS fixes (georef.method = auto), as one undoable edit."""
@@ -290,8 +351,15 @@ class MainWindow(QMainWindow):
         if path:
             self.open_survey(Path(path))
 
+    def _basemap_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self, "Open basemap", "", "Georeferenced images (*.tif *.tiff *.png *.jpg *.jpeg);;MBTiles (*.mbtiles);;"
+                                      "All files (*)")
+        if path:
+            self.open_basemap(Path(path))
+
     def _export_dialog(self) -> None:
-        path, _ = QFileDialog.getSaveFileName(self, "Export", "", "GeoPackage (*.gpkg);;KMZ (*.kmz);;KML (*.kml)")
+        path, _ = QFileDialog.getSaveFileName(self, "Export", "", EXPORT_FILTER)
         if path:
             try:
                 self.export([Path(path)])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 import shapely
+from PySide6.QtCore import Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
 from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QVBoxLayout, QWidget
 
@@ -39,8 +40,12 @@ def _path(geoms: list[shapely.Geometry]) -> QPainterPath:
 class MapView(QWidget):
     """A PlotWidget with one item per layer; `items` maps layer names to what is drawn."""
 
+    handles_dragged = Signal(object)  # a Georeference: where the drag handles put the survey
+
     def __init__(self) -> None:
         super().__init__()
+        self.georef: Georeference | None = None
+        self.handles: dict[str, pg.TargetItem] = {}
         self.plot = pg.PlotWidget(background="w")
         self.plot.setAspectLocked(True)
         self.plot.showGrid(x=True, y=True, alpha=0.2)
@@ -49,7 +54,7 @@ class MapView(QWidget):
         self.items: dict[str, object] = {}
         self.toggles: dict[str, QCheckBox] = {}
         row = QHBoxLayout()
-        for name in ("coverage", "unknown", "navigable", "obstacles", "trajectory", "gps"):
+        for name in ("basemap", "coverage", "unknown", "navigable", "obstacles", "trajectory", "gps"):
             box = QCheckBox(name)
             box.setChecked(True)
             box.toggled.connect(lambda on, n=name: self.set_visible(n, on))
@@ -66,9 +71,29 @@ class MapView(QWidget):
         if item is not None:
             item.setVisible(on)
 
+    def set_basemap(self, bm, projected_crs: str) -> None:  # noqa: ANN001 - a geometry.basemap.Basemap
+        """Draw `bm` under the survey, placed by the affine map of its corners into the view's CRS."""
+        from ..geometry.basemap import corners_in
+
+        old = self.items.pop("basemap", None)
+        if old is not None:
+            self.plot.removeItem(old)
+        self.basemap, self.basemap_crs = bm, projected_crs
+        rows, cols = bm.rgba.shape[:2]
+        p0, p1, p2 = corners_in(bm, projected_crs)
+        item = pg.ImageItem(bm.rgba, axisOrder="row-major")
+        item.setTransform(QTransform((p1[0] - p0[0]) / cols, (p1[1] - p0[1]) / cols,
+                                     (p2[0] - p0[0]) / rows, (p2[1] - p0[1]) / rows, p0[0], p0[1]))
+        item.setZValue(-100)
+        self.plot.addItem(item)
+        self.items["basemap"] = item
+        self.set_visible("basemap", self.toggles["basemap"].isChecked())
+
     def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference) -> None:
         self.plot.clear()
         self.items.clear()
+        if getattr(self, "basemap", None) is not None:
+            self.set_basemap(self.basemap, g.projected_crs)
         for name, geoms in (("coverage", [layers.coverage]), ("unknown", [layers.unknown]), ("navigable", [layers.navigable]),
                             ("obstacles", [o.polygon for o in layers.obstacles if o.kind == "positive"]),
                             ("negative", [o.polygon for o in layers.obstacles if o.kind == "negative"])):
@@ -90,6 +115,8 @@ class MapView(QWidget):
             self.items["trajectory"] = pg.ScatterPlotItem(xy[::4, 0], xy[::4, 1], size=3, pen=None, brush=brushes)
             self.plot.addItem(self.items["trajectory"])
             self._survey_items.append(self.items["trajectory"])
+        self._extent = layers.coverage.bounds if not layers.coverage.is_empty else (-1.0, -1.0, 1.0, 1.0)
+        self.handles.clear()  # plot.clear() removed them
         self.set_georef(g)
         if len(gps):
             from pyproj import Transformer
@@ -102,12 +129,79 @@ class MapView(QWidget):
         self.plot.autoRange()
 
 
-    def set_georef(self, g: Georeference) -> None:
+    def set_georef(self, g: Georeference, preview: bool = False) -> None:
         """Place the survey's layers by `g`: only their transform changes, so a preview is instant."""
         c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
         t = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)  # (x, y) -> (c x - s y + e, s x + c y + n)
         for item in getattr(self, "_survey_items", []):
             item.setTransform(t)
+        if not preview:
+            self.georef = g
+            self._place_handles(g)
+
+    # -- drag handles: a cross moves the survey, a circle turns it about the cross -----------------
+    def _local_anchor(self) -> tuple[np.ndarray, float]:
+        x0, y0, x1, y1 = self._extent
+        return np.array([(x0 + x1) / 2, (y0 + y1) / 2]), max(3.0, 0.25 * min(x1 - x0, y1 - y0))
+
+    def _place_handles(self, g: Georeference) -> None:
+        if not hasattr(self, "_extent"):
+            return
+        from ..geometry.georef import local_to_projected
+
+        centre, radius = self._local_anchor()
+        pts = local_to_projected(np.array([centre, centre + [radius, 0.0]]), g)
+        if not self.handles:
+            for name, symbol in (("move", "+"), ("rotate", "o")):
+                h = pg.TargetItem(pos=(0, 0), size=16, symbol=symbol, movable=True, pen=pg.mkPen(0, 90, 200, width=2),
+                                  brush=pg.mkBrush(0, 90, 200, 110))  # filled: a hollow circle is grabbed only on its rim
+                h.setZValue(100)
+                h.sigPositionChanged.connect(lambda *_: self._dragging())
+                h.sigPositionChangeFinished.connect(lambda *_: self._dropped())
+                self.handles[name] = h
+        for name, xy in zip(("move", "rotate"), pts):
+            h = self.handles[name]
+            if h.scene() is None:
+                self.plot.addItem(h)
+            h.blockSignals(True)
+            h.setPos(float(xy[0]), float(xy[1]))
+            h.blockSignals(False)
+
+    def dragged_georef(self) -> Georeference | None:
+        """The georeference the handles' current positions mean (None before a result)."""
+        from dataclasses import replace
+
+        from ..geometry.georef import local_to_projected
+
+        if self.georef is None or not self.handles:
+            return None
+        g = self.georef
+        centre, radius = self._local_anchor()
+        old_c, old_r = local_to_projected(np.array([centre, centre + [radius, 0.0]]), g)
+        new_c = np.array(self.handles["move"].pos())
+        new_r = np.array(self.handles["rotate"].pos())
+        moved = new_c - old_c
+        if np.hypot(*moved) > 1e-9:  # the cross was dragged: the survey moves, the circle with it
+            return replace(g, offset_e_m=g.offset_e_m + moved[0], offset_n_m=g.offset_n_m + moved[1],
+                           method="manual: aligned in the app", rmse_m=None, gamma_sigma_deg=None, position_sigma_m=None)
+        a0 = np.arctan2(*(old_r - old_c)[::-1])
+        a1 = np.arctan2(*(new_r - old_c)[::-1])
+        d = a1 - a0
+        c, s = np.cos(d), np.sin(d)
+        t = np.array([g.offset_e_m, g.offset_n_m]) - old_c
+        t = np.array([c * t[0] - s * t[1], s * t[0] + c * t[1]]) + old_c
+        return replace(g, gamma_deg=g.gamma_deg + np.rad2deg(d), offset_e_m=float(t[0]), offset_n_m=float(t[1]),
+                       method="manual: aligned in the app", rmse_m=None, gamma_sigma_deg=None, position_sigma_m=None)
+
+    def _dragging(self) -> None:
+        g = self.dragged_georef()
+        if g is not None:
+            self.set_georef(g, preview=True)
+
+    def _dropped(self) -> None:
+        g = self.dragged_georef()
+        if g is not None:
+            self.handles_dragged.emit(g)
 
 
 class _Group:
