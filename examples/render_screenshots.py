@@ -31,6 +31,13 @@ def main(survey: str, out_dir: str) -> None:
     out = Path(out_dir) / "gui-map.png"
     w.grab().save(str(out))
     print(f"wrote {out}")
+    w.views.setCurrentWidget(w.view3d)
+    w.view3d.set_view(-70.0, 30.0)
+    for _ in range(20):
+        app.processEvents()
+    out = Path(out_dir) / "gui-3d.png"
+    w.grab().save(str(out))
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":

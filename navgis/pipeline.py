@@ -203,6 +203,42 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
     return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey))
 
 
+# Which stage each config section feeds first; a change re-runs from there (the app's re-run).
+# The rig moves sensors (everything); imports only change how a file is read (everything).
+SECTION_STAGE = {"localisation": "localise", "rig": "localise", "imports": "localise", "accumulation": "accumulate",
+                 "vehicle": "terrain", "terrain": "terrain", "polygons": "polygons", "georef": "georeference",
+                 "export": None}
+
+
+def first_affected_stage(before: NavgisConfig, after: NavgisConfig) -> str | None:
+    """The earliest stage whose inputs differ between two configs (None: only export settings changed)."""
+    changed = [SECTION_STAGE[name] for name in SECTION_STAGE if getattr(before, name) != getattr(after, name)]
+    stages = [st for st in changed if st is not None]
+    return min(stages, key=STAGES.index) if stages else None
+
+
+def rerun(survey: Survey, previous: Result, config: NavgisConfig, from_stage: str,
+          progress: Progress | None = None, cancelled: Callable[[], bool] | None = None) -> Result:
+    """`run` from `from_stage` on, reusing what `previous` computed before it (same survey)."""
+    if from_stage == "localise" or previous.survey_hash != survey_hash(survey):
+        return run(survey, config, progress, cancelled)
+
+    def step(stage: str, fraction: float) -> None:
+        if progress is not None:
+            progress(stage, fraction)
+        if cancelled is not None and cancelled():
+            raise Cancelled(f"cancelled during {stage}")
+
+    trajectory = previous.trajectory
+    cloud, labels, layers = previous.cloud, previous.labels, previous.layers
+    if from_stage != "georeference":
+        cloud, labels, layers = map_terrain(survey, trajectory, config, step)
+    step("georeference", 0.0)
+    georef = georeference(trajectory, survey, config)
+    step("georeference", 1.0)
+    return Result(trajectory, cloud, labels, layers, georef, config, previous.survey_hash)
+
+
 def run_cloud(cloud: PointCloud, georef: Georeference, config: NavgisConfig, source: str,
               progress: Progress | None = None) -> Result:
     """The terrain and polygon stages on a cloud the user already has (no localisation)."""

@@ -271,3 +271,84 @@ def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, short_
     w.alignment.stack.undo()
     assert w.result.georef.offset_e_m == pytest.approx(start.offset_e_m, abs=1e-6)
     assert np.allclose(view.handles["move"].pos(), c0, atol=1e-6)  # the handles follow undo
+
+
+def test_a_changed_parameter_reruns_only_from_the_stage_it_feeds(window, qtbot, short_survey_file):
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    assert window.stages_seen[:2] == ["read", "localise"]
+    first = window.result
+    window._on_parameters(window.config.model_copy(update={
+        "vehicle": window.config.vehicle.model_copy(update={"max_step_m": 0.3})}))
+    window.process()
+    assert "re-running from terrain" in window.status.text()
+    qtbot.waitUntil(lambda: window.result is not first and not window.busy, timeout=60_000)
+    assert "localise" not in window.stages_seen and "accumulate" in window.stages_seen
+    assert np.array_equal(window.result.trajectory.xyz_m, first.trajectory.xyz_m)  # reused, not recomputed
+    assert window.result.config.vehicle.max_step_m == 0.3
+    assert len(window.result.layers.obstacles) != len(first.layers.obstacles) or \
+        window.result.layers.navigable.area != first.layers.navigable.area
+    window.process()  # nothing changed
+    assert "nothing to re-run" in window.status.text()
+    second = window.result
+    window._on_parameters(window.config.model_copy(update={
+        "georef": window.config.georef.model_copy(update={"offset_e_m": 3.0})}))
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not second and not window.busy, timeout=60_000)
+    assert window.stages_seen == ["read", "georeference"]
+    assert window.result.georef.offset_e_m == pytest.approx(second.georef.offset_e_m + 3.0, abs=1e-6)
+
+
+def test_rerun_equals_a_full_run_with_the_same_config(short_sim):
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    survey, _ = short_sim
+    base = pipeline.run(survey, load_config(None, []))
+    changed = load_config(None, ["vehicle.max_step_m=0.25", "polygons.simplify_m=0.2"])
+    assert pipeline.first_affected_stage(base.config, changed) == "terrain"
+    again = pipeline.rerun(survey, base, changed, "terrain")
+    full = pipeline.run(survey, changed)
+    assert again.layers.navigable.equals(full.layers.navigable)
+    assert [o.polygon.wkt for o in again.layers.obstacles] == [o.polygon.wkt for o in full.layers.obstacles]
+    assert pipeline.first_affected_stage(base.config, load_config(None, ["export.crs=utm"])) is None
+    assert pipeline.first_affected_stage(base.config, load_config(None, ["localisation.rate_hz=20"])) == "localise"
+
+
+def test_3d_view_shows_the_classified_cloud_and_orbits(qtbot, short_survey_file):
+    from PySide6.QtCore import QPoint, Qt
+    from PySide6.QtTest import QTest
+
+    from navgis.gui.view3d import view_matrix
+    from navgis.model import TerrainClass
+
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    assert w.open_survey(short_survey_file)
+    w.process()
+    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
+    v = w.view3d
+    w.views.setCurrentWidget(v)
+    pts = v.points.data
+    assert len(pts) == min(len(w.result.cloud), 200_000)
+    red = sum(1 for b in pts["brush"] if b.color().red() == 220)
+    assert len(w.result.cloud) <= 200_000  # all kept: one red point per obstacle point
+    assert red == w.result.labels.count(TerrainClass.OBSTACLE) > 0
+    # from straight above, the screen shows x and y; from the side (elevation 0, looking north), x and z
+    v.set_view(-90.0, 89.0)
+    top = v.projected(np.array([[1.0, 2.0, 3.0]]))[0]
+    assert top == pytest.approx([1.0, 2.0], abs=0.06)
+    v.set_view(-90.0, 0.0)
+    side = v.projected(np.array([[1.0, 2.0, 3.0]]))[0]
+    assert side == pytest.approx([1.0, 3.0], abs=1e-9)
+    assert np.allclose(view_matrix(30, 20) @ view_matrix(30, 20).T, np.eye(3))
+    # a mouse drag orbits
+    az = v.azimuth
+    vp = v.plot.viewport()
+    QTest.mousePress(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, QPoint(100, 100))
+    QTest.mouseMove(vp, QPoint(150, 100))
+    QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, QPoint(150, 100))
+    assert v.azimuth == pytest.approx((az - 20.0) % 360.0, abs=1e-6)

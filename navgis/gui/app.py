@@ -11,13 +11,14 @@ import numpy as np
 from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtGui import QAction
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar, QPushButton, QVBoxLayout, QWidget)
+                               QProgressBar, QPushButton, QTabWidget, QVBoxLayout, QWidget)
 
 from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
 from .alignment import AlignmentPanel
 from .map_view import MapView
+from .view3d import View3D
 from .parameters import ParametersPanel
 from .worker import PipelineRun
 
@@ -37,6 +38,7 @@ class MainWindow(QMainWindow):
         self.survey = None
         self.result = None
         self.survey_path: Path | None = None
+        self.stages_seen: list[str] = []  # the stages the last run reported, in order
         self._run: PipelineRun | None = None
         self._poll = QTimer(self)
         self._poll.setInterval(40)
@@ -57,8 +59,12 @@ class MainWindow(QMainWindow):
         row = QHBoxLayout()
         for w in (self.process_button, self.cancel_button, self.progress, self.export_button):
             row.addWidget(w)
+        self.view3d = View3D()
+        self.views = QTabWidget()
+        self.views.addTab(self.map_view, "Map")
+        self.views.addTab(self.view3d, "3D")
         box = QVBoxLayout()
-        box.addWidget(self.map_view, 1)
+        box.addWidget(self.views, 1)
         box.addLayout(row)
         box.addWidget(self.status)
         central = QWidget()
@@ -99,6 +105,7 @@ class MainWindow(QMainWindow):
         self.add_recent(path)
         self.status.setText(f"survey: {path}")
         self.process_button.setEnabled(True)
+        self.stages_seen: list[str] = []
         self.export_button.setEnabled(False)
         return True
 
@@ -256,9 +263,20 @@ class MainWindow(QMainWindow):
         self.alignment.show_points([(p.x_m, p.y_m, p.lon_deg, p.lat_deg, r) for p, r in zip(points, res)])
 
     def process(self) -> None:
+        """Run the pipeline; after a result, only from the first stage the changed parameters feed."""
         if self.survey_path is None or self._run is not None:
             return
-        self._run = PipelineRun(self.survey_path, self.config)
+        previous, stage = None, "localise"
+        if self.result is not None:
+            stage = pipeline.first_affected_stage(self.result.config, self.config)
+            if stage is None:
+                self.status.setText("nothing to re-run: only export settings changed")
+                return
+            previous = self.result
+        self._run = PipelineRun(self.survey_path, self.config, previous, stage)
+        self.stages_seen = []
+        if previous is not None:
+            self.status.setText(f"re-running from {stage}")
         self.process_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self._run.start()
@@ -285,6 +303,8 @@ class MainWindow(QMainWindow):
 
     # -- slots ---------------------------------------------------------------------------
     def _on_progress(self, stage: str, fraction: float) -> None:
+        if not self.stages_seen or self.stages_seen[-1] != stage:
+            self.stages_seen.append(stage)
         stages = ("read",) + pipeline.STAGES
         k = stages.index(stage) if stage in stages else 0
         self.progress.setValue(int(100 * (k + fraction) / len(stages)))
@@ -316,6 +336,7 @@ class MainWindow(QMainWindow):
     def _on_finished(self, survey, result) -> None:
         self.survey, self.result = survey, result
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef)
+        self.view3d.set_cloud(result.cloud, result.labels, result.trajectory)
         self.alignment.set_georef(result.georef)
         self.progress.setValue(100)
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "

@@ -21,7 +21,7 @@ from ..config import NavgisConfig
 _CTX = mp.get_context("spawn")
 
 
-def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
+def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any, previous: Any = None, from_stage: str = "localise") -> None:
     from .. import pipeline
     from ..errors import NavgisError
     from ..formats.detect import open_survey
@@ -30,7 +30,11 @@ def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
     try:
         post(("progress", "read", 0.0))
         survey = open_survey(path, config)
-        result = pipeline.run(survey, config, lambda s, f: post(("progress", s, f)), cancel.is_set)
+        report = lambda s, f: post(("progress", s, f))  # noqa: E731
+        if previous is not None and from_stage != "localise":
+            result = pipeline.rerun(survey, previous, config, from_stage, report, cancel.is_set)
+        else:
+            result = pipeline.run(survey, config, report, cancel.is_set)
     except pipeline.Cancelled:
         post(("failed", "Processing cancelled."))
         return
@@ -68,10 +72,12 @@ class _Messages:
 class PipelineRun:
     """One processing run. Messages: ("progress", stage, fraction), ("finished", survey, result), ("failed", text)."""
 
-    def __init__(self, survey_path: Path, config: NavgisConfig) -> None:
+    def __init__(self, survey_path: Path, config: NavgisConfig, previous: Any = None, from_stage: str = "localise") -> None:
+        """`previous` (a Result of the same survey) is reused up to `from_stage` (pipeline.rerun)."""
         self._cancel = _CTX.Event()
         q = _CTX.Queue()
-        self._proc = _CTX.Process(target=_work, args=(Path(survey_path), config, q, self._cancel),
+        self.from_stage = from_stage if previous is not None else "localise"
+        self._proc = _CTX.Process(target=_work, args=(Path(survey_path), config, q, self._cancel, previous, self.from_stage),
                                   name="navgis-pipeline", daemon=True)
         self.messages = _Messages(q, self._proc)
 
