@@ -352,3 +352,19 @@ def test_3d_view_shows_the_classified_cloud_and_orbits(qtbot, short_survey_file)
     QTest.mouseMove(vp, QPoint(150, 100))
     QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, QPoint(150, 100))
     assert v.azimuth == pytest.approx((az - 20.0) % 360.0, abs=1e-6)
+
+
+def test_map_shows_the_cloud_by_class_and_gps_residuals_that_follow_the_alignment(window, qtbot, short_survey_file):
+    from navgis.geometry.align import gps_residuals  # what the exported gps_fixes layer carries
+
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    view = window.map_view
+    assert len(view.items["cloud"].data) > 1000 and "cloud" in view.toggles
+    expected = gps_residuals(window.result.trajectory, window.survey.gps, window.survey.rig.gps_antenna_m,
+                             window.result.georef)
+    np.testing.assert_allclose(view.gps_residuals_m, expected[np.isfinite(expected)], atol=1e-6)
+    before = view.gps_residuals_m.copy()
+    window.alignment.east.setValue(window.alignment.east.value() + 10.0)  # the map moves 10 m east
+    assert np.median(view.gps_residuals_m) > np.median(before) + 5.0

@@ -51,7 +51,9 @@ def test_geotiff_is_drawn_under_the_survey_where_it_belongs(processed, tmp_path)
     _geotiff(tmp_path / "ortho.tif", box)
     assert processed.open_basemap(tmp_path / "ortho.tif")
     item = processed.map_view.items["basemap"]
-    assert item.zValue() < min(i.zValue() for n, i in processed.map_view.items.items() if n not in ("basemap", "obstacles"))
+    drawn = [i for n, i in processed.map_view.items.items() if n != "basemap"]
+    z = [m.zValue() for i in drawn for m in getattr(i, "members", [i])]
+    assert item.zValue() < min(z)  # under every survey layer
     # the image's corners, through the item's transform, are the GeoTIFF's corners in the view's CRS
     from pyproj import Transformer
 

@@ -17,6 +17,7 @@ from .. import pipeline
 from ..config import NavgisConfig
 from ..errors import NavgisError
 from .alignment import AlignmentPanel
+from .capture_panel import CapturePanel
 from .map_view import MapView
 from .view3d import View3D
 from .parameters import ParametersPanel
@@ -82,6 +83,14 @@ class MainWindow(QMainWindow):
         align_dock = QDockWidget("Alignment", self)
         align_dock.setWidget(self.alignment)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
+        self.capture = CapturePanel()
+        self.capture.recorded.connect(lambda path: self.open_survey(path))
+        self.capture.failed.connect(self.show_error)
+        capture_dock = QDockWidget("Capture", self)
+        capture_dock.setWidget(self.capture)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, capture_dock)
+        self.tabifyDockWidget(align_dock, capture_dock)
+        align_dock.raise_()
         self.project_path: Path | None = None
         self._pick = None
         self.map_view.plot.scene().sigMouseClicked.connect(self._on_scene_click)
@@ -335,7 +344,8 @@ class MainWindow(QMainWindow):
 
     def _on_finished(self, survey, result) -> None:
         self.survey, self.result = survey, result
-        self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef)
+        self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef, result.cloud,
+                                  result.labels, survey.rig.gps_antenna_m)
         self.view3d.set_cloud(result.cloud, result.labels, result.trajectory)
         self.alignment.set_georef(result.georef)
         self.progress.setValue(100)
@@ -389,6 +399,7 @@ class MainWindow(QMainWindow):
                 self.show_error(str(err))
 
     def closeEvent(self, event) -> None:  # noqa: N802 - Qt's name
+        self.capture.stop()
         self.cancel()
         if self._run is not None:
             self._run.join(timeout=30)

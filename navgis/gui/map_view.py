@@ -54,7 +54,7 @@ class MapView(QWidget):
         self.items: dict[str, object] = {}
         self.toggles: dict[str, QCheckBox] = {}
         row = QHBoxLayout()
-        for name in ("basemap", "coverage", "unknown", "navigable", "obstacles", "trajectory", "gps"):
+        for name in ("basemap", "cloud", "coverage", "unknown", "navigable", "obstacles", "trajectory", "gps"):
             box = QCheckBox(name)
             box.setChecked(True)
             box.toggled.connect(lambda on, n=name: self.set_visible(n, on))
@@ -89,9 +89,11 @@ class MapView(QWidget):
         self.items["basemap"] = item
         self.set_visible("basemap", self.toggles["basemap"].isChecked())
 
-    def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference) -> None:
+    def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
+                    cloud=None, labels=None, lever_arm_m: np.ndarray | None = None) -> None:  # noqa: ANN001
         self.plot.clear()
         self.items.clear()
+        self._residual_lines = None
         if getattr(self, "basemap", None) is not None:
             self.set_basemap(self.basemap, g.projected_crs)
         for name, geoms in (("coverage", [layers.coverage]), ("unknown", [layers.unknown]), ("navigable", [layers.navigable]),
@@ -107,6 +109,19 @@ class MapView(QWidget):
             self.items[name] = item
         self.items["obstacles"] = _Group([self.items["obstacles"], self.items.pop("negative")])
         self._survey_items = [self.items[n] for n in ("coverage", "unknown", "navigable")] + self.items["obstacles"].members
+        if cloud is not None and labels is not None and len(cloud):
+            # the cloud from above, by class (one point in k: the polygons carry the detail)
+            from .view3d import COLOURS
+
+            k = max(1, len(cloud) // 60_000)
+            xy = cloud.xyz_m[::k, :2]
+            table = {int(c): pg.mkBrush(*v) for c, v in COLOURS.items()}
+            item = pg.ScatterPlotItem(xy[:, 0], xy[:, 1], size=2, pen=None,
+                                      brush=[table.get(int(c), table[0]) for c in labels.labels[::k]])
+            item.setZValue(-50)
+            self.plot.addItem(item)
+            self.items["cloud"] = item
+            self._survey_items.append(item)
         if len(trajectory):
             xy = trajectory.xyz_m[:, :2]
             # the track coloured by quality: red where the pose is poorly constrained, blue where good
@@ -122,8 +137,25 @@ class MapView(QWidget):
             from pyproj import Transformer
 
             e, n = Transformer.from_crs("EPSG:4326", g.projected_crs, always_xy=True).transform(gps.lon_deg, gps.lat_deg)
-            self.items["gps"] = pg.ScatterPlotItem(e, n, size=6, pen=pg.mkPen(60, 60, 60), brush=pg.mkBrush(240, 190, 0))
-            self.plot.addItem(self.items["gps"])
+            fixes = pg.ScatterPlotItem(e, n, size=6, pen=pg.mkPen(60, 60, 60), brush=pg.mkBrush(240, 190, 0))
+            self.plot.addItem(fixes)
+            members = [fixes]
+            if lever_arm_m is not None and len(trajectory) >= 2:
+                # each fix's residual: a line to where the trajectory puts the antenna at that time
+                inside = (gps.stamp_ns >= trajectory.stamp_ns[0]) & (gps.stamp_ns <= trajectory.stamp_ns[-1])
+                if inside.any():
+                    from ..geometry.georef import local_to_projected
+
+                    pos, rpy = trajectory.interpolate(gps.stamp_ns[inside])
+                    c, s_ = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+                    ant = pos[:, :2] + np.column_stack([c * lever_arm_m[0] - s_ * lever_arm_m[1],
+                                                        s_ * lever_arm_m[0] + c * lever_arm_m[1]])
+                    self._residual_ends = (np.column_stack([np.asarray(e)[inside], np.asarray(n)[inside]]), ant)
+                    self._residual_lines = pg.PlotDataItem(pen=pg.mkPen(200, 140, 0, width=1), connect="pairs")
+                    self.plot.addItem(self._residual_lines)
+                    members.append(self._residual_lines)
+                    self._draw_residuals(g)
+            self.items["gps"] = _Group(members)
         for name, box in self.toggles.items():
             self.set_visible(name, box.isChecked())
         self.plot.autoRange()
@@ -138,6 +170,19 @@ class MapView(QWidget):
         if not preview:
             self.georef = g
             self._place_handles(g)
+        self._draw_residuals(g)
+
+    def _draw_residuals(self, g: Georeference) -> None:
+        """Fix -> where the georeferenced trajectory puts the antenna: follows the alignment live."""
+        if getattr(self, "_residual_lines", None) is None:
+            return
+        from ..geometry.georef import local_to_projected
+
+        fix_en, ant_local = self._residual_ends
+        pred = local_to_projected(ant_local, g)
+        self._residual_lines.setData(np.column_stack([fix_en[:, 0], pred[:, 0]]).ravel(),
+                                     np.column_stack([fix_en[:, 1], pred[:, 1]]).ravel())
+        self.gps_residuals_m = np.hypot(*(pred - fix_en).T)
 
     # -- drag handles: a cross moves the survey, a circle turns it about the cross -----------------
     def _local_anchor(self) -> tuple[np.ndarray, float]:
