@@ -30,7 +30,7 @@ class LocalisationConfig(_Section):
     rate_hz: float = Field(40.0, gt=0, le=1000, description="Rate of the output trajectory when integrating odometry.")
     prior_weight: float = Field(0.0, ge=0, le=1e5, description="Scan matching: pull towards the odometry prior, per point "
                                                                 "(0: the prior only starts each match).")
-    map_update_distance_m: float = Field(0.2, gt=0, le=10, description="Scan matching: motion between map updates.")
+    map_update_distance_m: float = Field(0.4, gt=0, le=10, description="Scan matching: motion between map updates.")
     loop_closure: bool = Field(True, description="Scan matching: look for revisits and close the loops in a pose graph.")
     gps_priors: bool = Field(False, description="Scan matching: GPS fixes as robust priors in the pose graph, for long "
                                                 "open stretches; off by default: on a 100 m loop the receiver's wandering "

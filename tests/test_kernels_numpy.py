@@ -45,6 +45,17 @@ def test_front_end_trajectories_agree_to_a_micrometre(short_sim):
     assert np.array_equal(a.ground_beams, b.ground_beams)
 
 
+def test_voxel_filter_keeps_the_same_points(short_sim):
+    survey, _ = short_sim
+    h, m = survey.horizontal, survey.rig.horizontal
+    stamp = np.full((700, 700), -1, dtype=np.int64)
+    for i in range(0, len(h), 97):
+        pts = scan_xy(h, m, i)
+        a = compiled.voxel_first(pts, 0.1, stamp, 350, i)
+        b = fallback.voxel_first(pts, 0.1, stamp, 350, i)
+        assert np.array_equal(a, b) and 0 < len(a) < len(pts)
+
+
 def test_backend_names():
     assert kernels("numpy") is fallback and kernels("numba") is compiled
     with pytest.raises(ValueError, match="expected 'numba' or 'numpy'"):

@@ -251,3 +251,26 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief):  # pragma: no cover - numb
                 hi = max(hi, b)
         out[k] = seen and hi - lo < relief
     return out
+
+
+@numba.njit(cache=True)
+def voxel_first(pts, cell, stamp, half, scan_id):  # pragma: no cover - numba
+    """Indices of the first point in each cell, in order: matcher.voxel_filter without sorting.
+
+    `stamp` is a (2 half, 2 half) grid around base_link marked with the scan's id, so it is
+    reused scan after scan without clearing; points outside it are kept."""
+    n = pts.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    m = 0
+    inv = 1.0 / cell
+    for k in range(n):
+        j = int(math.floor(pts[k, 0] * inv)) + half
+        i = int(math.floor(pts[k, 1] * inv)) + half
+        if i < 0 or j < 0 or i >= stamp.shape[0] or j >= stamp.shape[1]:
+            keep[m] = k
+            m += 1
+        elif stamp[i, j] != scan_id:
+            stamp[i, j] = scan_id
+            keep[m] = k
+            m += 1
+    return keep[:m]

@@ -17,13 +17,14 @@ def _sample(prob: np.ndarray, fx: np.ndarray, fy: np.ndarray):
     j0 = np.floor(fx).astype(np.int64)
     i0 = np.floor(fy).astype(np.int64)
     ok = (j0 >= 0) & (i0 >= 0) & (j0 + 1 < nx) & (i0 + 1 < ny)
-    j0, i0, fx, fy = j0[ok], i0[ok], fx[ok], fy[ok]
+    if not ok.all():
+        j0, i0, fx, fy = j0[ok], i0[ok], fx[ok], fy[ok]
     a = fx - j0
     b = fy - i0
     flat = prob.reshape(-1)
     k = i0 * nx + j0
-    m00, m01 = flat[k].astype(np.float64), flat[k + 1].astype(np.float64)
-    m10, m11 = flat[k + nx].astype(np.float64), flat[k + nx + 1].astype(np.float64)
+    # float32 cells times float64 weights: promoted exactly, as numba does it
+    m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + nx + 1]
     v = (1 - b) * ((1 - a) * m00 + a * m01) + b * ((1 - a) * m10 + a * m11)
     gx = (1 - b) * (m01 - m00) + b * (m11 - m10)
     gy = (1 - a) * (m10 - m00) + a * (m11 - m01)
@@ -37,7 +38,8 @@ def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
     wx = c * px - s * py + x
     wy = s * px + c * py + y
     v, gx, gy, ok = _sample(prob, (wx - ox) * inv - 0.5, (wy - oy) * inv - 0.5)
-    px, py = px[ok], py[ok]
+    if len(v) != len(px):
+        px, py = px[ok], py[ok]
     J = np.empty((len(v), 3))
     J[:, 0] = gx * inv
     J[:, 1] = gy * inv
@@ -46,11 +48,25 @@ def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
     return J.T @ J, J.T @ r, float(r @ r), int(len(v))
 
 
+def _det3(m) -> float:
+    return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+
+
 def _solve3(a, b):
-    det = float(np.linalg.det(a))
+    """Cramer's rule in Python floats, as kernels._solve3 (numpy.linalg costs more per call than the step)."""
+    m = a.tolist()
+    rhs = b.tolist()
+    det = _det3(m)
     if abs(det) <= 1e-12:
         return np.zeros(3), False
-    return np.linalg.solve(a, b), True
+    out = []
+    for c in range(3):
+        mc = [row[:] for row in m]
+        for r in range(3):
+            mc[r][c] = rhs[r]
+        out.append(_det3(mc) / det)
+    return np.array(out), True
 
 
 def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
@@ -162,3 +178,10 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief):
     seen = np.all(lo <= hi, axis=1)
     out[ok] = seen & (hi.max(axis=1) - lo.min(axis=1) < relief)
     return out
+
+
+def voxel_first(pts, cell, stamp, half, scan_id):
+    """kernels.voxel_first: the first point per cell, in order (the stamp grid is not needed here)."""
+    key = np.floor(pts / cell).astype(np.int64)
+    _, first = np.unique(key[:, 0] * 1_000_003 + key[:, 1], return_index=True)
+    return np.sort(first)

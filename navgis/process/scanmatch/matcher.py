@@ -31,7 +31,7 @@ class MatcherSettings:
     iterations: tuple[int, ...] = (8, 6, 6)  # hector: 4, 4, 6; more coarse steps recover 100 % from 0.2 m / 5 deg
     min_range_m: float = 0.3
     max_range_m: float = 29.0
-    update_distance_m: float = 0.2
+    update_distance_m: float = 0.4    # hector's default; 0.2 m was worse in the open (ATE 11 vs 8 cm) and half as fast
     update_angle_rad: float = 0.06
     p_hit: float = 0.9   # hector's update_factor_occupied
     p_miss: float = 0.4  # hector's update_factor_free
@@ -51,13 +51,20 @@ class MatcherSettings:
     voxel_m: float = 0.1              # one point per cell for matching, so near objects (people) do not outvote far ones
 
 
-def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
+def beam_directions(scans: LaserScans, mount: LaserMount) -> np.ndarray:
+    """Each beam's unit vector in base_link (computed once per survey, not per scan)."""
+    a = scans.spec.angles_rad
+    return np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)]) @ mount.mount[:3, :3].T
+
+
+def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings(),
+                directions: np.ndarray | None = None) -> np.ndarray:
     """Valid returns of scan i in base_link (x, y, z), within the matcher's range limits."""
     r = scans.ranges_m[i].astype(np.float64)
-    ok = np.isfinite(r) & (r >= s.min_range_m) & (r <= s.max_range_m)
-    a = scans.spec.angles_rad[ok]
-    local = np.column_stack([r[ok] * np.cos(a), r[ok] * np.sin(a), np.zeros(ok.sum())])
-    return local @ mount.mount[:3, :3].T + mount.mount[:3, 3]
+    with np.errstate(invalid="ignore"):
+        ok = (r >= s.min_range_m) & (r <= s.max_range_m)  # NaN and inf compare False
+    d = beam_directions(scans, mount) if directions is None else directions
+    return r[ok, None] * d[ok] + mount.mount[:3, 3]
 
 
 def scan_xy(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
@@ -72,9 +79,9 @@ def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
     """
     if cell_m <= 0 or len(pts) == 0:
         return pts
-    key = np.floor(pts / cell_m).astype(np.int64)
-    _, first = np.unique(key[:, 0] * 1_000_003 + key[:, 1], return_index=True)
-    return np.ascontiguousarray(pts[np.sort(first)])
+    from . import kernels_numpy
+
+    return np.ascontiguousarray(pts[kernels_numpy.voxel_first(pts, cell_m, None, 0, 0)])
 
 
 class Mapper:
@@ -222,9 +229,19 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     velocity = np.zeros(3)
     key_index: list[int] = []
     key_points: list[np.ndarray] = []
+    directions = beam_directions(scans, mount)
+    k = mapper.k
+    reach = s.max_range_m + float(np.abs(mount.mount[:2, 3]).max()) + 1.0
+    vox_half = int(np.ceil(reach / s.voxel_m)) if s.voxel_m > 0 else 0
+    vox_stamp = np.full((2 * vox_half, 2 * vox_half), -1, dtype=np.int64) if s.voxel_m > 0 else None
+
+    def voxels(pts: np.ndarray, i: int) -> np.ndarray:
+        if vox_stamp is None or len(pts) == 0:
+            return pts
+        return np.ascontiguousarray(pts[k.voxel_first(pts, s.voxel_m, vox_stamp, vox_half, i)])
 
     for i in range(n):
-        base = scan_points(scans, mount, i, s)
+        base = scan_points(scans, mount, i, s, directions)
         if i == 0:
             guess = np.zeros(3)
         else:
@@ -257,7 +274,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             pose = guess
             flagged[i] = True
         else:
-            vox = voxel_filter(pts, s.voxel_m)
+            vox = voxels(pts, i)
             pose, H, _ = mapper.match(vox, guess)
             if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
                 pose, H = mapper.recover(vox, guess)
@@ -277,8 +294,10 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                     d[:2] *= gate_xy / dist
                 d[2] = max(-gate_th, min(gate_th, d[2]))
                 pose = guess + d
-            ev = np.linalg.eigvalsh(H[:2, :2]) if np.all(np.isfinite(H)) else np.zeros(2)
-            quality[i] = float(ev[0] / (ev[0] + 200.0)) if ev[0] > 0 else 0.0
+            # the smaller eigenvalue of the position block, in closed form (eigvalsh costs 40 us a scan)
+            a_, b_, c_ = H[0, 0], H[0, 1], H[1, 1]
+            ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if np.all(np.isfinite(H)) else 0.0
+            quality[i] = float(ev0 / (ev0 + 200.0)) if ev0 > 0 else 0.0
         if i > 0 and dt > 0 and not flagged[i]:
             c0, s0 = math.cos(prev[2]), math.sin(prev[2])
             dxy = pose[:2] - prev[:2]
@@ -299,7 +318,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                                         or abs(pose[2] - last_update[2]) > s.update_angle_rad)
         if moved and len(pts) >= 20:
             if vox is None:
-                vox = voxel_filter(pts, s.voxel_m)
+                vox = voxels(pts, i)
             last_update = pose.copy()
             # The filtered points also carve free space: near the car the full scan's rays overlap anyway.
             mapper.update(vox, pose)
