@@ -1,0 +1,54 @@
+"""Localisation ATE on every simulated scene, several seeds, with and without odometry.
+
+    python tests/benchmarks/eval_scenes.py [--seeds 0 1] [--scenes plaza ramp open] [--back-end]
+
+The front end is chaotic on hard scenes (one bad step can turn a drive), so a change is judged
+on at least two seeds per scene, never on one run. Prints a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def ate(traj, truth) -> float:
+    tt = truth.trajectory
+    p, _ = traj.interpolate(tt.stamp_ns)
+    return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--scenes", nargs="+", default=["plaza", "ramp", "open"])
+    ap.add_argument("--back-end", action="store_true", help="also the loop closures and the pose graph")
+    args = ap.parse_args()
+    from navgis.process.dead_reckoning import dead_reckon
+    from navgis.process.scanmatch.matcher import GroundInputs, front_end
+    from navgis.process.scanmatch.offline import localise_offline
+    from navgis.sim.simulate import SimOptions, simulate
+
+    print("| scene | seed | drive (m) | without odometry (cm) | with odometry (cm) |" + (" back end, with (cm) |" if args.back_end else ""))
+    print("|---|---|---|---|---|" + ("---|" if args.back_end else ""))
+    t0 = time.perf_counter()
+    for scene in args.scenes:
+        for seed in args.seeds:
+            survey, truth = simulate(SimOptions(scene=scene, seed=seed))
+            h = survey.horizontal
+            odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
+            g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+            without = ate(front_end(h, survey.rig.horizontal, None, ground=g).trajectory(), truth)
+            with_odo = ate(front_end(h, survey.rig.horizontal, odo, ground=g).trajectory(), truth)
+            row = f"| {scene} | {seed} | {truth.trajectory.length_m():.0f} | {100 * without:.1f} | {100 * with_odo:.1f} |"
+            if args.back_end:
+                r = localise_offline(h, survey.rig.horizontal, odo, ground=g)
+                row += f" {100 * ate(r.trajectory, truth):.1f} ({r.closures} closures) |"
+            print(row, flush=True)
+    print(f"\n{time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
