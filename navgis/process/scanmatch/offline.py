@@ -41,9 +41,11 @@ class OfflineSettings:
     loops: LoopSettings = LoopSettings()
     loop_closure: bool = True
     use_gps: bool = True
-    odometry_sigma_per_m: float = 0.1       # wheel odometry, metres per metre driven (its errors are systematic:
-                                            # scale and steering bias, so step by step it is trusted little)
-    odometry_sigma_rad_per_m: float = 0.05
+    # Wheel odometry's errors are systematic (scale, steering bias), so step by step it is a weak
+    # tie: it already steers the front end as its motion prior, and in the graph it mainly bridges
+    # where the laser saw nothing. Tighter (0.1 m/m) made the open scene worse: 13.5 against 8.7 cm.
+    odometry_sigma_per_m: float = 1.0
+    odometry_sigma_rad_per_m: float = 0.5
     match_sigma_m: float = 0.005            # front end between keyframes, at full quality (measured: ~4 cm
                                             # over 100 m on the plaza, so about 3 mm per 0.2 m step)
     match_sigma_per_m: float = 0.01
