@@ -1,6 +1,10 @@
 """Render the README's screenshots from the real app, offscreen.
 
     QT_QPA_PLATFORM=offscreen python examples/render_screenshots.py SURVEY.mcap resources/
+
+With the simulator's truth beside the survey (SURVEY.truth.json, as `navgis demo` writes it),
+a stand-in orthophoto is drawn from the scene (paving, the obstacles' footprints, the drops)
+and opened as the basemap, as a user would open the campus's orthophoto.
 """
 
 import sys
@@ -12,9 +16,49 @@ from PySide6.QtWidgets import QApplication
 from navgis.gui.app import MainWindow
 
 
+def fake_orthophoto(truth_path: Path, out: Path, res_m: float = 0.1) -> Path:
+    """A GeoTIFF of the scene in the simulator's own placement: what an orthophoto would show."""
+    import numpy as np
+    import rasterio
+    import shapely
+    from rasterio.features import rasterize
+    from rasterio.transform import from_origin
+
+    from navgis.geometry.georef import local_to_projected
+    from navgis.sim.truth import SimTruth
+
+    truth = SimTruth.load(truth_path)
+    g = truth.georef
+
+    def projected(geom):
+        return shapely.transform(geom, lambda xy: local_to_projected(xy, g))
+
+    area = projected(truth.observed.buffer(8.0))
+    x0, y0, x1, y1 = area.bounds
+    cols, rows = int((x1 - x0) / res_m), int((y1 - y0) / res_m)
+    t = from_origin(x0, y1, res_m, res_m)
+    rgb = np.empty((3, rows, cols), np.uint8)
+    rgb[:] = np.array([205, 200, 185], np.uint8)[:, None, None]  # paving
+    rng = np.random.default_rng(0)
+    rgb = np.clip(rgb.astype(int) + rng.integers(-12, 12, (1, rows, cols)), 0, 255).astype(np.uint8)
+    for kind, colour in (("positive", (70, 70, 75)), ("negative", (40, 60, 110))):
+        shapes = [projected(o.polygon) for o in truth.obstacles if o.kind == kind]
+        if shapes:
+            mask = rasterize(shapes, out_shape=(rows, cols), transform=t, fill=0, default_value=1).astype(bool)
+            for b in range(3):
+                rgb[b][mask] = colour[b]
+    with rasterio.open(out, "w", driver="GTiff", width=cols, height=rows, count=3, dtype="uint8",
+                       crs=g.projected_crs, transform=t, compress="deflate") as dst:
+        dst.write(rgb)
+    return out
+
+
 def main(survey: str, out_dir: str) -> None:
+    from navgis.config import load_config
+
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    w = MainWindow()
+    # the methods that beat the baseline, so that the survey lies on the orthophoto where it belongs
+    w = MainWindow(load_config(None, ["localisation.method=scan-matching", "terrain.method=grid", "georef.method=auto"]))
     w.resize(1400, 800)
     w.show()
     if not w.open_survey(Path(survey)):
@@ -26,6 +70,11 @@ def main(survey: str, out_dir: str) -> None:
         time.sleep(0.02)
     if w.result is None:
         sys.exit(w.status.text())
+    truth = Path(survey).with_suffix(".truth.json")
+    if truth.exists():
+        ortho = fake_orthophoto(truth, Path(survey).with_name("orthophoto.tif"))
+        if not w.open_basemap(ortho):
+            sys.exit(w.status.text())
     for _ in range(20):
         app.processEvents()
     out = Path(out_dir) / "gui-map.png"
