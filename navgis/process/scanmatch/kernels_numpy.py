@@ -12,40 +12,33 @@ import math
 import numpy as np
 
 
-def _sample(prob: np.ndarray, fx: np.ndarray, fy: np.ndarray):
-    ny, nx = prob.shape
-    j0 = np.floor(fx).astype(np.int64)
-    i0 = np.floor(fy).astype(np.int64)
-    ok = (j0 >= 0) & (i0 >= 0) & (j0 + 1 < nx) & (i0 + 1 < ny)
-    if not ok.all():
-        j0, i0, fx, fy = j0[ok], i0[ok], fx[ok], fy[ok]
-    a = fx - j0
-    b = fy - i0
-    flat = prob.reshape(-1)
-    k = i0 * nx + j0
-    # float32 cells times float64 weights: promoted exactly, as numba does it
-    m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + nx + 1]
-    v = (1 - b) * ((1 - a) * m00 + a * m01) + b * ((1 - a) * m10 + a * m11)
-    gx = (1 - b) * (m01 - m00) + b * (m11 - m10)
-    gy = (1 - a) * (m10 - m00) + a * (m11 - m01)
-    return v, gx, gy, ok
-
-
 def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
+    """kernels.gauss_newton_step over all points at once; x and y handled as one (N, 2) array to
+    halve numpy's per-call overhead, which dominates at a few hundred points."""
+    ny, nx = prob.shape
     c, s = math.cos(th), math.sin(th)
     inv = 1.0 / res
-    px, py = pts[:, 0], pts[:, 1]
-    wx = c * px - s * py + x
-    wy = s * px + c * py + y
-    v, gx, gy, ok = _sample(prob, (wx - ox) * inv - 0.5, (wy - oy) * inv - 0.5)
-    if len(v) != len(px):
-        px, py = px[ok], py[ok]
-    J = np.empty((len(v), 3))
-    J[:, 0] = gx * inv
-    J[:, 1] = gy * inv
-    J[:, 2] = J[:, 0] * (-s * px - c * py) + J[:, 1] * (c * px - s * py)
-    r = 1.0 - v
-    return J.T @ J, J.T @ r, float(r @ r), int(len(v))
+    w = pts @ np.array([[c, s], [-s, c]])            # rotated into the map's axes
+    f = (w + (x - ox, y - oy)) * inv - 0.5            # continuous cell coordinates (column, row)
+    cell = np.floor(f)
+    ab = f - cell
+    cell = cell.astype(np.intp)
+    ok = (cell[:, 0] >= 0) & (cell[:, 1] >= 0) & (cell[:, 0] + 1 < nx) & (cell[:, 1] + 1 < ny)
+    if not ok.all():
+        cell, ab, w = cell[ok], ab[ok], w[ok]
+    flat = prob.reshape(-1)
+    k = cell[:, 1] * nx + cell[:, 0]
+    # float32 cells times float64 weights: promoted exactly, as numba does it
+    m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + nx + 1]
+    a, b = ab[:, 0], ab[:, 1]
+    top = (1 - a) * m00 + a * m01
+    bottom = (1 - a) * m10 + a * m11
+    J = np.empty((len(k), 3))
+    J[:, 0] = ((1 - b) * (m01 - m00) + b * (m11 - m10)) * inv
+    J[:, 1] = ((1 - a) * (m10 - m00) + a * (m11 - m01)) * inv
+    J[:, 2] = J[:, 1] * w[:, 0] - J[:, 0] * w[:, 1]
+    r = 1.0 - ((1 - b) * top + b * bottom)
+    return J.T @ J, J.T @ r, float(r @ r), int(len(k))
 
 
 def _det3(m) -> float:
