@@ -77,25 +77,22 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
         loop_closure=loc.loop_closure, use_gps=loc.gps_priors)
     ground = None
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
-        ground = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+        ground = GroundInputs(survey.inclined, survey.rig.inclined)
     gps = _gps_on_plane(survey, config) if loc.gps_priors else None
     return localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress).trajectory
 
 
 def _gps_on_plane(survey: Survey, config: NavgisConfig):
     """The usable fixes on the tangent plane at the first of them (as the automatic georeference does)."""
-    from pyproj import Transformer
-
+    from .geometry.align import fixes_on_plane
     from .process.scanmatch.offline import GpsInput
 
     g = config.georef
     ok = np.flatnonzero(survey.gps.quality >= g.min_fix_quality) if len(survey.gps) else np.zeros(0, int)
     if len(ok) < 3:
         return None
-    probe = Georeference(float(survey.gps.lat_deg[ok[0]]), float(survey.gps.lon_deg[ok[0]]))
-    e, n = Transformer.from_crs("EPSG:4326", probe.projected_crs, always_xy=True).transform(
-        survey.gps.lon_deg[ok], survey.gps.lat_deg[ok])
-    return GpsInput(survey.gps.stamp_ns[ok], np.column_stack([e, n]), survey.rig.gps_antenna_m,
+    _, en = fixes_on_plane(survey.gps, ok)
+    return GpsInput(survey.gps.stamp_ns[ok], en, survey.rig.gps_antenna_m,
                     config.localisation.gps_sigma_m, g.gps_latency_s if g.gps_latency_s is not None else 0.0)
 
 

@@ -58,3 +58,25 @@ def _qt_settings_in_tmp(tmp_path_factory):
         return
     QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(tmp_path_factory.mktemp("qsettings")))
     yield
+
+
+@pytest.fixture
+def rig_devices(tmp_path, short_sim):
+    """Emulated UTM-30LX, URG-04LX and GPS serving the short simulated survey; closed afterwards."""
+    from navgis.capture.emulators import GpsEmulator, HokuyoEmulator
+
+    survey, _ = short_sim
+    made = []
+
+    def make(**kw):
+        h = HokuyoEmulator(tmp_path / "horizontal", survey.horizontal, "UTM-30LX", **kw.get("horizontal", {}))
+        i = HokuyoEmulator(tmp_path / "inclined", survey.inclined, "URG-04LX", **kw.get("inclined", {}))
+        g = GpsEmulator(tmp_path / "gps", list(survey.nmea.sentences), **kw.get("gps", {}))
+        for d in (h, i, g):
+            d.start()
+            made.append(d)
+        return h, i, g
+
+    yield make
+    for d in made:
+        d.close()

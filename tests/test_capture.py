@@ -28,26 +28,6 @@ from navgis.model.laser import URG_04LX, UTM_30LX
 pytestmark = pytest.mark.timeout(120)
 
 
-@pytest.fixture
-def rig_devices(tmp_path, short_sim):
-    """Emulated UTM-30LX, URG-04LX and GPS serving the short simulated survey; closed afterwards."""
-    survey, _ = short_sim
-    made = []
-
-    def make(**kw):
-        h = HokuyoEmulator(tmp_path / "horizontal", survey.horizontal, "UTM-30LX", **kw.get("horizontal", {}))
-        i = HokuyoEmulator(tmp_path / "inclined", survey.inclined, "URG-04LX", **kw.get("inclined", {}))
-        g = GpsEmulator(tmp_path / "gps", list(survey.nmea.sentences), **kw.get("gps", {}))
-        for d in (h, i, g):
-            d.start()
-            made.append(d)
-        return h, i, g
-
-    yield make
-    for d in made:
-        d.close()
-
-
 def _matched(recorded_ns: np.ndarray, true_ns: np.ndarray, tol_ns: int) -> np.ndarray:
     """For each true stamp, whether a recorded one lies within tol."""
     if len(recorded_ns) == 0:

@@ -20,6 +20,19 @@ def window(qtbot):
     return w
 
 
+@pytest.fixture()
+def shown_processed(qtbot, short_survey_file):
+    """A shown window (mouse events need it on screen) that has processed the short survey."""
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    assert w.open_survey(short_survey_file)
+    w.process()
+    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
+    return w
+
+
 def _features(path, layer):
     with fiona.open(path, layer=layer) as src:
         return [(f.geometry.__geo_interface__ if f.geometry else None, dict(f.properties)) for f in src]
@@ -237,16 +250,10 @@ def _drag(qtbot, view, item, to_xy):
     qtbot.wait(20)
 
 
-def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, short_survey_file):
+def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, shown_processed):
     from navgis.geometry.georef import local_to_projected
 
-    w = MainWindow()
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    assert w.open_survey(short_survey_file)
-    w.process()
-    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
+    w = shown_processed
     view = w.map_view
     start = w.result.georef
     move = view.handles["move"]
@@ -316,20 +323,14 @@ def test_rerun_equals_a_full_run_with_the_same_config(short_sim):
     assert pipeline.first_affected_stage(base.config, load_config(None, ["localisation.rate_hz=20"])) == "localise"
 
 
-def test_3d_view_shows_the_classified_cloud_and_orbits(qtbot, short_survey_file):
+def test_3d_view_shows_the_classified_cloud_and_orbits(shown_processed):
     from PySide6.QtCore import QPoint, Qt
     from PySide6.QtTest import QTest
 
     from navgis.gui.view3d import view_matrix
     from navgis.model import TerrainClass
 
-    w = MainWindow()
-    qtbot.addWidget(w)
-    w.show()
-    qtbot.waitExposed(w)
-    assert w.open_survey(short_survey_file)
-    w.process()
-    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
+    w = shown_processed
     v = w.view3d
     w.views.setCurrentWidget(v)
     pts = v.points.data

@@ -38,7 +38,7 @@ def test_front_end_trajectories_agree_to_a_micrometre(short_sim):
     survey, _ = short_sim
     h = survey.horizontal
     h = LaserScans(h.sensor, h.spec, h.stamp_ns[:400], h.ranges_m[:400])
-    g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+    g = GroundInputs(survey.inclined, survey.rig.inclined)
     a = front_end(h, survey.rig.horizontal, settings=MatcherSettings(backend="numba"), ground=g)
     b = front_end(h, survey.rig.horizontal, settings=MatcherSettings(backend="numpy"), ground=g)
     assert np.abs(a.poses - b.poses).max() < 1e-6 and np.array_equal(a.key_index, b.key_index)

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from navgis.process.scanmatch.matcher import GroundInputs, front_end
 from navgis.process.scanmatch.offline import OfflineSettings, localise_offline
 from navgis.process.scanmatch.pose_graph import Edge, GpsPriors, compose, optimise, relative
 from navgis.sim.simulate import SimOptions, simulate

@@ -81,6 +81,13 @@ def _fit(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, rot: np.ndarray
     return r, t, inl, cost
 
 
+def fixes_on_plane(gps: GpsFixes, used: np.ndarray) -> tuple[Georeference, np.ndarray]:
+    """The tangent plane at the first used fix, and the used fixes on it (east, north)."""
+    probe = Georeference(float(gps.lat_deg[used[0]]), float(gps.lon_deg[used[0]]))
+    e, n = Transformer.from_crs("EPSG:4326", probe.projected_crs, always_xy=True).transform(gps.lon_deg[used], gps.lat_deg[used])
+    return probe, np.column_stack([e, n])
+
+
 def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, min_quality: int = 1,
                  latency_s: float | None = None, seed: int = 0, bias_sigma_m: float = 1.5,
                  bias_tau_s: float = 90.0, gamma_deg: float | None = None) -> Alignment:
@@ -90,10 +97,8 @@ def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray,
     if len(used) < 3:
         raise InputError(f"automatic georeference: {len(used)} usable GPS fixes during the drive (need 3 or more); "
                          "set georef.gamma_deg and the offsets by hand")
-    lat0, lon0 = float(gps.lat_deg[used[0]]), float(gps.lon_deg[used[0]])
-    probe = Georeference(lat0, lon0)
-    e, n = Transformer.from_crs("EPSG:4326", probe.projected_crs, always_xy=True).transform(gps.lon_deg[used], gps.lat_deg[used])
-    en = np.column_stack([e, n])
+    probe, en = fixes_on_plane(gps, used)
+    lat0, lon0 = probe.origin_lat_deg, probe.origin_lon_deg
 
     def antenna(lat_s: float) -> np.ndarray:
         pos, rpy = trajectory.interpolate(gps.stamp_ns[used] - int(round(lat_s * 1e9)))

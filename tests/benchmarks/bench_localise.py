@@ -39,7 +39,7 @@ def main() -> None:
         p, _ = tr.interpolate(tt.stamp_ns)
         return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
 
-    g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+    g = GroundInputs(survey.inclined, survey.rig.inclined)
     full_times = []
     for _ in range(args.runs):
         t = time.perf_counter()

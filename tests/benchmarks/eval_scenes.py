@@ -39,7 +39,7 @@ def main() -> None:
             survey, truth = simulate(SimOptions(scene=scene, seed=seed))
             h = survey.horizontal
             odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
-            g = GroundInputs(survey.inclined, survey.rig.inclined, survey.rig.wheelbase_m, survey.rig.track_m)
+            g = GroundInputs(survey.inclined, survey.rig.inclined)
             without = ate(front_end(h, survey.rig.horizontal, None, ground=g).trajectory(), truth)
             with_odo = ate(front_end(h, survey.rig.horizontal, odo, ground=g).trajectory(), truth)
             row = f"| {scene} | {seed} | {truth.trajectory.length_m():.0f} | {100 * without:.1f} | {100 * with_odo:.1f} |"

@@ -15,7 +15,6 @@ import numpy as np
 
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
-from ...model.rotation import rpy_matrices
 from .grid import GridLevel, logit
 from .ground import ReliefMap
 from .backend import DEFAULT as DEFAULT_BACKEND
@@ -133,30 +132,30 @@ class Mapper:
 
 @dataclass(frozen=True)
 class GroundInputs:
-    """What the ground model needs: the inclined laser and where the wheels are."""
+    """What the ground filter needs: the inclined laser and its mount."""
 
     scans: LaserScans
     mount: LaserMount
-    wheelbase_m: float
-    track_m: float
 
 
 class _Inclined:
-    """Feeds the inclined laser's sweeps into the height map once their poses are known."""
+    """Feeds the inclined laser's sweeps into the relief map once their poses are known."""
 
     def __init__(self, g: GroundInputs, s: MatcherSettings) -> None:
         self.g = g
         spec = g.scans.spec
-        self.beam = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
-        self.beam = self.beam @ g.mount.mount[:3, :3].T
+        self.beam = beam_directions(g.scans, g.mount)
         self.origin = g.mount.mount[:3, 3]
         self.offsets = spec.beam_offsets_ns
         self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
         self.next = 0
         self.relief = ReliefMap(s.ground_cell_m, s.backend)
 
-    def feed(self, upto_ns: int, t: np.ndarray, pose6: np.ndarray) -> None:
-        """Insert every sweep that ended before `upto_ns`, each beam at its own time's pose (planar)."""
+    def feed(self, upto_ns: int, t: np.ndarray, poses: np.ndarray) -> None:
+        """Insert every sweep that ended before `upto_ns`, each beam at its own time's (planar) pose.
+
+        `t`, `poses`: the horizontal scans matched so far; only the few around the sweep are
+        interpolated, so feeding stays constant-time as the survey grows."""
         sc = self.g.scans
         while self.next < len(sc) and sc.stamp_ns[self.next] + self.offsets[-1] <= upto_ns:
             k = self.next
@@ -165,12 +164,15 @@ class _Inclined:
             ok = np.isfinite(r) & (r >= self.lo) & (r <= self.hi)
             if not ok.any() or sc.stamp_ns[k] < t[0]:
                 continue
-            bt = (sc.stamp_ns[k] + self.offsets[ok] - t[0]).astype(np.float64)
-            tk = (t - t[0]).astype(np.float64)
-            p = np.column_stack([np.interp(bt, tk, pose6[:, j]) for j in range(6)])
-            rot = rpy_matrices(p[:, 3], p[:, 4], p[:, 5])
+            a = max(int(np.searchsorted(t, sc.stamp_ns[k], side="right")) - 1, 0)
+            b = min(int(np.searchsorted(t, sc.stamp_ns[k] + self.offsets[-1])) + 1, len(t))
+            tk = (t[a:b] - t[a]).astype(np.float64)
+            bt = (sc.stamp_ns[k] + self.offsets[ok] - t[a]).astype(np.float64)
+            x, y, yaw = (np.interp(bt, tk, np.unwrap(poses[a:b, 2]) if j == 2 else poses[a:b, j]) for j in range(3))
             local = self.beam[ok] * r[ok, None] + self.origin
-            self.relief.insert(p[:, :3] + np.einsum("nij,nj->ni", rot, local))
+            c, sn = np.cos(yaw), np.sin(yaw)
+            self.relief.insert(np.column_stack([x + c * local[:, 0] - sn * local[:, 1],
+                                                y + sn * local[:, 0] + c * local[:, 1], local[:, 2]]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,9 +205,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     """base_link pose at every scan of the horizontal laser, in the local frame of the first scan.
 
     `prior` (e.g. dead reckoning) supplies the motion between scans; without it the last motion
-    is repeated (constant velocity). With `ground` (the inclined laser), the car's height, pitch
-    and roll follow the ground under its wheels and horizontal beams that end on the ground are
-    not matched (see ground.py); without it the trajectory is planar.
+    is repeated (constant velocity). With `ground` (the inclined laser), horizontal beams that
+    end on ground the inclined laser saw flat are not matched (see ground.py). The poses are planar.
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
@@ -213,7 +214,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     mapper = Mapper(s, mount.mount[:2, 3])
     n = len(scans)
     poses = np.zeros((n, 3))
-    pose6 = np.zeros((n, 6))  # x y z roll pitch yaw, for placing the inclined sweeps (planar)
     quality = np.zeros(n, dtype=np.float32)
     flagged = np.zeros(n, dtype=bool)
     ground_beams = np.zeros(n, dtype=np.int32)
@@ -259,7 +259,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             guess = np.array([prev[0] + c * dl[0] - sn * dl[1], prev[1] + sn * dl[0] + c * dl[1], prev[2] + dth])
         if inclined is not None:
             if i > 0:
-                inclined.feed(int(stamps[i]), stamps[:i], pose6[:i])
+                inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
             c, sn = math.cos(guess[2]), math.sin(guess[2])
             wxy = np.column_stack([guess[0] + c * base[:, 0] - sn * base[:, 1], guess[1] + sn * base[:, 0] + c * base[:, 1]])
             on_ground = inclined.relief.flat(wxy, s.ground_relief_m)
@@ -313,7 +313,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 velocity[:2] *= s.max_speed_mps / speed
             velocity[2] = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, velocity[2]))
         poses[i] = pose
-        pose6[i] = (pose[0], pose[1], 0.0, 0.0, 0.0, pose[2])
         moved = last_update is None or (np.hypot(*(pose[:2] - last_update[:2])) > s.update_distance_m
                                         or abs(pose[2] - last_update[2]) > s.update_angle_rad)
         if moved and len(pts) >= 20:

@@ -116,7 +116,7 @@ def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -
     plaza's 490 keyframes); the normal equations of a pose chain are banded plus a few loops and
     factorise in milliseconds.
     """
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import coo_matrix, identity
     from scipy.sparse.linalg import splu
 
     k = len(poses0)
@@ -148,7 +148,7 @@ def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -
         cols = np.broadcast_to(cols[:, None, :], (m, 3, 6))
         J = coo_matrix((jac.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, 3 * k)).tocsc()
         J = J[:, 3:]  # node 0 is the frame's anchor
-        delta = splu((J.T @ J).tocsc() + 1e-9 * _eye(3 * k - 3)).solve(-(J.T @ zw.ravel()))
+        delta = splu((J.T @ J).tocsc() + 1e-9 * identity(3 * k - 3, format="csc")).solve(-(J.T @ zw.ravel()))
         poses[1:] += delta.reshape(-1, 3)
         if np.abs(delta).max() < 1e-6:
             break
@@ -156,12 +156,6 @@ def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -
     r = relative(a, b) - ed
     r[:, 2] = wrap(r[:, 2])
     return GraphResult(poses, None, np.linalg.norm(r * w_sigma, axis=1), np.zeros(0), edges)
-
-
-def _eye(n: int):
-    from scipy.sparse import identity
-
-    return identity(n, format="csc")
 
 
 def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None, max_nfev: int = 50,
