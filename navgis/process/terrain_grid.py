@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from ..model import PointCloud, TerrainClass, TerrainLabels
+from . import morphology
 
 # numba freezes module-level ints at compile time: the classes as plain ints, one source of truth
 _GROUND, _OBSTACLE, _NEGATIVE = int(TerrainClass.GROUND), int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE)
@@ -26,69 +26,105 @@ SLOPE_ALLOWANCE = 0.15  # SMRF's default slope: how far non-planar ground may ri
 CLOSING_M = 2.6
 
 
-def _fill_unobserved(z: np.ndarray, observed: np.ndarray) -> np.ndarray:
-    """Unobserved cells take their nearest observed cell's value, so the morphology sees no holes."""
-    if observed.all():
-        return z
-    idx = ndimage.distance_transform_edt(~observed, return_distances=False, return_indices=True)
-    return z[tuple(idx)]
-
-
 @njit(cache=True, nogil=True)
 def _bin_lowest(xyz, cell, margin):  # pragma: no cover - numba
-    """Two passes over the points: the grid's extent, then each point's cell (-1 when not finite)
-    and the lowest return per cell. By hand (numba) because numpy needs more passes and the slow
-    np.minimum.at; `(x + y + z) * 0 == 0` is the branch-light test for all three being finite."""
+    """The grid's extent, each point's cell (-1 when not finite) and the lowest return per cell.
+    By hand because numpy needs more passes and the slow np.minimum.at. The cell pass is kept
+    free of branches (a select, not an if) and apart from the minimum, so that it vectorises:
+    fused, the two ran 3× slower. `(x + y + z) * 0 == 0` tests all three for being finite."""
     n = xyz.shape[0]
     x_lo = y_lo = np.float32(np.inf)
     x_hi = y_hi = np.float32(-np.inf)
     for k in range(n):
         x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
         if (x + y + z) * 0 == 0:
-            if x < x_lo:
-                x_lo = x
-            if x > x_hi:
-                x_hi = x
-            if y < y_lo:
-                y_lo = y
-            if y > y_hi:
-                y_hi = y
-    cells = np.full(n, -1, dtype=np.int64)
+            x_lo, x_hi = min(x_lo, x), max(x_hi, x)
+            y_lo, y_hi = min(y_lo, y), max(y_hi, y)
+    cells = np.full(n, -1, dtype=np.int32)
     if not np.isfinite(x_lo):
-        return cells, np.full((0, 0), np.inf)
+        return cells, np.full((0, 0), np.inf, dtype=np.float32)
     x0 = np.floor(x_lo / cell) * cell - margin * cell
     y0 = np.floor(y_lo / cell) * cell - margin * cell
     nx = int(np.floor((x_hi - x0) / cell)) + 1 + margin
     ny = int(np.floor((y_hi - y0) / cell)) + 1 + margin
-    zmin = np.full(ny * nx, np.inf)
-    inv = 1.0 / cell
+    # in the cloud's own float32: float64 arithmetic here halved the speed
+    fx0, fy0, inv, nx32 = np.float32(x0), np.float32(y0), np.float32(1.0 / cell), np.int32(nx)
     for k in range(n):
         x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
-        if (x + y + z) * 0 == 0:
-            c = int((y - y0) * inv) * nx + int((x - x0) * inv)
-            cells[k] = c
-            if z < zmin[c]:
-                zmin[c] = z
+        ok = (x + y + z) * 0 == 0
+        cx = np.int32((x - fx0) * inv) if ok else np.int32(0)
+        cy = np.int32((y - fy0) * inv) if ok else np.int32(0)
+        cells[k] = cy * nx32 + cx if ok else np.int32(-1)
+    zmin = np.full(ny * nx, np.float32(np.inf))  # the minimum of float32s is one of them: exact
+    for k in range(n):
+        c = cells[k]
+        if c >= 0:
+            zmin[c] = min(zmin[c], xyz[k, 2])
     return cells, zmin.reshape(ny, nx)
 
 
 @njit(cache=True, nogil=True)
-def _classify(xyz, cells, ground, closing, steep, negative, max_step):  # pragma: no cover - numba
+def _cell_classes(ground, closing, observed, max_step, tan_slope, cell):  # pragma: no cover - numba
+    """Per cell: negative (the ground lies more than a step below its closing), else steep (the
+    3×3-smoothed ground's gradient, as np.gradient of scipy's uniform_filter, over the slope
+    limit), except within two cells (4-connected) of a drop, whose walls are the drop."""
+    ny, nx = ground.shape
+    code = np.zeros((ny, nx), np.uint8)  # 0 ground, 1 steep, 2 negative, 3 near a drop (ground)
+    for y in range(ny):
+        for x in range(nx):
+            if observed[y, x] and closing[y, x] - ground[y, x] > max_step:
+                code[y, x] = 2
+    for y in range(ny):  # drops are few: mark their surroundings from them
+        for x in range(nx):
+            if code[y, x] != 2:
+                continue
+            for yy in range(max(y - 2, 0), min(y + 2, ny - 1) + 1):
+                r = 2 - abs(yy - y)
+                for xx in range(max(x - r, 0), min(x + r, nx - 1) + 1):
+                    if code[yy, xx] == 0:
+                        code[yy, xx] = 3
+    rows = np.empty((ny, nx))  # the 3×3 mean, separably, with the border cell repeated
+    for y in range(ny):
+        for x in range(nx):
+            rows[y, x] = ground[y, max(x - 1, 0)] + ground[y, x] + ground[y, min(x + 1, nx - 1)]
+    smooth = np.empty((ny, nx))
+    for y in range(ny):
+        for x in range(nx):
+            smooth[y, x] = (rows[max(y - 1, 0), x] + rows[y, x] + rows[min(y + 1, ny - 1), x]) / 9.0
+    lim = (tan_slope * cell) ** 2
+    for y in range(ny):
+        y0, y1 = max(y - 1, 0), min(y + 1, ny - 1)
+        for x in range(nx):
+            if code[y, x] != 0 or not observed[y, x]:
+                continue
+            x0, x1 = max(x - 1, 0), min(x + 1, nx - 1)
+            gx = (smooth[y, x1] - smooth[y, x0]) / (x1 - x0)  # central, one-sided at the border
+            gy = (smooth[y1, x] - smooth[y0, x]) / (y1 - y0)
+            if gx * gx + gy * gy > lim:
+                code[y, x] = 1
+    return code
+
+
+@njit(cache=True, nogil=True)
+def _classify(xyz, cells, ground, below, code, max_step):  # pragma: no cover - numba
     n = xyz.shape[0]
     labels = np.zeros(n, dtype=np.uint8)           # UNKNOWN (0) where not finite
-    height = np.full(n, np.nan, dtype=np.float32)
+    height = np.full(n, np.float32(np.nan))
     for k in range(n):
         c = cells[k]
         if c < 0:
             continue
         h = xyz[k, 2] - ground[c]
-        lab = _GROUND
-        if h > max_step or steep[c]:
-            lab = _OBSTACLE
-        elif negative[c]:
-            lab = _NEGATIVE
-        labels[k] = lab
-        height[k] = ground[c] - closing[c] if lab == _NEGATIVE else h
+        kind = code[c]
+        if h > max_step or kind == 1:
+            labels[k] = _OBSTACLE
+            height[k] = h
+        elif kind == 2:
+            labels[k] = _NEGATIVE
+            height[k] = below[c]
+        else:
+            labels[k] = _GROUND
+            height[k] = h
     return labels, height
 
 
@@ -102,21 +138,19 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     if zmin.size == 0:
         return TerrainLabels(np.zeros(len(cloud), np.uint8), "grid", np.full(len(cloud), np.nan, np.float32))
     observed = np.isfinite(zmin)
-    surface = _fill_unobserved(np.where(observed, zmin, 0.0), observed)
+    surface = morphology.fill_nearest(np.where(observed, zmin.astype(np.float64), 0.0), observed)
     ground = surface.copy()
     nonground = np.zeros_like(observed)
     for w in windows_m:
         k = max(3, int(round(w / cell_m)) | 1)
-        opened = ndimage.grey_opening(ground, size=(k, k))
+        opened = morphology.opening(ground, k)
         nonground |= (surface - opened) > (max_step_m + SLOPE_ALLOWANCE * w / 2)
         ground = opened
     # Where an object was removed, the ground is the opening; elsewhere it is the lowest return.
     ground = np.where(nonground, ground, np.minimum(surface, ground + max_step_m))
-    closing = ndimage.grey_closing(ground, size=(int(round(CLOSING_M / cell_m)) | 1,) * 2)
-    negative = observed & ((closing - ground) > max_step_m)
-    gy, gx = np.gradient(ndimage.uniform_filter(ground, 3), cell_m)
-    near_drop = ndimage.binary_dilation(negative, iterations=2)  # a drop's walls are the drop, not a slope
-    steep = observed & ~near_drop & (np.hypot(gx, gy) > np.tan(np.deg2rad(max_slope_deg)))
-    labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), closing.ravel(), steep.ravel(), negative.ravel(),
-                               float(max_step_m))
+    closing = morphology.closing(ground, int(round(CLOSING_M / cell_m)) | 1)
+    code = _cell_classes(ground, closing, observed, float(max_step_m), float(np.tan(np.deg2rad(max_slope_deg))),
+                         float(cell_m))
+    labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), (ground - closing).ravel(),
+                               code.ravel(), float(max_step_m))
     return TerrainLabels(labels, "grid", height)
