@@ -38,6 +38,10 @@ class LocalisationConfig(_Section):
     gps_sigma_m: float = Field(2.5, gt=0, le=100, description="Scan matching: GPS fix standard deviation in the pose graph.")
     ground_filter: bool = Field(True, description="Scan matching: leave out horizontal returns that ended on ground "
                                                   "the inclined laser saw flat (ramps, banks, people who moved).")
+    ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
+                                                          "with the inclined laser's relief of the whole survey, where many "
+                                                          "level beams ended on the ground (ramp scene: 30 -> 15-19 cm); "
+                                                          "level surveys take one pass whatever this says.")
 
 
 class AccumulationConfig(_Section):

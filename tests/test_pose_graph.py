@@ -128,3 +128,28 @@ def test_offline_settings_switch_parts_off(plaza_full):
     survey, _ = plaza_full
     r = localise_offline(survey.horizontal, survey.rig.horizontal, settings=OfflineSettings(loop_closure=False))
     assert r.closures == 0 and "loop closures" not in r.trajectory.source
+
+
+def test_ramp_is_matched_again_with_the_whole_surveys_relief_and_level_ground_is_not():
+    """The level laser meets the ramp 13 m ahead, where the inclined laser has not yet looked: a
+    second pass, with the relief the first pass placed, leaves those returns out from the start."""
+    from navgis.process.scanmatch.matcher import GroundInputs
+
+    survey, truth = simulate(SimOptions(scene="ramp", seed=0))
+    h, m = survey.horizontal, survey.rig.horizontal
+    g = GroundInputs(survey.inclined, survey.rig.inclined)
+    one = localise_offline(h, m, ground=g, settings=OfflineSettings(ground_passes=1))
+    two = localise_offline(h, m, ground=g)
+    assert one.report["passes"] == 1 and two.report["passes"] == 2
+    assert two.front.ground_beams.mean() > one.front.ground_beams.mean()  # more ground found where it was not yet seen
+    print(f"ramp ATE one pass {_ate(one.trajectory, truth):.3f} m, two {_ate(two.trajectory, truth):.3f} m")
+    assert _ate(two.trajectory, truth) < 0.75 * _ate(one.trajectory, truth)
+    assert _ate(two.trajectory, truth) < 0.25
+
+
+def test_level_ground_takes_one_pass(plaza_full):
+    from navgis.process.scanmatch.matcher import GroundInputs
+
+    survey, _ = plaza_full
+    r = localise_offline(survey.horizontal, survey.rig.horizontal, ground=GroundInputs(survey.inclined, survey.rig.inclined))
+    assert r.report["passes"] == 1 and r.report["ground_beams_left_out"] < 30

@@ -51,6 +51,12 @@ class ReliefMap:
         self.ox -= sj * self.res
         self.oy -= si * self.res
 
+    def copy(self) -> ReliefMap:
+        new = ReliefMap.__new__(ReliefMap)
+        new.res, new.k, new.ox, new.oy = self.res, self.k, self.ox, self.oy
+        new.zmin, new.zmax = self.zmin.copy(), self.zmax.copy()
+        return new
+
     def insert(self, xyz: np.ndarray) -> None:
         xyz = np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)])
         if len(xyz):

@@ -141,7 +141,7 @@ class GroundInputs:
 class _Inclined:
     """Feeds the inclined laser's sweeps into the relief map once their poses are known."""
 
-    def __init__(self, g: GroundInputs, s: MatcherSettings) -> None:
+    def __init__(self, g: GroundInputs, s: MatcherSettings, seed: ReliefMap | None = None) -> None:
         self.g = g
         spec = g.scans.spec
         self.beam = beam_directions(g.scans, g.mount)
@@ -149,7 +149,7 @@ class _Inclined:
         self.offsets = spec.beam_offsets_ns
         self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
         self.next = 0
-        self.relief = ReliefMap(s.ground_cell_m, s.backend)
+        self.relief = ReliefMap(s.ground_cell_m, s.backend) if seed is None else seed.copy()
 
     def feed(self, upto_ns: int, t: np.ndarray, poses: np.ndarray) -> None:
         """Insert every sweep that ended before `upto_ns`, each beam at its own time's (planar) pose.
@@ -173,6 +173,14 @@ class _Inclined:
             c, sn = np.cos(yaw), np.sin(yaw)
             self.relief.insert(np.column_stack([x + c * local[:, 0] - sn * local[:, 1],
                                                 y + sn * local[:, 0] + c * local[:, 1], local[:, 2]]))
+
+
+def relief_along(ground: GroundInputs, trajectory: Trajectory, settings: MatcherSettings = MatcherSettings()) -> ReliefMap:
+    """The inclined laser's relief over the whole survey, placed along a trajectory."""
+    feed = _Inclined(ground, settings)
+    t = np.asarray(trajectory.stamp_ns)
+    feed.feed(np.iinfo(np.int64).max, t, np.column_stack([trajectory.xyz_m[:, :2], trajectory.yaw_rad]))
+    return feed.relief
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,12 +209,14 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
 
 def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
               settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None,
-              ground: GroundInputs | None = None) -> FrontEnd:
+              ground: GroundInputs | None = None, relief: ReliefMap | None = None) -> FrontEnd:
     """base_link pose at every scan of the horizontal laser, in the local frame of the first scan.
 
     `prior` (e.g. dead reckoning) supplies the motion between scans; without it the last motion
     is repeated (constant velocity). With `ground` (the inclined laser), horizontal beams that
-    end on ground the inclined laser saw flat are not matched (see ground.py). The poses are planar.
+    end on ground the inclined laser saw flat are not matched (see ground.py). `relief`: what the
+    inclined laser saw over the whole survey, placed by an earlier pass; the sweeps are still
+    added as they come, placed by this pass. The poses are planar.
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
@@ -225,7 +235,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     if np.any(np.diff(stamps) < 0):
         k = int(np.flatnonzero(np.diff(stamps) < 0)[0]) + 1
         raise InputError(f"horizontal laser: time goes backwards at scan {k}")
-    inclined = _Inclined(ground, s) if ground is not None and ground.scans is not None and len(ground.scans) else None
+    inclined = _Inclined(ground, s, relief) if ground is not None and ground.scans is not None and len(ground.scans) else None
     velocity = np.zeros(3)
     key_index: list[int] = []
     key_points: list[np.ndarray] = []

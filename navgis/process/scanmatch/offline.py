@@ -18,7 +18,8 @@ import numpy as np
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
 from .loop_closure import LoopSettings, find_loop_closures, loop_edges
-from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end
+from .ground import ReliefMap
+from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along
 from .pose_graph import Edge, GpsPriors, compose, optimise, relative, wrap
 
 Progress = Callable[[str, float], None]
@@ -49,6 +50,13 @@ class OfflineSettings:
     match_sigma_m: float = 0.005            # front end between keyframes, at full quality (measured: ~4 cm
                                             # over 100 m on the plaza, so about 3 mm per 0.2 m step)
     match_sigma_per_m: float = 0.01
+    # Sloping ground: the level laser hits it beyond where the inclined laser has yet looked. Once the
+    # whole survey is placed, the inclined laser's relief is known everywhere, and the survey is matched
+    # again with it (ramp scene: 30 -> 15-19 cm). Only where many beams ended on the ground: on level
+    # ground a second pass changes nothing but which few beams are left out, which on the open scene
+    # made single runs both better and worse (7 -> 18 cm once).
+    ground_passes: int = 2
+    ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,12 +136,30 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
     st = settings
+    passes = max(st.ground_passes, 1) if ground is not None else 1
+    result = _one_pass(scans, mount, prior, gps, st, ground, None, progress, 0.0, 1.0 / passes)
+    for k in range(1, passes):
+        if result.front.ground_beams.mean() < st.ground_pass_min_beams:
+            break
+        relief = relief_along(ground, result.trajectory, st.matcher)
+        result = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes)
+        result.report["passes"] = k + 1
+    if progress is not None:
+        progress("localise", 1.0)
+    return result
+
+
+def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gps: GpsInput | None,
+              st: OfflineSettings, ground: GroundInputs | None, relief: ReliefMap | None,
+              progress: Progress | None, f0: float, f1: float) -> OfflineResult:
+    def report_progress(f: float) -> None:
+        if progress is not None:
+            progress("localise", f0 + (f1 - f0) * f)
 
     def fe_progress(stage: str, f: float) -> None:
-        if progress is not None:
-            progress("localise", 0.8 * f)
+        report_progress(0.8 * f)
 
-    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground)
+    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief)
     nodes = fe.key_index
     if len(nodes) < 2 or nodes[0] != 0:
         nodes = np.unique(np.concatenate([[0], nodes, [len(fe.poses) - 1]]))
@@ -143,8 +169,7 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         edges += _odometry_edges(prior, stamps, st)
     closures, candidates = [], 0
     if st.loop_closure and len(fe.key_index) >= 3:
-        if progress is not None:
-            progress("localise", 0.85)
+        report_progress(0.85)
         found = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops)
         node_of_key = np.searchsorted(nodes, fe.key_index)
         node_of_key[nodes[np.minimum(node_of_key, len(nodes) - 1)] != fe.key_index] = -1
@@ -152,8 +177,7 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         edges += closures
         candidates = len(found)
     priors = _gps_priors(gps, stamps) if (gps is not None and st.use_gps) else None
-    if progress is not None:
-        progress("localise", 0.92)
+    report_progress(0.92)
     result = optimise(fe.poses[nodes], edges, priors)
     poses = _spread(fe, nodes, result.poses)
     quality = fe.quality.copy()
@@ -173,10 +197,9 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         "gps_fixes": 0 if priors is None else int(len(priors.k)),
         "gps_rms_m": float(np.sqrt(np.mean(result.gps_residual_m ** 2))) if len(result.gps_residual_m) else None,
         "ground_beams_left_out": float(fe.ground_beams.mean()),
+        "passes": 1,
     }
     parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
         + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
     traj = Trajectory.planar(fe.stamp_ns, poses[:, 0], poses[:, 1], poses[:, 2], quality, " + ".join(parts))
-    if progress is not None:
-        progress("localise", 1.0)
     return OfflineResult(traj, fe, len(closures), candidates, report)
