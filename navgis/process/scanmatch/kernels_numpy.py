@@ -12,70 +12,99 @@ import math
 import numpy as np
 
 
+class _Level:
+    """What every step on one grid shares: numpy's per-call overhead (a few µs, more than the
+    arithmetic at a few hundred points) makes even a tuple-to-array conversion count."""
+
+    def __init__(self, prob, ox, oy, res, pts):
+        ny, nx = prob.shape
+        self.flat, self.ox, self.oy, self.inv, self.nx = prob.reshape(-1), ox, oy, 1.0 / res, nx
+        self.hi = np.array([nx, ny], dtype=np.intp)
+        # cells are counted from 1 (see step), so the corners' flat offsets start one row and column back
+        self.corners = np.array([0, 1, nx, nx + 1], dtype=np.intp) - (nx + 1)
+        self.pts = pts
+        self.pts_h = np.column_stack([pts, np.ones(len(pts))])
+        self.reach = float(np.sqrt((pts ** 2).sum(axis=1).max())) / res + 1.0 if len(pts) else 0.0
+        self.ny = ny
+        self.a = np.zeros((3, 2))
+        self.r = np.zeros((2, 2))
+
+    def step(self, x, y, th):
+        """kernels.gauss_newton_step over all points at once: one product places every point in
+        cell units, one gather takes the four corners, one product sums H, b and the squared residual."""
+        c, s, inv = math.cos(th), math.sin(th), self.inv
+        a, rot = self.a, self.r
+        a[0, 0], a[0, 1], a[1, 0], a[1, 1] = c * inv, s * inv, -s * inv, c * inv
+        # + 0.5 rather than - 0.5: one cell more, so that truncation is floor + 1 wherever a point can
+        # be inside (floor(f) >= 0), and the bounds test is on integers
+        a[2, 0], a[2, 1] = (x - self.ox) * inv + 0.5, (y - self.oy) * inv + 0.5
+        f = self.pts_h @ a
+        cell = f.astype(np.intp)
+        w = self.pts
+        # every point lies within `reach` cells of the pose: when that circle is inside, so are they
+        if not (self.reach < a[2, 0] < self.nx - self.reach and self.reach < a[2, 1] < self.ny - self.reach) and (
+                cell.min() < 1 or not (cell < self.hi).all()):  # a cell and its +1 neighbours must be inside
+            ok = (cell >= 1).all(axis=1) & (cell < self.hi).all(axis=1)
+            f, cell, w = f[ok], cell[ok], w[ok]
+        ab = f - cell
+        q = self.flat[(cell[:, 0] + cell[:, 1] * self.nx)[:, None] + self.corners]  # float32, promoted exactly below
+        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, s, -s, c
+        w = w @ rot                                     # the point in the map's axes
+        a_, b_ = ab[:, 0], ab[:, 1]
+        d = q[:, 1::2] - q[:, 0::2]                     # along x: m01 - m00, m11 - m10
+        e0 = q[:, 2] - q[:, 0]
+        jr = np.empty((len(q), 4))
+        gx, gy = jr[:, 0], jr[:, 1]
+        np.multiply(b_, d[:, 1] - d[:, 0], out=gx)
+        gx += d[:, 0]
+        np.multiply(a_, q[:, 3] - q[:, 1] - e0, out=gy)
+        gy += e0
+        jr[:, 2] = gy * w[:, 0] - gx * w[:, 1]
+        jr[:, 3] = 1.0 - (q[:, 0] + a_ * d[:, 0] + b_ * gy)
+        m = jr.T @ jr
+        # the gradients above are per cell; per metre they are inv times larger
+        return m[:3, :3] * (inv * inv), m[:3, 3] * inv, float(m[3, 3]), int(len(q))
+
+
 def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
-    """kernels.gauss_newton_step over all points at once; x and y handled as one (N, 2) array to
-    halve numpy's per-call overhead, which dominates at a few hundred points."""
-    ny, nx = prob.shape
-    c, s = math.cos(th), math.sin(th)
-    inv = 1.0 / res
-    w = pts @ np.array([[c, s], [-s, c]])            # rotated into the map's axes
-    f = (w + (x - ox, y - oy)) * inv - 0.5            # continuous cell coordinates (column, row)
-    cell = np.floor(f)
-    ab = f - cell
-    cell = cell.astype(np.intp)
-    ok = (cell[:, 0] >= 0) & (cell[:, 1] >= 0) & (cell[:, 0] + 1 < nx) & (cell[:, 1] + 1 < ny)
-    if not ok.all():
-        cell, ab, w = cell[ok], ab[ok], w[ok]
-    flat = prob.reshape(-1)
-    k = cell[:, 1] * nx + cell[:, 0]
-    # float32 cells times float64 weights: promoted exactly, as numba does it
-    m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + nx + 1]
-    a, b = ab[:, 0], ab[:, 1]
-    top = (1 - a) * m00 + a * m01
-    bottom = (1 - a) * m10 + a * m11
-    J = np.empty((len(k), 3))
-    J[:, 0] = ((1 - b) * (m01 - m00) + b * (m11 - m10)) * inv
-    J[:, 1] = ((1 - a) * (m10 - m00) + a * (m11 - m01)) * inv
-    J[:, 2] = J[:, 1] * w[:, 0] - J[:, 0] * w[:, 1]
-    r = 1.0 - ((1 - b) * top + b * bottom)
-    return J.T @ J, J.T @ r, float(r @ r), int(len(k))
+    return _Level(prob, ox, oy, res, pts).step(x, y, th)
 
 
-def _det3(m) -> float:
-    return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
+    return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
-def _solve3(a, b):
-    """Cramer's rule in Python floats, as kernels._solve3 (numpy.linalg costs more per call than the step)."""
-    m = a.tolist()
-    rhs = b.tolist()
-    det = _det3(m)
+def _solve3(m, r):
+    """Cramer's rule in Python floats, in kernels._solve3's order (numpy.linalg costs more per call
+    than the step)."""
+    (a, b, c), (d, e, f), (g, h, i) = m
+    r0, r1, r2 = r
+    det = _det3(a, b, c, d, e, f, g, h, i)
     if abs(det) <= 1e-12:
-        return np.zeros(3), False
-    out = []
-    for c in range(3):
-        mc = [row[:] for row in m]
-        for r in range(3):
-            mc[r][c] = rhs[r]
-        out.append(_det3(mc) / det)
-    return np.array(out), True
+        return None
+    return (_det3(r0, b, c, r1, e, f, r2, h, i) / det, _det3(a, r0, c, d, r1, f, g, r2, i) / det,
+            _det3(a, b, r0, d, e, r1, g, h, r2) / det)
 
 
 def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
     H = np.zeros((3, 3))
     sq = 0.0
+    level = _Level(prob, ox, oy, res, pts)
+    lm = lam.tolist()
     for _ in range(n_iter):
-        H, b, sq, used = gauss_newton_step(prob, ox, oy, res, pts, x, y, th)
+        H, b, sq, used = level.step(x, y, th)
         if used < 10:
             break
-        rhs = b + np.array([lam[0, 0] * (gx - x), lam[1, 1] * (gy - y), lam[2, 2] * (gth - th)])
-        d, ok = _solve3(H + lam, rhs)
-        if not ok:
+        h = H.tolist()
+        b0, b1, b2 = b.tolist()
+        rhs = (b0 + lm[0][0] * (gx - x), b1 + lm[1][1] * (gy - y), b2 + lm[2][2] * (gth - th))
+        d = _solve3([[h[r][c] + lm[r][c] for c in range(3)] for r in range(3)], rhs)
+        if d is None:
             break
-        d[2] = max(-max_angle_step, min(max_angle_step, d[2]))
-        x, y, th = x + d[0], y + d[1], th + d[2]
-        if abs(d[0]) < 2e-4 and abs(d[1]) < 2e-4 and abs(d[2]) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
+        d0, d1, d2 = d
+        d2 = max(-max_angle_step, min(max_angle_step, d2))
+        x, y, th = x + d0, y + d1, th + d2
+        if abs(d0) < 2e-4 and abs(d1) < 2e-4 and abs(d2) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
             break
     return x, y, th, H, sq
 
