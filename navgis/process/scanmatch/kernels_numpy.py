@@ -20,8 +20,7 @@ class _Level:
         ny, nx = prob.shape
         self.flat, self.ox, self.oy, self.inv, self.nx = prob.reshape(-1), ox, oy, 1.0 / res, nx
         self.hi = np.array([nx, ny], dtype=np.intp)
-        # cells are counted from 1 (see step), so the corners' flat offsets start one row and column back
-        self.corners = np.array([0, 1, nx, nx + 1], dtype=np.intp) - (nx + 1)
+        self.stride = np.array([1, nx], dtype=np.intp)
         self.pts = pts
         self.pts_h = np.column_stack([pts, np.ones(len(pts))])
         self.reach = float(np.sqrt((pts ** 2).sum(axis=1).max())) / res + 1.0 if len(pts) else 0.0
@@ -47,27 +46,40 @@ class _Level:
             ok = (cell >= 1).all(axis=1) & (cell < self.hi).all(axis=1)
             f, cell, w = f[ok], cell[ok], w[ok]
         ab = f - cell
-        q = self.flat[(cell[:, 0] + cell[:, 1] * self.nx)[:, None] + self.corners]  # float32, promoted exactly below
+        k = cell @ self.stride - (self.nx + 1)          # cells are counted from 1 here
+        # four gathers of contiguous corners: an (N, 4) index built by broadcasting cost twice as much
+        flat, nx = self.flat, self.nx
+        m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + (nx + 1)]  # float32, as numba reads them
         rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, s, -s, c
         w = w @ rot                                     # the point in the map's axes
         a_, b_ = ab[:, 0], ab[:, 1]
-        d = q[:, 1::2] - q[:, 0::2]                     # along x: m01 - m00, m11 - m10
-        e0 = q[:, 2] - q[:, 0]
-        jr = np.empty((len(q), 4))
-        gx, gy = jr[:, 0], jr[:, 1]
-        np.multiply(b_, d[:, 1] - d[:, 0], out=gx)
-        gx += d[:, 0]
-        np.multiply(a_, q[:, 3] - q[:, 1] - e0, out=gy)
-        gy += e0
-        jr[:, 2] = gy * w[:, 0] - gx * w[:, 1]
-        jr[:, 3] = 1.0 - (q[:, 0] + a_ * d[:, 0] + b_ * gy)
-        m = jr.T @ jr
-        # the gradients above are per cell; per metre they are inv times larger
-        return m[:3, :3] * (inv * inv), m[:3, 3] * inv, float(m[3, 3]), int(len(q))
+        dx0 = m01 - m00
+        dy0 = m10 - m00
+        jr = np.empty((4, len(k)))
+        gx, gy, gth, val = jr
+        np.multiply(b_, (m11 - m10) - dx0, out=gx)
+        gx += dx0
+        np.multiply(a_, (m11 - m01) - dy0, out=gy)
+        gy += dy0
+        np.multiply(gy, w[:, 0], out=gth)
+        gth -= gx * w[:, 1]
+        np.multiply(a_, dx0, out=val)
+        val += m00
+        val += b_ * gy
+        val -= 1.0                                      # minus the residual 1 - M(S(xi))
+        return jr @ jr.T, int(len(k))
+
+
+def _scaled(m, inv):
+    """H, b and the squared residual from jr @ jr.T: gradients are per cell (inv times smaller than
+    per metre) and the residual's sign is flipped."""
+    H = m[:3, :3] * (inv * inv)
+    return H, m[:3, 3] * -inv, float(m[3, 3])
 
 
 def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
-    return _Level(prob, ox, oy, res, pts).step(x, y, th)
+    m, used = _Level(prob, ox, oy, res, pts).step(x, y, th)
+    return (*_scaled(m, 1.0 / res), used)
 
 
 def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
@@ -87,18 +99,22 @@ def _solve3(m, r):
 
 
 def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
+    """kernels.gauss_newton_level; the prior Lambda is diagonal (Mapper.match builds it so)."""
     H = np.zeros((3, 3))
     sq = 0.0
     level = _Level(prob, ox, oy, res, pts)
-    lm = lam.tolist()
+    l0, l1, l2 = float(lam[0, 0]), float(lam[1, 1]), float(lam[2, 2])
+    inv = level.inv
+    i2 = inv * inv
+    m = None
     for _ in range(n_iter):
-        H, b, sq, used = level.step(x, y, th)
+        m, used = level.step(x, y, th)
         if used < 10:
             break
-        h = H.tolist()
-        b0, b1, b2 = b.tolist()
-        rhs = (b0 + lm[0][0] * (gx - x), b1 + lm[1][1] * (gy - y), b2 + lm[2][2] * (gth - th))
-        d = _solve3([[h[r][c] + lm[r][c] for c in range(3)] for r in range(3)], rhs)
+        (h00, h01, h02, r0), (_, h11, h12, r1), (_, _, h22, r2), _ = m.tolist()
+        h00, h01, h02, h11, h12, h22 = h00 * i2, h01 * i2, h02 * i2, h11 * i2, h12 * i2, h22 * i2
+        d = _solve3(((h00 + l0, h01, h02), (h01, h11 + l1, h12), (h02, h12, h22 + l2)),
+                    (-r0 * inv + l0 * (gx - x), -r1 * inv + l1 * (gy - y), -r2 * inv + l2 * (gth - th)))
         if d is None:
             break
         d0, d1, d2 = d
@@ -106,6 +122,8 @@ def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gt
         x, y, th = x + d0, y + d1, th + d2
         if abs(d0) < 2e-4 and abs(d1) < 2e-4 and abs(d2) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
             break
+    if m is not None:
+        H, _, sq = _scaled(m, inv)
     return x, y, th, H, sq
 
 
@@ -131,17 +149,26 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     dj, di = ej - j0, ei - i0
     n = np.maximum(np.abs(dj), np.abs(di))
     ray = np.repeat(np.arange(len(n)), n)
-    step = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-    nn = n[ray]
-    cj = j0 + (2 * step * dj[ray] + nn) // (2 * nn)
-    ci = i0 + (2 * step * di[ray] + nn) // (2 * nn)
+    step = np.arange(int(n.sum()), dtype=np.float64) - np.repeat((np.cumsum(n) - n).astype(np.float64), n)
+    # floor((2 step d + n) / 2n) in float64: numerator and denominator are exact integers, so the
+    # correctly rounded quotient is exact where it is an integer and at least 1/2n away from one
+    # elsewhere; its floor is the integer division's, at a quarter of int64 division's cost.
+    two_n = (2.0 * n)[ray]
+    nn = n[ray].astype(np.float64)
+    cj = j0 + np.floor((2.0 * step * dj[ray] + nn) / two_n).astype(np.intp)
+    ci = i0 + np.floor((2.0 * step * di[ray] + nn) / two_n).astype(np.intp)
     ends = ei * nx + ej
     crossed = ci * nx + cj
     flat_stamp, flat_l, flat_p = stamp.reshape(-1), logodds.reshape(-1), prob.reshape(-1)
     end_mark = 3 * scan_id + 1
     flat_stamp[ends] = end_mark
     crossed = crossed[flat_stamp[crossed] != end_mark]
-    # A cell listed twice gets the same value twice: each is updated once, without sorting for unique.
+    # Rays near the sensor share most cells: one entry per cell, found by letting every entry write
+    # its own number into the stamp grid and keeping those whose number stayed (numba needs no such
+    # step: it checks the stamp cell by cell).
+    mark = -1 - np.arange(len(crossed))
+    flat_stamp[crossed] = mark
+    crossed = crossed[flat_stamp[crossed] == mark]
     lf = np.maximum(flat_l[crossed].astype(np.float64) + l_free, -l_max)  # float64 then stored, as numba does
     flat_l[crossed] = lf
     flat_p[crossed] = 1.0 - 1.0 / (1.0 + np.exp(lf))
