@@ -40,7 +40,7 @@ class LocalisationConfig(_Section):
                                                   "the inclined laser saw flat (ramps, banks, people who moved).")
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
                                                           "with the inclined laser's relief of the whole survey, where many "
-                                                          "level beams ended on the ground (ramp scene: 30 -> 15-19 cm); "
+                                                          "level beams ended on the ground (ramp scene: 30 -> 8 cm); "
                                                           "level surveys take one pass whatever this says.")
 
 

@@ -103,7 +103,7 @@ def test_ground_filter_flags_ground_hits_and_not_obstacles():
     pos, rpy = tt.interpolate(h.stamp_ns)
     rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
     a = h.spec.angles_rad
-    flagged = on_ground = both = 0
+    flagged, on_ground, both = np.zeros(2), 0, np.zeros(2)
     for i in range(len(h) // 2, len(h), 40):  # the return leg: the outgoing one swept the bank
         r = h.ranges_m[i].astype(float)
         ok = np.isfinite(r)
@@ -114,14 +114,16 @@ def test_ground_filter_flags_ground_hits_and_not_obstacles():
         hit_ground = np.abs(true_xyz[:, 2] - ground_z) < 0.08
         c, s_ = np.cos(rpy[i, 2]), np.sin(rpy[i, 2])
         wxy = np.column_stack([pos[i, 0] + c * base[:, 0] - s_ * base[:, 1], pos[i, 1] + s_ * base[:, 0] + c * base[:, 1]])
-        f = relief.flat(wxy, 0.3)
-        flagged += f.sum()
         on_ground += hit_ground.sum()
-        both += (f & hit_ground).sum()
-    assert on_ground > 0.3 * flagged > 0
-    assert both / flagged > 0.95          # what is flagged did hit the ground
-    assert both / on_ground > 0.4         # and a good share of the ground hits is caught
-    print(f"flagged {flagged}, precision {both / flagged:.3f}, recall {both / on_ground:.3f}")
+        for k, min_seen in enumerate((9, 7)):  # all of the 3x3 seen, or the matcher's default
+            f = relief.flat(wxy, 0.3, min_seen)
+            flagged[k] += f.sum()
+            both[k] += (f & hit_ground).sum()
+    precision, recall = both / flagged, both / on_ground
+    print(f"flagged {flagged}, precision {precision.round(3)}, recall {recall.round(3)}")
+    assert on_ground > 0.3 * flagged.max() and flagged.min() > 0
+    assert (precision > 0.98).all()      # what is flagged did hit the ground, not a post or a wall
+    assert recall[0] > 0.6 and recall[1] > recall[0] + 0.02  # the default catches more of it
 
 
 def test_offline_settings_switch_parts_off(plaza_full):
@@ -144,7 +146,7 @@ def test_ramp_is_matched_again_with_the_whole_surveys_relief_and_level_ground_is
     assert two.front.ground_beams.mean() > one.front.ground_beams.mean()  # more ground found where it was not yet seen
     print(f"ramp ATE one pass {_ate(one.trajectory, truth):.3f} m, two {_ate(two.trajectory, truth):.3f} m")
     assert _ate(two.trajectory, truth) < 0.75 * _ate(one.trajectory, truth)
-    assert _ate(two.trajectory, truth) < 0.25
+    assert _ate(two.trajectory, truth) < 0.15
 
 
 def test_level_ground_takes_one_pass(plaza_full):

@@ -63,5 +63,7 @@ class ReliefMap:
             self._ensure(xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0))
             self.k.insert_relief(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
 
-    def flat(self, xy: np.ndarray, relief_m: float) -> np.ndarray:
-        return self.k.flat_places(self.zmin, self.zmax, self.ox, self.oy, self.res, np.ascontiguousarray(xy), relief_m)
+    def flat(self, xy: np.ndarray, relief_m: float, min_seen: int = 9) -> np.ndarray:
+        """Places seen (their cell and `min_seen` of the 3x3 around it) without relief."""
+        return self.k.flat_places(self.zmin, self.zmax, self.ox, self.oy, self.res, np.ascontiguousarray(xy), relief_m,
+                                  min_seen)

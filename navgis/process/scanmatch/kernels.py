@@ -230,26 +230,27 @@ def insert_relief(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True)
-def flat_places(zmin, zmax, ox, oy, res, xy, relief):  # pragma: no cover - numba
-    """True where the 3x3 cells around a point were all seen, and nothing in them stands out."""
+def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no cover - numba
+    """True where the cell of a point and at least `min_seen` of the 3x3 around it were seen, and
+    nothing in the seen ones stands out."""
     ny, nx = zmin.shape
     inv = 1.0 / res
     out = np.zeros(xy.shape[0], dtype=np.bool_)
     for k in range(xy.shape[0]):
         j = int(math.floor((xy[k, 0] - ox) * inv))
         i = int(math.floor((xy[k, 1] - oy) * inv))
-        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1:
+        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1 or zmin[i, j] > zmax[i, j]:
             continue
         lo, hi = np.inf, -np.inf
-        seen = True
+        seen = 0
         for di in range(-1, 2):
             for dj in range(-1, 2):
                 a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
-                if a > b:
-                    seen = False
-                lo = min(lo, a)
-                hi = max(hi, b)
-        out[k] = seen and hi - lo < relief
+                if a <= b:
+                    seen += 1
+                    lo = min(lo, a)
+                    hi = max(hi, b)
+        out[k] = seen >= min_seen and hi - lo < relief
     return out
 
 

@@ -214,7 +214,7 @@ def insert_relief(zmin, zmax, ox, oy, res, xyz):
     np.maximum.at(zmax, (i[ok], j[ok]), xyz[ok, 2])
 
 
-def flat_places(zmin, zmax, ox, oy, res, xy, relief):
+def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):
     ny, nx = zmin.shape
     inv = 1.0 / res
     j = np.floor((xy[:, 0] - ox) * inv).astype(np.int64)
@@ -224,8 +224,10 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief):
     ii = i[ok][:, None] + np.repeat(np.arange(-1, 2), 3)[None, :]
     jj = j[ok][:, None] + np.tile(np.arange(-1, 2), 3)[None, :]
     lo, hi = zmin[ii, jj], zmax[ii, jj]
-    seen = np.all(lo <= hi, axis=1)
-    out[ok] = seen & (hi.max(axis=1) - lo.min(axis=1) < relief)
+    seen = lo <= hi
+    lo = np.where(seen, lo, np.inf)
+    hi = np.where(seen, hi, -np.inf)
+    out[ok] = seen[:, 4] & (seen.sum(axis=1) >= min_seen) & (hi.max(axis=1) - lo.min(axis=1) < relief)
     return out
 
 

@@ -47,6 +47,11 @@ class MatcherSettings:
     prior_weight: float = 0.0         # pull towards the motion prior, per point (0: initial guess only)
     ground_cell_m: float = 0.2
     ground_relief_m: float = 0.3      # a place the inclined laser saw with less relief cannot stop a level beam
+    # cells of the 3x3 around a return that the inclined laser must have seen (its own always): its
+    # sweeps leave holes in 0.2 m cells, and all nine missed 13 % of the ramp's ground hits; seven
+    # miss 9 % and still flag no return on a post or a wall (ramp scene without people). Ramp ATE
+    # over four seeds: 18 cm with nine, 8 with seven, 10 with six (open scene: 9.0, 8.2, 9.3).
+    ground_min_seen: int = 7
     voxel_m: float = 0.1              # one point per cell for matching, so near objects (people) do not outvote far ones
 
 
@@ -272,7 +277,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
             c, sn = math.cos(guess[2]), math.sin(guess[2])
             wxy = np.column_stack([guess[0] + c * base[:, 0] - sn * base[:, 1], guess[1] + sn * base[:, 0] + c * base[:, 1]])
-            on_ground = inclined.relief.flat(wxy, s.ground_relief_m)
+            on_ground = inclined.relief.flat(wxy, s.ground_relief_m, s.ground_min_seen)
             ground_beams[i] = int(on_ground.sum())
             pts = np.ascontiguousarray(base[~on_ground, :2])
         else:

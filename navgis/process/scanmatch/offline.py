@@ -52,7 +52,7 @@ class OfflineSettings:
     match_sigma_per_m: float = 0.01
     # Sloping ground: the level laser hits it beyond where the inclined laser has yet looked. Once the
     # whole survey is placed, the inclined laser's relief is known everywhere, and the survey is matched
-    # again with it (ramp scene: 30 -> 15-19 cm). Only where many beams ended on the ground: on level
+    # again with it (ramp scene, four seeds: 30 -> 8 cm). Only where many beams ended on the ground: on level
     # ground a second pass changes nothing but which few beams are left out, which on the open scene
     # made single runs both better and worse (7 -> 18 cm once).
     ground_passes: int = 2
