@@ -114,6 +114,12 @@ def _apply(xy: np.ndarray, rt: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     return xy @ rt[0].T + rt[1]
 
 
+def se2_ate(est: np.ndarray, ref: np.ndarray) -> float:
+    """ATE as the TUM benchmark and evo define it: the RMSE of corresponding positions after the
+    rotation and translation that best map est onto ref."""
+    return float(np.sqrt(np.mean(np.sum((_apply(est, _se2(est, ref)) - ref) ** 2, axis=1))))
+
+
 def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
     path = Path(result_gpkg)
     if not path.exists():
@@ -130,7 +136,7 @@ def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
         ref = np.column_stack([np.interp(t, t_true, tt.xyz_m[:, i]) for i in (0, 1)])
         ate = float(np.sqrt(np.mean(np.sum((est - ref) ** 2, axis=1))))
         align = _se2(est, ref)
-        ate_local = float(np.sqrt(np.mean(np.sum((_apply(est, align) - ref) ** 2, axis=1))))
+        ate_local = se2_ate(est, ref)
     else:
         ate = ate_local = float("nan")
     georef_err = float("nan")

@@ -50,3 +50,24 @@ def test_readme_states_the_baseline_scores_of_the_demo(demo_dir):
     assert len(stated) >= 8
     for key, value in stated.items():
         assert scores[key] == pytest.approx(value, abs=6e-3), key
+
+
+def test_better_example_config_beats_the_baseline_on_the_demo(demo_dir, tmp_path):
+    """examples/better.toml (scan matching, grid terrain, automatic georeference) end to end."""
+    from navgis.evaluate import evaluate
+    from navgis.sim.truth import SimTruth
+
+    out, _ = demo_dir
+    better = Path(__file__).resolve().parents[1] / "examples" / "better.toml"
+    r = CliRunner().invoke(cli, ["export", str(out / "demo.mcap"), "--config", str(better), "-o", str(tmp_path / "b.gpkg"),
+                                 "-q"])
+    assert r.exit_code == 0, r.output
+    s = evaluate(tmp_path / "b.gpkg", SimTruth.load(out / "demo.truth.json")).as_dict()
+    base = _readme_scores()
+    print({k: v if v is None else round(v, 4) for k, v in s.items()})
+    assert s["ate_local_m"] < 0.05 < base["ate_local_m"]
+    assert s["georef_error_m"] < 1.5 and s["georef_error_m"] < base["georef_error_m"] / 2
+    assert s["obstacle_recall"] > 0.9 and s["navigable_iou"] > 0.9 and s["phantom_people_area_m2"] < 1.0
+    # with the GPS receiver's bias (0.7 m here) taken out, obstacles stay out of the navigable area
+    assert s["aligned_obstacle_in_navigable"] < 0.01 < base["aligned_obstacle_in_navigable"]
+    assert s["aligned_navigable_iou"] > 0.95

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from navgis.evaluate import se2_ate
+
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "carmen"
 
 
@@ -38,15 +40,6 @@ def read_scan_log_times(path: Path) -> np.ndarray:
 
     with bz2.open(path, "rt") as f:
         return np.asarray([float(line.rsplit(None, 1)[-1]) for line in f if line.startswith("FLASER")])
-
-
-def se2_ate(est: np.ndarray, ref: np.ndarray) -> float:
-    """RMSE after the rotation and translation that best map est onto ref (Kabsch, no scale)."""
-    ca, cb = est.mean(axis=0), ref.mean(axis=0)
-    h = (est - ca).T @ (ref - cb)
-    a = np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
-    r = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return float(np.sqrt(np.mean(np.sum(((est - ca) @ r.T + cb - ref) ** 2, axis=1))))
 
 
 def draw(scans, mount, poses: np.ndarray, path: Path, title: str) -> None:

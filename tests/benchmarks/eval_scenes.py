@@ -2,6 +2,11 @@
 
     python tests/benchmarks/eval_scenes.py [--seeds 0 1] [--scenes plaza ramp open] [--back-end]
 
+Each cell gives the ATE in the survey's own frame (the first scan's pose is the truth's) and, in
+brackets, after the best SE(2) alignment, as the TUM benchmark and evo define ATE. The first
+differs where an early slide, before the map holds, shifts the whole survey (open scene: a
+constant 5-9 cm along its first straight).
+
 The front end is chaotic on hard scenes (one bad step can turn a drive), so a change is judged
 on at least two seeds per scene, never on one run. Prints a markdown table.
 """
@@ -20,6 +25,18 @@ def ate(traj, truth) -> float:
     return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
 
 
+def ate_aligned(traj, truth) -> float:
+    from navgis.evaluate import se2_ate
+
+    tt = truth.trajectory
+    p, _ = traj.interpolate(tt.stamp_ns)
+    return se2_ate(p[:, :2], tt.xyz_m[:, :2])
+
+
+def cell(traj, truth) -> str:
+    return f"{100 * ate(traj, truth):.1f} ({100 * ate_aligned(traj, truth):.1f})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
@@ -31,8 +48,9 @@ def main() -> None:
     from navgis.process.scanmatch.offline import localise_offline
     from navgis.sim.simulate import SimOptions, simulate
 
-    print("| scene | seed | drive (m) | without odometry (cm) | with odometry (cm) |" + (" back end, with (cm) |" if args.back_end else ""))
-    print("|---|---|---|---|---|" + ("---|" if args.back_end else ""))
+    print("| scene | seed | drive (m) | front end, without odometry (cm) | with odometry (cm) |"
+          + (" back end, without odometry (cm) | with odometry (cm) |" if args.back_end else ""))
+    print("|---|---|---|---|---|" + ("---|---|" if args.back_end else ""))
     t0 = time.perf_counter()
     for scene in args.scenes:
         for seed in args.seeds:
@@ -40,12 +58,13 @@ def main() -> None:
             h = survey.horizontal
             odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
             g = GroundInputs(survey.inclined, survey.rig.inclined)
-            without = ate(front_end(h, survey.rig.horizontal, None, ground=g).trajectory(), truth)
-            with_odo = ate(front_end(h, survey.rig.horizontal, odo, ground=g).trajectory(), truth)
-            row = f"| {scene} | {seed} | {truth.trajectory.length_m():.0f} | {100 * without:.1f} | {100 * with_odo:.1f} |"
+            without = cell(front_end(h, survey.rig.horizontal, None, ground=g).trajectory(), truth)
+            with_odo = cell(front_end(h, survey.rig.horizontal, odo, ground=g).trajectory(), truth)
+            row = f"| {scene} | {seed} | {truth.trajectory.length_m():.0f} | {without} | {with_odo} |"
             if args.back_end:
-                r = localise_offline(h, survey.rig.horizontal, odo, ground=g)
-                row += f" {100 * ate(r.trajectory, truth):.1f} ({r.closures} closures) |"
+                for prior in (None, odo):
+                    r = localise_offline(h, survey.rig.horizontal, prior, ground=g)
+                    row += f" {cell(r.trajectory, truth)}, {r.closures} closures |"
             print(row, flush=True)
     print(f"\n{time.perf_counter() - t0:.0f} s")
 
