@@ -40,10 +40,11 @@ def cli(debug: bool) -> None:
 @click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--duration", type=click.FloatRange(min=1.0), default=None, help="Seconds to drive (default: the whole path).")
+@click.option("--laps", type=click.IntRange(1, 20), default=1, show_default=True, help="Times round the scene's loop.")
 @click.option("--overwrite", is_flag=True, help="Replace existing files.")
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
-def simulate(output: Path, scene: str, seed: int, duration: float | None, overwrite: bool, quiet: bool) -> None:
+def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, overwrite: bool, quiet: bool) -> None:
     """Simulate a survey of a campus scene, with its ground truth."""
     from ..formats.survey_mcap import write_survey
     from ..sim.simulate import SimOptions
@@ -51,7 +52,7 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, overwr
 
     _check_suffix(output, ".mcap")
     bar = StageBar(quiet)
-    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration), bar)
+    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps), bar)
     write_survey(survey, output, overwrite=overwrite)
     truth_path = truth.save(truth_path_for(output))
     bar.close()

@@ -39,6 +39,7 @@ class SimOptions:
     scene: str = "plaza"
     seed: int = 0
     duration_s: float | None = None  # None: drive the whole path
+    laps: int = 1                     # times round the scene's loop (the ramp's is 75 m)
     odometry_scale: float = 1.01
     steering_bias_deg: float = 0.1
     gps_rate_hz: float = 1.0
@@ -105,7 +106,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     scene = SCENES[opts.scene]()
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
-    path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m)
+    path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)
     duration = float(path.t_s[-1])
     progress("drive", 1.0)
     raster = rasterise(scene)
@@ -171,6 +172,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
         "scene": scene.name,
         "scene_description": scene.description,
         "seed": opts.seed,
+        "laps": opts.laps,
         "duration_s": round(duration, 3),
         "start_utc": START.isoformat(),
     }

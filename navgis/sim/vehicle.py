@@ -38,9 +38,11 @@ def bicycle_step(x: float, y: float, yaw: float, v: float, delta: float, wheelba
 
 
 def drive(scene: Scene, duration_s: float | None = None, wheelbase_m: float = 0.5, track_m: float = 0.4,
-          cruise_mps: float = 1.0, lookahead_m: float = 1.0, max_steer_rad: float = math.radians(30.0)) -> TruePath:
-    """Drive the path (stopping at its end, or after `duration_s`), then derive the attitude from the ground."""
-    path = scene.path
+          cruise_mps: float = 1.0, lookahead_m: float = 1.0, max_steer_rad: float = math.radians(30.0),
+          laps: int = 1) -> TruePath:
+    """Drive the path `laps` times (stopping at its end, or after `duration_s`), then derive the
+    attitude from the ground. The scenes' paths are loops, so a lap ends where the next begins."""
+    path = np.concatenate([scene.path] + [scene.path[1:]] * (max(laps, 1) - 1))
     s_nodes = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     px, py = path[:, 0].tolist(), path[:, 1].tolist()
     total = float(s_nodes[-1])

@@ -51,10 +51,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--scene", default="plaza")
+    ap.add_argument("--config", type=Path, default=None,
+                    help="a TOML config, e.g. examples/better.toml (default: the baseline's defaults)")
     args = ap.parse_args()
 
     from navgis import pipeline
-    from navgis.config import NavgisConfig
+    from navgis.config import load_config
     from navgis.export.kml import write_kml
     from navgis.formats.survey_mcap import read_survey, write_survey
     from navgis.sim.simulate import SimOptions, simulate
@@ -64,7 +66,8 @@ def main() -> None:
     path = write_survey(survey, tmp / "s.mcap")
     duration = survey.duration_s
     print(f"survey: {args.scene}: {survey.summary()} (simulated in {sim_s:.1f} s)")
-    cfg = NavgisConfig()
+    cfg = load_config(args.config)
+    print(f"config: {args.config or 'defaults (the baseline)'}")
     outputs = [tmp / "o.kmz", tmp / "o.gpkg"]
 
     stage_times: dict[str, list[float]] = {}
@@ -80,8 +83,11 @@ def main() -> None:
         if run == 0:
             continue  # warm-up: numba and import costs
         totals.append(t_end - t0)
+        this_run: dict[str, float] = {}  # a stage may report its start more than once (localisation's passes)
         for (name, t), (_, t_next) in zip(starts, starts[1:] + [("end", t_end)]):
-            stage_times.setdefault(name, []).append(t_next - t)
+            this_run[name] = this_run.get(name, 0.0) + t_next - t
+        for name, dt in this_run.items():
+            stage_times.setdefault(name, []).append(dt)
     total = statistics.median(totals)
     print(f"end to end (read survey -> KMZ + GPKG): median {total:.3f} s over {args.runs} runs "
           f"= {duration / total:.1f}x real time")
@@ -96,8 +102,9 @@ def main() -> None:
     walls = []
     for _ in range(3):
         t = time.perf_counter()
+        extra = ["--config", str(args.config)] if args.config else []
         subprocess.run([sys.executable, "-m", "navgis", "export", str(path), "-o", str(tmp / "c.kmz"),
-                        "-o", str(tmp / "c.gpkg"), "--overwrite", "-q"], check=True, capture_output=True)
+                        "-o", str(tmp / "c.gpkg"), "--overwrite", "-q", *extra], check=True, capture_output=True)
         walls.append(time.perf_counter() - t)
     wall = statistics.median(walls)
     print(f"`navgis export` whole process: median {wall:.2f} s = {duration / wall:.1f}x real time (start-up included)")

@@ -1,6 +1,6 @@
 """Localisation ATE on every simulated scene, several seeds, with and without odometry.
 
-    python tests/benchmarks/eval_scenes.py [--seeds 0 1] [--scenes plaza ramp open] [--back-end]
+    python tests/benchmarks/eval_scenes.py [--seeds 0 1] [--scenes plaza ramp open] [--back-end] [--laps ramp=2]
 
 Each cell gives the ATE in the survey's own frame (the first scan's pose is the truth's) and, in
 brackets, after the best SE(2) alignment, as the TUM benchmark and evo define ATE. The first
@@ -42,6 +42,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--scenes", nargs="+", default=["plaza", "ramp", "open"])
     ap.add_argument("--back-end", action="store_true", help="also the loop closures and the pose graph")
+    ap.add_argument("--laps", nargs="*", default=["ramp=2"], help="SCENE=N: drive N laps (the ramp's loop is 75 m)")
     args = ap.parse_args()
     from navgis.process.dead_reckoning import dead_reckon
     from navgis.process.scanmatch.matcher import GroundInputs, front_end
@@ -54,7 +55,8 @@ def main() -> None:
     t0 = time.perf_counter()
     for scene in args.scenes:
         for seed in args.seeds:
-            survey, truth = simulate(SimOptions(scene=scene, seed=seed))
+            laps = dict((k, int(v)) for k, v in (a.split("=") for a in args.laps)).get(scene, 1)
+            survey, truth = simulate(SimOptions(scene=scene, seed=seed, laps=laps))
             h = survey.horizontal
             odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
             g = GroundInputs(survey.inclined, survey.rig.inclined)

@@ -229,29 +229,61 @@ def insert_relief(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
             zmax[i, j] = z
 
 
+@numba.njit(cache=True, inline="always")
+def _flat_one(zmin, zmax, ox, oy, inv, x, y, relief, min_seen):  # pragma: no cover - numba
+    ny, nx = zmin.shape
+    j = int(math.floor((x - ox) * inv))
+    i = int(math.floor((y - oy) * inv))
+    if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1 or zmin[i, j] > zmax[i, j]:
+        return False
+    lo, hi = np.inf, -np.inf
+    seen = 0
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
+            if a <= b:
+                seen += 1
+                lo = min(lo, a)
+                hi = max(hi, b)
+    return seen >= min_seen and hi - lo < relief
+
+
 @numba.njit(cache=True)
 def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no cover - numba
     """True where the cell of a point and at least `min_seen` of the 3x3 around it were seen, and
     nothing in the seen ones stands out."""
-    ny, nx = zmin.shape
     inv = 1.0 / res
     out = np.zeros(xy.shape[0], dtype=np.bool_)
     for k in range(xy.shape[0]):
-        j = int(math.floor((xy[k, 0] - ox) * inv))
-        i = int(math.floor((xy[k, 1] - oy) * inv))
-        if i < 1 or j < 1 or i >= ny - 1 or j >= nx - 1 or zmin[i, j] > zmax[i, j]:
-            continue
-        lo, hi = np.inf, -np.inf
-        seen = 0
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                a, b = zmin[i + di, j + dj], zmax[i + di, j + dj]
-                if a <= b:
-                    seen += 1
-                    lo = min(lo, a)
-                    hi = max(hi, b)
-        out[k] = seen >= min_seen and hi - lo < relief
+        out[k] = _flat_one(zmin, zmax, ox, oy, inv, xy[k, 0], xy[k, 1], relief, min_seen)
     return out
+
+
+@numba.njit(cache=True)
+def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen,
+                   use_ground):  # pragma: no cover - numba
+    """A scan's returns within [lo, hi] in base_link (x, y), without those that end on flat ground
+    when `use_ground` (placed at the guess x, y, th): matcher.scan_points and the ground test in
+    one pass, because per scan their dozen numpy calls cost more than the work."""
+    n = ranges.shape[0]
+    out = np.empty((n, 2))
+    c, s = math.cos(th), math.sin(th)
+    inv = 1.0 / res
+    m = 0
+    n_ground = 0
+    for k in range(n):
+        r = np.float64(ranges[k])
+        if not (r >= lo and r <= hi):  # NaN and inf compare False
+            continue
+        bx = r * directions[k, 0] + offset[0]
+        by = r * directions[k, 1] + offset[1]
+        if use_ground and _flat_one(zmin, zmax, ox, oy, inv, x + c * bx - s * by, y + s * bx + c * by, relief, min_seen):
+            n_ground += 1
+            continue
+        out[m, 0] = bx
+        out[m, 1] = by
+        m += 1
+    return out[:m].copy(), n_ground
 
 
 @numba.njit(cache=True)

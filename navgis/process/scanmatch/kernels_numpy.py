@@ -231,6 +231,20 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):
     return out
 
 
+def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen, use_ground):
+    """kernels.matcher_points."""
+    r = ranges.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        ok = (r >= lo) & (r <= hi)
+    base = r[ok, None] * directions[ok, :2] + offset[:2]
+    if not use_ground:
+        return np.ascontiguousarray(base), 0
+    c, s = math.cos(th), math.sin(th)
+    wxy = base @ np.array([[c, s], [-s, c]]) + (x, y)
+    on_ground = flat_places(zmin, zmax, ox, oy, res, wxy, relief, min_seen)
+    return np.ascontiguousarray(base[~on_ground]), int(on_ground.sum())
+
+
 def voxel_first(pts, cell, stamp, half, scan_id):
     """kernels.voxel_first: the first point per cell, in order (the stamp grid is not needed here)."""
     key = np.floor(pts / cell).astype(np.int64)

@@ -153,6 +153,7 @@ class _Inclined:
         self.origin = g.mount.mount[:3, 3]
         self.offsets = spec.beam_offsets_ns
         self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
+        self.ends = (g.scans.stamp_ns + self.offsets[-1]).tolist()  # ints: compared every scan
         self.next = 0
         self.relief = ReliefMap(s.ground_cell_m, s.backend) if seed is None else seed.copy()
 
@@ -162,7 +163,7 @@ class _Inclined:
         `t`, `poses`: the horizontal scans matched so far; only the few around the sweep are
         interpolated, so feeding stays constant-time as the survey grows."""
         sc = self.g.scans
-        while self.next < len(sc) and sc.stamp_ns[self.next] + self.offsets[-1] <= upto_ns:
+        while self.next < len(self.ends) and self.ends[self.next] <= upto_ns:
             k = self.next
             self.next += 1
             r = sc.ranges_m[k].astype(np.float64)
@@ -232,7 +233,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality = np.zeros(n, dtype=np.float32)
     flagged = np.zeros(n, dtype=bool)
     ground_beams = np.zeros(n, dtype=np.int32)
-    last_update = None
     prior_xyz = prior_rpy = None
     if prior is not None and len(prior) >= 2:
         prior_xyz, prior_rpy = prior.interpolate(scans.stamp_ns)
@@ -241,7 +241,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         k = int(np.flatnonzero(np.diff(stamps) < 0)[0]) + 1
         raise InputError(f"horizontal laser: time goes backwards at scan {k}")
     inclined = _Inclined(ground, s, relief) if ground is not None and ground.scans is not None and len(ground.scans) else None
-    velocity = np.zeros(3)
     key_index: list[int] = []
     key_points: list[np.ndarray] = []
     directions = beam_directions(scans, mount)
@@ -255,87 +254,102 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             return pts
         return np.ascontiguousarray(pts[k.voxel_first(pts, s.voxel_m, vox_stamp, vox_half, i)])
 
+    # The per-scan bookkeeping below is in Python floats: on 3-vectors each numpy call costs more
+    # than its arithmetic, and at 40 Hz they added up to a third of the front end's time.
+    offset = np.ascontiguousarray(mount.mount[:3, 3])
+    ok_lo, ok_hi = float(s.min_range_m), float(s.max_range_m)
+    no_relief = np.zeros((1, 1))
+    ranges = scans.ranges_m
+    prior_dxy = prior_th = None
+    if prior_xyz is not None:
+        prior_dxy, prior_th = prior_xyz[:, :2].tolist(), prior_rpy[:, 2].tolist()
+    vx = vy = vth = 0.0
+    last_update = None
+    px = py = pth = 0.0
+    dt = 0.0
+    stamp_list = stamps.tolist()
     for i in range(n):
-        base = scan_points(scans, mount, i, s, directions)
         if i == 0:
-            guess = np.zeros(3)
+            gx = gy = gth = 0.0
         else:
-            prev = poses[i - 1]
-            dt = (stamps[i] - stamps[i - 1]) * 1e-9
-            if prior_xyz is not None:
+            dt = (stamp_list[i] - stamp_list[i - 1]) * 1e-9
+            if prior_dxy is not None:
                 # the prior's motion, expressed in the previous pose's frame, applied to our estimate
-                d = prior_xyz[i, :2] - prior_xyz[i - 1, :2]
-                a0 = prior_rpy[i - 1, 2]
-                dl = np.array([math.cos(a0) * d[0] + math.sin(a0) * d[1], -math.sin(a0) * d[0] + math.cos(a0) * d[1]])
-                dth = prior_rpy[i, 2] - a0
+                (x0, y0), (x1, y1) = prior_dxy[i - 1], prior_dxy[i]
+                a0 = prior_th[i - 1]
+                ca, sa = math.cos(a0), math.sin(a0)
+                dlx, dly = ca * (x1 - x0) + sa * (y1 - y0), -sa * (x1 - x0) + ca * (y1 - y0)
+                dth = prior_th[i] - a0
             else:
-                dl, dth = velocity[:2] * dt, velocity[2] * dt
-            c, sn = math.cos(prev[2]), math.sin(prev[2])
-            guess = np.array([prev[0] + c * dl[0] - sn * dl[1], prev[1] + sn * dl[0] + c * dl[1], prev[2] + dth])
+                dlx, dly, dth = vx * dt, vy * dt, vth * dt
+            c, sn = math.cos(pth), math.sin(pth)
+            gx, gy, gth = px + c * dlx - sn * dly, py + sn * dlx + c * dly, pth + dth
+        guess = np.array([gx, gy, gth])
         if inclined is not None:
             if i > 0:
                 inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
-            c, sn = math.cos(guess[2]), math.sin(guess[2])
-            wxy = np.column_stack([guess[0] + c * base[:, 0] - sn * base[:, 1], guess[1] + sn * base[:, 0] + c * base[:, 1]])
-            on_ground = inclined.relief.flat(wxy, s.ground_relief_m, s.ground_min_seen)
-            ground_beams[i] = int(on_ground.sum())
-            pts = np.ascontiguousarray(base[~on_ground, :2])
+            rm = inclined.relief
+            pts, ground_beams[i] = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, rm.zmin, rm.zmax, rm.ox,
+                                                    rm.oy, rm.res, gx, gy, gth, s.ground_relief_m, s.ground_min_seen, True)
         else:
-            pts = np.ascontiguousarray(base[:, :2])
+            pts, _ = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, no_relief, no_relief, 0.0, 0.0, 1.0,
+                                      gx, gy, gth, 0.0, 9, False)
         vox = None
         if i == 0:
-            pose = guess
+            x, y, th = gx, gy, gth
         elif len(pts) < 20:  # nothing to match: keep the prior and say so
-            pose = guess
+            x, y, th = gx, gy, gth
             flagged[i] = True
         else:
             vox = voxels(pts, i)
             pose, H, _ = mapper.match(vox, guess)
-            if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
+            if not np.all(np.isfinite(pose)) or math.hypot(pose[0] - gx, pose[1] - gy) > s.max_correction_m:
                 pose, H = mapper.recover(vox, guess)
-            if not np.all(np.isfinite(pose)) or np.hypot(*(pose[:2] - guess[:2])) > s.max_correction_m:
-                pose = guess  # diverged: keep the prior, flag the pose
+            x, y, th = (float(v) for v in pose)
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)) \
+                    or math.hypot(x - gx, y - gy) > s.max_correction_m:
+                x, y, th = gx, gy, gth  # diverged: keep the prior, flag the pose
                 flagged[i] = True
                 H = np.zeros((3, 3))
             elif s.max_step_correction_m > 0:
                 # A car cannot leave its predicted path by more than this in one scan period; a match
                 # that says so has slid to a wrong minimum (one such step turned the ramp scene 19 degrees).
-                dt_s = max(dt if i > 0 else 0.0, 0.0)
+                dt_s = max(dt, 0.0)
                 gate_xy = s.max_step_correction_m + s.correction_per_s_m * dt_s
                 gate_th = s.max_step_correction_rad + s.correction_per_s_rad * dt_s
-                d = pose - guess
-                dist = float(np.hypot(d[0], d[1]))
+                ddx, ddy = x - gx, y - gy
+                dist = math.hypot(ddx, ddy)
                 if dist > gate_xy:
-                    d[:2] *= gate_xy / dist
-                d[2] = max(-gate_th, min(gate_th, d[2]))
-                pose = guess + d
+                    ddx, ddy = ddx * (gate_xy / dist), ddy * (gate_xy / dist)
+                x, y, th = gx + ddx, gy + ddy, gth + max(-gate_th, min(gate_th, th - gth))
             # the smaller eigenvalue of the position block, in closed form (eigvalsh costs 40 us a scan)
-            a_, b_, c_ = H[0, 0], H[0, 1], H[1, 1]
-            ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if np.all(np.isfinite(H)) else 0.0
-            quality[i] = float(ev0 / (ev0 + 200.0)) if ev0 > 0 else 0.0
+            (a_, b_, _), (_, c_, _), _ = H.tolist()
+            ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if np.isfinite(H).all() else 0.0
+            quality[i] = ev0 / (ev0 + 200.0) if ev0 > 0 else 0.0
         if i > 0 and dt > 0 and not flagged[i]:
-            c0, s0 = math.cos(prev[2]), math.sin(prev[2])
-            dxy = pose[:2] - prev[:2]
-            measured = np.array([(c0 * dxy[0] + s0 * dxy[1]) / dt, (-s0 * dxy[0] + c0 * dxy[1]) / dt, (pose[2] - prev[2]) / dt])
+            c0, s0 = math.cos(pth), math.sin(pth)
+            dxx, dyy = x - px, y - py
+            mx, my, mth = (c0 * dxx + s0 * dyy) / dt, (-s0 * dxx + c0 * dyy) / dt, (th - pth) / dt
             # A car's speed changes by at most its acceleration times dt: a bigger jump is a bad match
             # (one, in the open scene, sent the constant-velocity guess away at metres per second).
-            dv = measured - velocity
-            dv[:2] = np.clip(dv[:2], -s.max_accel_mps2 * dt, s.max_accel_mps2 * dt)
-            dv[2] = max(-s.max_yaw_accel_rps2 * dt, min(s.max_yaw_accel_rps2 * dt, dv[2]))
-            velocity = velocity + dv
-            speed = np.hypot(velocity[0], velocity[1])
+            lim, lim_th = s.max_accel_mps2 * dt, s.max_yaw_accel_rps2 * dt
+            vx += max(-lim, min(lim, mx - vx))
+            vy += max(-lim, min(lim, my - vy))
+            vth += max(-lim_th, min(lim_th, mth - vth))
+            speed = math.hypot(vx, vy)
             if speed > s.max_speed_mps:
-                velocity[:2] *= s.max_speed_mps / speed
-            velocity[2] = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, velocity[2]))
-        poses[i] = pose
-        moved = last_update is None or (np.hypot(*(pose[:2] - last_update[:2])) > s.update_distance_m
-                                        or abs(pose[2] - last_update[2]) > s.update_angle_rad)
+                vx, vy = vx * (s.max_speed_mps / speed), vy * (s.max_speed_mps / speed)
+            vth = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, vth))
+        poses[i] = (x, y, th)
+        px, py, pth = x, y, th
+        moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
+                                        or abs(th - last_update[2]) > s.update_angle_rad)
         if moved and len(pts) >= 20:
             if vox is None:
                 vox = voxels(pts, i)
-            last_update = pose.copy()
+            last_update = (x, y, th)
             # The filtered points also carve free space: near the car the full scan's rays overlap anyway.
-            mapper.update(vox, pose)
+            mapper.update(vox, poses[i])
             key_index.append(i)
             key_points.append(vox.astype(np.float32))
         if progress is not None and i % 200 == 0:
