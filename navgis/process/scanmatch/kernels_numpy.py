@@ -12,47 +12,58 @@ import math
 import numpy as np
 
 
+_last_scan: list = [None, None, None, 0.0]
+
+
+def _per_scan(pts):
+    """The points as rows (x, y, 1) and (x, y), and their reach, shared by the three levels of one
+    match (the same array object): built per level they cost a tenth of the matching."""
+    if _last_scan[0] is not pts:
+        t = np.ascontiguousarray(pts.T)
+        _last_scan[:] = [pts, np.vstack([t, np.ones(len(pts))]), t,
+                         float(np.sqrt((pts ** 2).sum(axis=1).max())) if len(pts) else 0.0]
+    return _last_scan[1], _last_scan[2], _last_scan[3]
+
+
 class _Level:
     """What every step on one grid shares: numpy's per-call overhead (a few µs, more than the
-    arithmetic at a few hundred points) makes even a tuple-to-array conversion count."""
+    arithmetic at a few hundred points) makes even a tuple-to-array conversion count. The points
+    are kept as rows (2, N) and (3, N), so that every array below is contiguous."""
 
     def __init__(self, prob, ox, oy, res, pts):
         ny, nx = prob.shape
-        self.flat, self.ox, self.oy, self.inv, self.nx = prob.reshape(-1), ox, oy, 1.0 / res, nx
-        self.hi = np.array([nx, ny], dtype=np.intp)
-        self.stride = np.array([1, nx], dtype=np.intp)
-        self.pts = pts
-        self.pts_h = np.column_stack([pts, np.ones(len(pts))])
-        self.reach = float(np.sqrt((pts ** 2).sum(axis=1).max())) / res + 1.0 if len(pts) else 0.0
-        self.ny = ny
-        self.a = np.zeros((3, 2))
+        self.flat, self.ox, self.oy, self.inv, self.nx, self.ny = prob.reshape(-1), ox, oy, 1.0 / res, nx, ny
+        self.hi = np.array([[nx], [ny]], dtype=np.intp)
+        self.pts_h, self.pts_t, reach_m = _per_scan(pts)
+        self.reach = reach_m / res + 1.0
+        self.a = np.zeros((2, 3))
         self.r = np.zeros((2, 2))
 
     def step(self, x, y, th):
         """kernels.gauss_newton_step over all points at once: one product places every point in
-        cell units, one gather takes the four corners, one product sums H, b and the squared residual."""
+        cell units, four gathers take the corners, one product sums H, b and the squared residual."""
         c, s, inv = math.cos(th), math.sin(th), self.inv
         a, rot = self.a, self.r
-        a[0, 0], a[0, 1], a[1, 0], a[1, 1] = c * inv, s * inv, -s * inv, c * inv
+        a[0, 0], a[0, 1], a[1, 0], a[1, 1] = c * inv, -s * inv, s * inv, c * inv
         # + 0.5 rather than - 0.5: one cell more, so that truncation is floor + 1 wherever a point can
         # be inside (floor(f) >= 0), and the bounds test is on integers
-        a[2, 0], a[2, 1] = (x - self.ox) * inv + 0.5, (y - self.oy) * inv + 0.5
-        f = self.pts_h @ a
+        a[0, 2], a[1, 2] = (x - self.ox) * inv + 0.5, (y - self.oy) * inv + 0.5
+        f = a @ self.pts_h                               # (2, N): column, row
         cell = f.astype(np.intp)
-        w = self.pts
+        w = self.pts_t
         # every point lies within `reach` cells of the pose: when that circle is inside, so are they
-        if not (self.reach < a[2, 0] < self.nx - self.reach and self.reach < a[2, 1] < self.ny - self.reach) and (
+        if not (self.reach < a[0, 2] < self.nx - self.reach and self.reach < a[1, 2] < self.ny - self.reach) and (
                 cell.min() < 1 or not (cell < self.hi).all()):  # a cell and its +1 neighbours must be inside
-            ok = (cell >= 1).all(axis=1) & (cell < self.hi).all(axis=1)
-            f, cell, w = f[ok], cell[ok], w[ok]
-        ab = f - cell
-        k = cell @ self.stride - (self.nx + 1)          # cells are counted from 1 here
-        # four gathers of contiguous corners: an (N, 4) index built by broadcasting cost twice as much
+            ok = (cell >= 1).all(axis=0) & (cell < self.hi).all(axis=0)
+            f, cell, w = f[:, ok], cell[:, ok], w[:, ok]
+        a_, b_ = f - cell
         flat, nx = self.flat, self.nx
+        k = cell[1] * nx
+        k += cell[0] - (nx + 1)                          # cells are counted from 1 here
+        # four gathers of contiguous corners: an (N, 4) index built by broadcasting cost twice as much
         m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + (nx + 1)]  # float32, as numba reads them
-        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, s, -s, c
-        w = w @ rot                                     # the point in the map's axes
-        a_, b_ = ab[:, 0], ab[:, 1]
+        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, -s, s, c
+        wx, wy = rot @ w                                 # the points in the map's axes
         dx0 = m01 - m00
         dy0 = m10 - m00
         jr = np.empty((4, len(k)))
@@ -61,8 +72,8 @@ class _Level:
         gx += dx0
         np.multiply(a_, (m11 - m01) - dy0, out=gy)
         gy += dy0
-        np.multiply(gy, w[:, 0], out=gth)
-        gth -= gx * w[:, 1]
+        np.multiply(gy, wx, out=gth)
+        gth -= gx * wy
         np.multiply(a_, dx0, out=val)
         val += m00
         val += b_ * gy
@@ -73,29 +84,12 @@ class _Level:
 def _scaled(m, inv):
     """H, b and the squared residual from jr @ jr.T: gradients are per cell (inv times smaller than
     per metre) and the residual's sign is flipped."""
-    H = m[:3, :3] * (inv * inv)
-    return H, m[:3, 3] * -inv, float(m[3, 3])
+    return m[:3, :3] * (inv * inv), m[:3, 3] * -inv, float(m[3, 3])
 
 
 def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
     m, used = _Level(prob, ox, oy, res, pts).step(x, y, th)
     return (*_scaled(m, 1.0 / res), used)
-
-
-def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
-    return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
-
-
-def _solve3(m, r):
-    """Cramer's rule in Python floats, in kernels._solve3's order (numpy.linalg costs more per call
-    than the step)."""
-    (a, b, c), (d, e, f), (g, h, i) = m
-    r0, r1, r2 = r
-    det = _det3(a, b, c, d, e, f, g, h, i)
-    if abs(det) <= 1e-12:
-        return None
-    return (_det3(r0, b, c, r1, e, f, r2, h, i) / det, _det3(a, r0, c, d, r1, f, g, r2, i) / det,
-            _det3(a, b, r0, d, e, r1, g, h, r2) / det)
 
 
 def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
@@ -112,12 +106,18 @@ def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gt
         if used < 10:
             break
         (h00, h01, h02, r0), (_, h11, h12, r1), (_, _, h22, r2), _ = m.tolist()
-        h00, h01, h02, h11, h12, h22 = h00 * i2, h01 * i2, h02 * i2, h11 * i2, h12 * i2, h22 * i2
-        d = _solve3(((h00 + l0, h01, h02), (h01, h11 + l1, h12), (h02, h12, h22 + l2)),
-                    (-r0 * inv + l0 * (gx - x), -r1 * inv + l1 * (gy - y), -r2 * inv + l2 * (gth - th)))
-        if d is None:
+        # H + Lambda and b + Lambda (xi_prior - xi), solved by Cramer's rule written out in
+        # kernels._solve3's order of operations (function calls cost more than the arithmetic here)
+        a, b, c = h00 * i2 + l0, h01 * i2, h02 * i2
+        e, f, i = h11 * i2 + l1, h12 * i2, h22 * i2 + l2
+        d, g, h = b, c, f
+        r0, r1, r2 = -r0 * inv + l0 * (gx - x), -r1 * inv + l1 * (gy - y), -r2 * inv + l2 * (gth - th)
+        det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+        if abs(det) <= 1e-12:
             break
-        d0, d1, d2 = d
+        d0 = (r0 * (e * i - f * h) - b * (r1 * i - f * r2) + c * (r1 * h - e * r2)) / det
+        d1 = (a * (r1 * i - f * r2) - r0 * (d * i - f * g) + c * (d * r2 - r1 * g)) / det
+        d2 = (a * (e * r2 - r1 * h) - b * (d * r2 - r1 * g) + r0 * (d * h - e * g)) / det
         d2 = max(-max_angle_step, min(max_angle_step, d2))
         x, y, th = x + d0, y + d1, th + d2
         if abs(d0) < 2e-4 and abs(d1) < 2e-4 and abs(d2) < 5e-5:  # converged: a fifth of a mm, 10 arcsec
@@ -149,29 +149,42 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     dj, di = ej - j0, ei - i0
     n = np.maximum(np.abs(dj), np.abs(di))
     ray = np.repeat(np.arange(len(n)), n)
-    step = np.arange(int(n.sum()), dtype=np.float64) - np.repeat((np.cumsum(n) - n).astype(np.float64), n)
     # floor((2 step d + n) / 2n) in float64: numerator and denominator are exact integers, so the
     # correctly rounded quotient is exact where it is an integer and at least 1/2n away from one
     # elsewhere; its floor is the integer division's, at a quarter of int64 division's cost.
-    two_n = (2.0 * n)[ray]
-    nn = n[ray].astype(np.float64)
-    cj = j0 + np.floor((2.0 * step * dj[ray] + nn) / two_n).astype(np.intp)
-    ci = i0 + np.floor((2.0 * step * di[ray] + nn) / two_n).astype(np.intp)
+    # In place throughout: on 100k cells a scan, temporaries cost as much as the arithmetic.
+    two_step = np.arange(int(n.sum()), dtype=np.float64)
+    two_step -= np.repeat((np.cumsum(n) - n).astype(np.float64), n)
+    two_step *= 2.0
+    nn = n.astype(np.float64)[ray]
+    two_n = nn * 2.0
+    along = []
+    for dd in (dj, di):
+        t = dd.astype(np.float64)[ray]
+        t *= two_step
+        t += nn
+        t /= two_n
+        along.append(np.floor(t, out=t).astype(np.intp))
+    crossed = along[1]
+    crossed += i0
+    crossed *= nx
+    crossed += along[0]
+    crossed += j0
     ends = ei * nx + ej
-    crossed = ci * nx + cj
     flat_stamp, flat_l, flat_p = stamp.reshape(-1), logodds.reshape(-1), prob.reshape(-1)
     end_mark = 3 * scan_id + 1
     flat_stamp[ends] = end_mark
     crossed = crossed[flat_stamp[crossed] != end_mark]
-    # Rays near the sensor share most cells: one entry per cell, found by letting every entry write
-    # its own number into the stamp grid and keeping those whose number stayed (numba needs no such
-    # step: it checks the stamp cell by cell).
-    mark = -1 - np.arange(len(crossed))
-    flat_stamp[crossed] = mark
-    crossed = crossed[flat_stamp[crossed] == mark]
-    lf = np.maximum(flat_l[crossed].astype(np.float64) + l_free, -l_max)  # float64 then stored, as numba does
+    # A cell listed twice gets the same value twice: each is updated once, without sorting for unique.
+    lf = flat_l[crossed].astype(np.float64)             # float64 then stored, as numba does
+    lf += l_free
+    np.maximum(lf, -l_max, out=lf)
     flat_l[crossed] = lf
-    flat_p[crossed] = 1.0 - 1.0 / (1.0 + np.exp(lf))
+    np.exp(lf, out=lf)                                   # 1 - 1 / (1 + e^l), in numba's order
+    lf += 1.0
+    np.divide(1.0, lf, out=lf)
+    np.subtract(1.0, lf, out=lf)
+    flat_p[crossed] = lf
     flat_stamp[crossed] = 3 * scan_id
     lo = np.minimum(flat_l[ends].astype(np.float64) + l_occ, l_max)
     flat_l[ends] = lo
@@ -215,27 +228,26 @@ def insert_relief(zmin, zmax, ox, oy, res, xyz):
 
 
 def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):
+    """kernels.flat_places. Unseen cells hold +inf (lowest) and -inf (highest), so the minimum and
+    maximum over the 3x3 leave them out by themselves."""
     ny, nx = zmin.shape
     inv = 1.0 / res
     j = np.floor((xy[:, 0] - ox) * inv).astype(np.int64)
     i = np.floor((xy[:, 1] - oy) * inv).astype(np.int64)
     out = np.zeros(len(xy), dtype=bool)
     ok = (i >= 1) & (j >= 1) & (i < ny - 1) & (j < nx - 1)
-    ii = i[ok][:, None] + np.repeat(np.arange(-1, 2), 3)[None, :]
-    jj = j[ok][:, None] + np.tile(np.arange(-1, 2), 3)[None, :]
-    lo, hi = zmin[ii, jj], zmax[ii, jj]
+    # (9, N): the reductions then run across rows, which numpy does far faster than along short rows
+    idx = np.array([-nx - 1, -nx, -nx + 1, -1, 0, 1, nx - 1, nx, nx + 1])[:, None] + (i[ok] * nx + j[ok])
+    lo, hi = zmin.reshape(-1)[idx], zmax.reshape(-1)[idx]
     seen = lo <= hi
-    lo = np.where(seen, lo, np.inf)
-    hi = np.where(seen, hi, -np.inf)
-    out[ok] = seen[:, 4] & (seen.sum(axis=1) >= min_seen) & (hi.max(axis=1) - lo.min(axis=1) < relief)
+    out[ok] = seen[4] & (np.count_nonzero(seen, axis=0) >= min_seen) & (hi.max(axis=0) - lo.min(axis=0) < relief)
     return out
 
 
 def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen, use_ground):
     """kernels.matcher_points."""
     r = ranges.astype(np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = (r >= lo) & (r <= hi)
+    ok = (r >= lo) & (r <= hi)  # NaN compares False, silently
     base = r[ok, None] * directions[ok, :2] + offset[:2]
     if not use_ground:
         return np.ascontiguousarray(base), 0
