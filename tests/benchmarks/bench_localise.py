@@ -56,9 +56,12 @@ def main() -> None:
     dur_part = (part.stamp_ns[-1] - part.stamp_ns[0]) * 1e-9
     per_backend = {}
     for backend in ("numba", "numpy"):
-        t = time.perf_counter()
-        fe = front_end(part, survey.rig.horizontal, settings=MatcherSettings(backend=backend), ground=g)
-        per_backend[backend] = (time.perf_counter() - t, fe.poses)
+        runs = []
+        for _ in range(3):  # the median of three: one run of a few seconds swings by 5 % on this machine
+            t = time.perf_counter()
+            fe = front_end(part, survey.rig.horizontal, settings=MatcherSettings(backend=backend), ground=g)
+            runs.append(time.perf_counter() - t)
+        per_backend[backend] = (statistics.median(runs), fe.poses)
     diff = float(np.abs(per_backend["numba"][1] - per_backend["numpy"][1])[:, :2].max())
     print(f"front end with the ground filter, first {dur_part:.0f} s: numba {dur_part / per_backend['numba'][0]:.0f}x, "
           f"numpy fallback {dur_part / per_backend['numpy'][0]:.1f}x real time "

@@ -33,7 +33,7 @@ class _Level:
     def __init__(self, prob, ox, oy, res, pts):
         ny, nx = prob.shape
         self.flat, self.ox, self.oy, self.inv, self.nx, self.ny = prob.reshape(-1), ox, oy, 1.0 / res, nx, ny
-        self.hi = np.array([[nx], [ny]], dtype=np.intp)
+        self.hi = np.array([[nx - 1], [ny - 1]], dtype=np.float64)
         self.pts_h, self.pts_t, reach_m = _per_scan(pts)
         self.reach = reach_m / res + 1.0
         self.a = np.zeros((2, 3))
@@ -45,21 +45,21 @@ class _Level:
         c, s, inv = math.cos(th), math.sin(th), self.inv
         a, rot = self.a, self.r
         a[0, 0], a[0, 1], a[1, 0], a[1, 1] = c * inv, -s * inv, s * inv, c * inv
-        # + 0.5 rather than - 0.5: one cell more, so that truncation is floor + 1 wherever a point can
-        # be inside (floor(f) >= 0), and the bounds test is on integers
-        a[0, 2], a[1, 2] = (x - self.ox) * inv + 0.5, (y - self.oy) * inv + 0.5
+        a[0, 2], a[1, 2] = (x - self.ox) * inv - 0.5, (y - self.oy) * inv - 0.5
         f = a @ self.pts_h                               # (2, N): column, row
-        cell = f.astype(np.intp)
         w = self.pts_t
-        # every point lies within `reach` cells of the pose: when that circle is inside, so are they
+        # every point lies within `reach` cells of the pose: when that circle is inside, so are they;
+        # else a cell and its +1 neighbours must be inside (and f >= 0, where truncation is floor)
         if not (self.reach < a[0, 2] < self.nx - self.reach and self.reach < a[1, 2] < self.ny - self.reach) and (
-                cell.min() < 1 or not (cell < self.hi).all()):  # a cell and its +1 neighbours must be inside
-            ok = (cell >= 1).all(axis=0) & (cell < self.hi).all(axis=0)
-            f, cell, w = f[:, ok], cell[:, ok], w[:, ok]
-        a_, b_ = f - cell
+                f.min() < 0 or not (f < self.hi).all()):
+            ok = (f >= 0).all(axis=0) & (f < self.hi).all(axis=0)
+            f, w = f[:, ok], w[:, ok]
+        whole = np.trunc(f)
+        a_, b_ = f - whole
+        cell = whole.astype(np.intp)
         flat, nx = self.flat, self.nx
         k = cell[1] * nx
-        k += cell[0] - (nx + 1)                          # cells are counted from 1 here
+        k += cell[0]
         # four gathers of contiguous corners: an (N, 4) index built by broadcasting cost twice as much
         m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + (nx + 1)]  # float32, as numba reads them
         rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, -s, s, c
