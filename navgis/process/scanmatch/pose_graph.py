@@ -15,8 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
 
 
 @dataclass(frozen=True)
@@ -168,6 +166,10 @@ def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None
     edges = gate_loops(poses0, edges)
     if gps is None and loss == "soft_l1" and edges:
         return _gauss_newton(poses0, edges)
+    # imported here: scipy.optimize takes 0.4 s to import, and most surveys never need it
+    from scipy.optimize import least_squares
+    from scipy.sparse import lil_matrix
+
     k = len(poses0)
     ei = np.array([e.i for e in edges], dtype=np.int64)
     ej = np.array([e.j for e in edges], dtype=np.int64)
