@@ -60,3 +60,30 @@ def test_backend_names():
     assert kernels("numpy") is fallback and kernels("numba") is compiled
     with pytest.raises(ValueError, match="expected 'numba' or 'numpy'"):
         kernels("cuda")
+
+
+def test_matcher_points_agree_and_drop_what_lies_on_flat_ground():
+    rng = np.random.default_rng(5)
+    a = np.linspace(-2.3, 2.3, 1081)
+    directions = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    offset = np.array([0.2, 0.0, 0.45])
+    ranges = rng.uniform(0.05, 35.0, 1081).astype(np.float32)
+    ranges[::50] = np.nan
+    ranges[7::50] = np.inf
+    zmin = np.full((200, 200), np.inf)
+    zmax = np.full((200, 200), -np.inf)
+    zmin[:, :100] = 0.0                       # x < 0: seen, flat
+    zmax[:, :100] = 0.05
+    zmin[:, 100:110] = 0.0                    # a wall's foot, seen with relief
+    zmax[:, 100:110] = 1.2
+    args = (directions, offset, 0.1, 30.0, zmin, zmax, -20.0, -20.0, 0.2, 0.0, 0.0, np.pi, 0.3, 7)
+    for use_ground in (False, True):
+        p1, g1 = compiled.matcher_points(ranges, *args, use_ground)
+        p2, g2 = fallback.matcher_points(ranges, *args, use_ground)
+        assert np.array_equal(p1, p2) and g1 == g2
+    kept, dropped = fallback.matcher_points(ranges, *args, True)
+    valid = np.isfinite(ranges) & (ranges >= 0.1) & (ranges <= 30.0)
+    assert dropped > 100 and len(kept) + dropped == valid.sum()
+    # turned by pi, base_link's +x is the world's -x: what was dropped lies ahead, on the flat half
+    world_x = -(ranges[valid] * directions[valid, 0] + offset[0])
+    assert dropped <= np.sum(world_x < -0.2)
