@@ -155,3 +155,18 @@ def test_level_ground_takes_one_pass(plaza_full):
     survey, _ = plaza_full
     r = localise_offline(survey.horizontal, survey.rig.horizontal, ground=GroundInputs(survey.inclined, survey.rig.inclined))
     assert r.report["passes"] == 1 and r.report["ground_beams_left_out"] < 30
+
+
+def test_the_first_scan_is_found_again_in_the_final_map(plaza_full):
+    """The frame is the first scan's: matched again at the end against the keyframes around it,
+    it moves the whole trajectory by the jitter its first map updates froze in."""
+    survey, truth = plaza_full
+    h, m = survey.horizontal, survey.rig.horizontal
+    plain = localise_offline(h, m, settings=OfflineSettings(reanchor=False))
+    moved = localise_offline(h, m)
+    assert moved.report["reanchored"] and not plain.report["reanchored"]
+    shift = moved.trajectory.xyz_m[:, :2] - plain.trajectory.xyz_m[:, :2]
+    assert np.ptp(shift, axis=0).max() < 1e-9 and 0.002 < np.hypot(*shift[0]) < 0.1  # one translation, of cm
+    np.testing.assert_array_equal(moved.trajectory.yaw_rad, plain.trajectory.yaw_rad)
+    print(f"ATE as placed {_ate(plain.trajectory, truth):.4f} -> {_ate(moved.trajectory, truth):.4f} m")
+    assert _ate(moved.trajectory, truth) < _ate(plain.trajectory, truth) - 0.003

@@ -37,6 +37,37 @@ def _path_length(poses: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
 
 
+def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarray, guess: np.ndarray,
+                    sensor_xy: np.ndarray, ms: MatcherSettings, ls: LoopSettings,
+                    centre: np.ndarray | None = None, half_m: float = 20.0) -> tuple[np.ndarray, float] | None:
+    """Where `scan` (base_link points) lies in a fresh submap of keyframe `points` at `poses`: a
+    correlative search around `guess`, then Gauss-Newton. None unless most of the scan lands on
+    the submap's walls and the match constrains all three directions."""
+    cx, cy = (guess if centre is None else centre)[:2]
+    sub = Mapper(ms, sensor_xy, centre=(float(cx), float(cy)), half_m=half_m, grow=False)
+    for p, at in zip(points, poses):
+        sub.update(p.astype(np.float64), at)
+    pts = scan.astype(np.float64)
+    level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
+    x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, guess[0], guess[1], guess[2],
+                                           ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
+    pose, H, _ = sub.match(pts, np.array([x, y, th]))
+    fine = sub.levels[-1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    wx = pose[0] + c * pts[:, 0] - s * pts[:, 1]
+    wy = pose[1] + s * pts[:, 0] + c * pts[:, 1]
+    j = np.floor((wx - fine.ox) / fine.res).astype(int)
+    i = np.floor((wy - fine.oy) / fine.res).astype(int)
+    inside = (i >= 0) & (j >= 0) & (i < fine.prob.shape[0]) & (j < fine.prob.shape[1])
+    hit = float(np.mean(fine.prob[i[inside], j[inside]] > 0.6)) * inside.mean() if inside.any() else 0.0
+    if not np.all(np.isfinite(H)):
+        return None
+    ev = np.linalg.eigvalsh(H)
+    if hit < ls.min_hit_ratio or ev[0] < ls.min_eigen * 1e-3 or np.linalg.eigvalsh(H[:2, :2])[0] < ls.min_eigen:
+        return None
+    return pose, hit
+
+
 def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings = MatcherSettings(),
                        ls: LoopSettings = LoopSettings()) -> list[tuple[int, int, np.ndarray, float]]:
     """(key a, key b, pose of b seen from a, hit ratio) for each accepted closure, indices into fe.key_index."""
@@ -60,27 +91,11 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         last_try = s_path[b]
         a = int(old[np.argmin(d)])
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
-        sub = Mapper(ms, sensor_xy, centre=(kp[a, 0], kp[a, 1]), half_m=20.0, grow=False)
-        for k in near:
-            sub.update(fe.key_points[k].astype(np.float64), kp[k])
-        pts = fe.key_points[b].astype(np.float64)
-        level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
-        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, kp[b, 0], kp[b, 1], kp[b, 2],
-                                         ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
-        pose, H, _ = sub.match(pts, np.array([x, y, th]))
-        fine = sub.levels[-1]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        wx = pose[0] + c * pts[:, 0] - s * pts[:, 1]
-        wy = pose[1] + s * pts[:, 0] + c * pts[:, 1]
-        j = np.floor((wx - fine.ox) / fine.res).astype(int)
-        i = np.floor((wy - fine.oy) / fine.res).astype(int)
-        inside = (i >= 0) & (j >= 0) & (i < fine.prob.shape[0]) & (j < fine.prob.shape[1])
-        hit = float(np.mean(fine.prob[i[inside], j[inside]] > 0.6)) * inside.mean() if inside.any() else 0.0
-        if not np.all(np.isfinite(H)):
+        found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,
+                                centre=kp[a])
+        if found is None:
             continue
-        ev = np.linalg.eigvalsh(H)
-        if hit < ls.min_hit_ratio or ev[0] < ls.min_eigen * 1e-3 or np.linalg.eigvalsh(H[:2, :2])[0] < ls.min_eigen:
-            continue
+        pose, hit = found
         if np.hypot(*(pose[:2] - kp[b, :2])) > ls.window_m * 1.5:
             continue
         out.append((a, b, relative(kp[a], pose), hit))

@@ -11,13 +11,13 @@ keyframes around it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
-from .loop_closure import LoopSettings, find_loop_closures, loop_edges
+from .loop_closure import LoopSettings, find_loop_closures, loop_edges, match_in_submap
 from .ground import ReliefMap
 from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along
 from .pose_graph import Edge, GpsPriors, compose, optimise, relative, wrap
@@ -56,6 +56,14 @@ class OfflineSettings:
     # ground a second pass changes nothing but which few beams are left out, which on the open scene
     # made single runs both better and worse (7 -> 18 cm once).
     ground_passes: int = 2
+    # The frame is the first scan's pose, but the scans after it are matched against a map of one
+    # scan, and the first map updates freeze a centimetre or two of that jitter into everything
+    # after. At the end the first scan is matched again, against the keyframes around it as the
+    # graph placed them, and the trajectory is shifted so that it starts where that scan lands
+    # (plaza 3.5 -> 2.5 cm, ramp 7-11 -> 3-4 cm as placed). The loop-closure gates decide whether
+    # the match is trusted; in the open scene they never are, and nothing moves.
+    reanchor: bool = True
+    reanchor_radius_m: float = 10.0
     ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
 
 
@@ -130,6 +138,28 @@ def _spread(fe: FrontEnd, nodes: np.ndarray, optimised: np.ndarray) -> np.ndarra
     return out
 
 
+def _reanchor(fe: FrontEnd, poses: np.ndarray, sensor_xy: np.ndarray, st: OfflineSettings) -> tuple[np.ndarray, bool]:
+    """The trajectory in the frame of the first scan as found in the final map (see reanchor)."""
+    keys = fe.key_index
+    if len(keys) < 3 or keys[0] != 0:
+        return poses, False
+    kp = poses[keys]
+    near = np.flatnonzero(np.hypot(kp[:, 0] - poses[0, 0], kp[:, 1] - poses[0, 1]) <= st.reanchor_radius_m)
+    near = near[near > 0]
+    if len(near) < 3:
+        return poses, False
+    found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[0], poses[0], sensor_xy,
+                            st.matcher, replace(st.loops, window_m=0.2, window_deg=2.0))
+    if found is None:
+        return poses, False
+    first, _ = found
+    # Only the position moves: a rotation estimated from one scan would turn the far end of the
+    # survey by more than it corrects near the start (0.02 degrees is 2 cm at 50 m).
+    out = poses.copy()
+    out[:, :2] -= first[:2] - poses[0, :2]
+    return out, True
+
+
 def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
                      gps: GpsInput | None = None, settings: OfflineSettings = OfflineSettings(),
                      ground: GroundInputs | None = None, progress: Progress | None = None) -> OfflineResult:
@@ -180,6 +210,9 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     report_progress(0.92)
     result = optimise(fe.poses[nodes], edges, priors)
     poses = _spread(fe, nodes, result.poses)
+    shifted = False
+    if st.reanchor and priors is None:  # with GPS priors the graph has fixed the frame on the Earth
+        poses, shifted = _reanchor(fe, poses, mount.mount[:2, 3], st)
     quality = fe.quality.copy()
     # Keyframe steps the graph pulled apart from what the matcher said: less trust in those poses.
     match_cost = result.edge_cost[:len(nodes) - 1]
@@ -198,6 +231,7 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         "gps_rms_m": float(np.sqrt(np.mean(result.gps_residual_m ** 2))) if len(result.gps_residual_m) else None,
         "ground_beams_left_out": float(fe.ground_beams.mean()),
         "passes": 1,
+        "reanchored": shifted,
     }
     parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
         + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
