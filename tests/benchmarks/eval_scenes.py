@@ -52,11 +52,11 @@ def main() -> None:
     print("| scene | seed | drive (m) | front end, without odometry (cm) | with odometry (cm) |"
           + (" back end, without odometry (cm) | with odometry (cm) |" if args.back_end else ""))
     print("|---|---|---|---|---|" + ("---|---|" if args.back_end else ""))
+    laps_of = {k: int(v) for k, v in (a.split("=") for a in args.laps)}
     t0 = time.perf_counter()
     for scene in args.scenes:
         for seed in args.seeds:
-            laps = dict((k, int(v)) for k, v in (a.split("=") for a in args.laps)).get(scene, 1)
-            survey, truth = simulate(SimOptions(scene=scene, seed=seed, laps=laps))
+            survey, truth = simulate(SimOptions(scene=scene, seed=seed, laps=laps_of.get(scene, 1)))
             h = survey.horizontal
             odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
             g = GroundInputs(survey.inclined, survey.rig.inclined)

@@ -263,7 +263,7 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no co
 def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen,
                    use_ground):  # pragma: no cover - numba
     """A scan's returns within [lo, hi] in base_link (x, y), without those that end on flat ground
-    when `use_ground` (placed at the guess x, y, th): matcher.scan_points and the ground test in
+    when `use_ground` (placed at the guess x, y, th): matcher.scan_xy and the ground test in
     one pass, because per scan their dozen numpy calls cost more than the work."""
     n = ranges.shape[0]
     out = np.empty((n, 2))

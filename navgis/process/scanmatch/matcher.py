@@ -61,18 +61,14 @@ def beam_directions(scans: LaserScans, mount: LaserMount) -> np.ndarray:
     return np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)]) @ mount.mount[:3, :3].T
 
 
-def scan_points(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings(),
-                directions: np.ndarray | None = None) -> np.ndarray:
-    """Valid returns of scan i in base_link (x, y, z), within the matcher's range limits."""
-    r = scans.ranges_m[i].astype(np.float64)
-    with np.errstate(invalid="ignore"):
-        ok = (r >= s.min_range_m) & (r <= s.max_range_m)  # NaN and inf compare False
-    d = beam_directions(scans, mount) if directions is None else directions
-    return r[ok, None] * d[ok] + mount.mount[:3, 3]
-
-
 def scan_xy(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = MatcherSettings()) -> np.ndarray:
-    return np.ascontiguousarray(scan_points(scans, mount, i, s)[:, :2])
+    """Valid returns of scan i in base_link (x, y), within the matcher's range limits."""
+    from . import kernels_numpy  # one scan at a time: the plain version costs no compilation
+
+    pts, _ = kernels_numpy.matcher_points(scans.ranges_m[i], beam_directions(scans, mount), mount.mount[:3, 3],
+                                          float(s.min_range_m), float(s.max_range_m), None, None, 0.0, 0.0, 1.0,
+                                          0.0, 0.0, 0.0, 0.0, 9, False)
+    return pts
 
 
 def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:

@@ -56,15 +56,15 @@ class OfflineSettings:
     # ground a second pass changes nothing but which few beams are left out, which on the open scene
     # made single runs both better and worse (7 -> 18 cm once).
     ground_passes: int = 2
+    ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
     # The frame is the first scan's pose, but the scans after it are matched against a map of one
     # scan, and the first map updates freeze a centimetre or two of that jitter into everything
     # after. At the end the first scan is matched again, against the keyframes around it as the
     # graph placed them, and the trajectory is shifted so that it starts where that scan lands
-    # (plaza 3.5 -> 2.5 cm, ramp 7-11 -> 3-4 cm as placed). The loop-closure gates decide whether
+    # (plaza 3.5 -> 2.5 cm, ramp 7-11 -> 3-5 cm as placed). The loop-closure gates decide whether
     # the match is trusted; in the open scene they never are, and nothing moves.
     reanchor: bool = True
     reanchor_radius_m: float = 10.0
-    ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
 
 
 @dataclass(frozen=True, eq=False)
