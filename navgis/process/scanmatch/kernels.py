@@ -81,7 +81,7 @@ def _dda_step(q, r, two_d, two_n):
 
 
 @numba.njit(cache=True)
-def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max):
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail):
     """Ray-trace one scan into the log-odds grid: every cell a ray crosses is free once, every
     endpoint cell occupied once, and an endpoint beats a crossing (order-independent, so that the
     numpy fallback, which works on all cells of all rays at once, gives the same grid).
@@ -89,6 +89,9 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     Rays are walked by integer DDA: step k of n = max(|dj|, |di|) is at j0 + round(k dj / n),
     rounded half up, in integers (exact in numba and numpy alike).
     (sx, sy): sensor origin in base_link. Keeps `prob` (1 - 1/(1+e^l)) current on touched cells only.
+    Rays to the first `n_rays` points are traced whole; to the rest (surface cells filled in
+    between returns) only over their last `tail` cells: what lies in front of a far wall between
+    two beams more than a cell apart, where no return's ray passes.
     """
     ny, nx = logodds.shape
     c, s = math.cos(th), math.sin(th)
@@ -115,12 +118,16 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
             continue
         dj, di = j1 - j0, i1 - i0
         n = max(abs(dj), abs(di))
-        # floor((2 step d + n) / 2n) kept as quotient and remainder: no division per cell.
+        if n == 0:
+            continue
+        first = 0 if k < n_rays else max(0, n - tail)
+        # floor((2 step d + n) / 2n) kept as quotient and remainder: no division per cell
+        # (Python's // and %, which numba keeps: the remainder is never negative).
         two_n = 2 * n
-        qj, rj = j0, n  # step 0: (0 + n) // 2n = 0, remainder n
-        qi, ri = i0, n
-        for step in range(n):
-            if step > 0:
+        qj, rj = j0 + (2 * first * dj + n) // two_n, (2 * first * dj + n) % two_n
+        qi, ri = i0 + (2 * first * di + n) // two_n, (2 * first * di + n) % two_n
+        for step in range(first, n):
+            if step > first:
                 qj, rj = _dda_step(qj, rj, 2 * dj, two_n)
                 qi, ri = _dda_step(qi, ri, 2 * di, two_n)
             j, i = qj, qi
@@ -261,12 +268,16 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no co
 
 @numba.njit(cache=True)
 def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen,
-                   use_ground):  # pragma: no cover - numba
-    """A scan's returns within [lo, hi] in base_link (x, y), without those that end on flat ground
-    when `use_ground` (placed at the guess x, y, th): matcher.scan_xy and the ground test in
-    one pass, because per scan their dozen numpy calls cost more than the work."""
+                   use_ground, vx, vy, vth, beam_dt):  # pragma: no cover - numba
+    """A scan's returns within [lo, hi] in base_link (x, y) at the scan's stamp, without those
+    that end on flat ground when `use_ground` (placed at the guess x, y, th): matcher.scan_xy and
+    the ground test in one pass, because per scan their dozen numpy calls cost more than the work.
+    Beam k left `k * beam_dt` after the stamp, while base_link moved at (vx, vy, vth) in its own
+    frame: each return is carried back to where base_link was at the stamp. Returns the points,
+    their beam numbers and how many returns were left out as ground."""
     n = ranges.shape[0]
     out = np.empty((n, 2))
+    beam = np.empty(n, dtype=np.int64)
     c, s = math.cos(th), math.sin(th)
     inv = 1.0 / res
     m = 0
@@ -275,15 +286,23 @@ def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, 
         r = np.float64(ranges[k])
         if not (r >= lo and r <= hi):  # NaN and inf compare False
             continue
-        bx = r * directions[k, 0] + offset[0]
-        by = r * directions[k, 1] + offset[1]
+        px = r * directions[k, 0] + offset[0]
+        py = r * directions[k, 1] + offset[1]
+        # a = vth * tau is at most a few hundredths of a radian: two terms of each series are exact
+        # to 1e-9 and cost a tenth of cos and sin (which at 1081 beams were a tenth of the front end)
+        tau = k * beam_dt
+        a = vth * tau
+        ca, sa = 1.0 - 0.5 * a * a, a - a * a * a / 6.0
+        bx = ca * px - sa * py + vx * tau
+        by = sa * px + ca * py + vy * tau
         if use_ground and _flat_one(zmin, zmax, ox, oy, inv, x + c * bx - s * by, y + s * bx + c * by, relief, min_seen):
             n_ground += 1
             continue
         out[m, 0] = bx
         out[m, 1] = by
+        beam[m] = k
         m += 1
-    return out[:m].copy(), n_ground
+    return out[:m].copy(), beam[:m].copy(), n_ground
 
 
 @numba.njit(cache=True)

@@ -134,7 +134,7 @@ def _endpoint_cells(pts, x, y, th, ox, oy, inv):
     return ej, ei
 
 
-def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max):
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail):
     """kernels.update_map on all cells of all rays at once: the same integer DDA, the same rule."""
     ny, nx = logodds.shape
     c, s = math.cos(th), math.sin(th)
@@ -145,16 +145,19 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
         return
     ej, ei = _endpoint_cells(pts, x, y, th, ox, oy, inv)
     inside = (ej >= 0) & (ei >= 0) & (ej < nx) & (ei < ny)
-    ej, ei = ej[inside], ei[inside]
+    whole = np.arange(len(pts)) < n_rays
+    ej, ei, whole = ej[inside], ei[inside], whole[inside]
     dj, di = ej - j0, ei - i0
     n = np.maximum(np.abs(dj), np.abs(di))
-    ray = np.repeat(np.arange(len(n)), n)
+    first = np.where(whole, 0, np.maximum(n - tail, 0))   # surface cells: the ray's last `tail` cells
+    count = n - first
+    ray = np.repeat(np.arange(len(n)), count)
     # floor((2 step d + n) / 2n) in float64: numerator and denominator are exact integers, so the
     # correctly rounded quotient is exact where it is an integer and at least 1/2n away from one
     # elsewhere; its floor is the integer division's, at a quarter of int64 division's cost.
     # In place throughout: on 100k cells a scan, temporaries cost as much as the arithmetic.
-    two_step = np.arange(int(n.sum()), dtype=np.float64)
-    two_step -= np.repeat((np.cumsum(n) - n).astype(np.float64), n)
+    two_step = np.arange(int(count.sum()), dtype=np.float64)
+    two_step -= np.repeat((np.cumsum(count) - count - first).astype(np.float64), count)
     two_step *= 2.0
     nn = n.astype(np.float64)[ray]
     two_n = nn * 2.0
@@ -244,17 +247,26 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):
     return out
 
 
-def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen, use_ground):
+def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen, use_ground,
+                   vx, vy, vth, beam_dt):
     """kernels.matcher_points."""
     r = ranges.astype(np.float64)
     ok = (r >= lo) & (r <= hi)  # NaN compares False, silently
     base = r[ok, None] * directions[ok, :2] + offset[:2]
+    if beam_dt != 0.0 and (vx != 0.0 or vy != 0.0 or vth != 0.0):
+        tau = np.flatnonzero(ok) * beam_dt
+        a = vth * tau
+        ca, sa = 1.0 - 0.5 * a * a, a - a * a * a / 6.0   # kernels.matcher_points' series
+        px, py = base[:, 0].copy(), base[:, 1].copy()
+        base[:, 0] = ca * px - sa * py + vx * tau
+        base[:, 1] = sa * px + ca * py + vy * tau
+    beam = np.flatnonzero(ok)
     if not use_ground:
-        return np.ascontiguousarray(base), 0
+        return np.ascontiguousarray(base), beam, 0
     c, s = math.cos(th), math.sin(th)
     wxy = base @ np.array([[c, s], [-s, c]]) + (x, y)
     on_ground = flat_places(zmin, zmax, ox, oy, res, wxy, relief, min_seen)
-    return np.ascontiguousarray(base[~on_ground]), int(on_ground.sum())
+    return np.ascontiguousarray(base[~on_ground]), beam[~on_ground], int(on_ground.sum())
 
 
 def voxel_first(pts, cell, stamp, half, scan_id):
