@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .map_points import fill_surfaces
 from .matcher import FrontEnd, Mapper, MatcherSettings
 from .pose_graph import Edge, relative
 
@@ -39,14 +40,16 @@ def _path_length(poses: np.ndarray) -> np.ndarray:
 
 def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarray, guess: np.ndarray,
                     sensor_xy: np.ndarray, ms: MatcherSettings, ls: LoopSettings,
-                    centre: np.ndarray | None = None, half_m: float = 20.0) -> tuple[np.ndarray, float] | None:
+                    centre: np.ndarray | None = None, half_m: float = 20.0,
+                    joins: list[np.ndarray] | None = None) -> tuple[np.ndarray, float] | None:
     """Where `scan` (base_link points) lies in a fresh submap of keyframe `points` at `poses`: a
     correlative search around `guess`, then Gauss-Newton. None unless most of the scan lands on
     the submap's walls and the match constrains all three directions."""
     cx, cy = (guess if centre is None else centre)[:2]
     sub = Mapper(ms, sensor_xy, centre=(float(cx), float(cy)), half_m=half_m, grow=False)
-    for p, at in zip(points, poses):
-        sub.update(p.astype(np.float64), at)
+    for k, (p, at) in enumerate(zip(points, poses)):
+        sub.update(fill_surfaces(p.astype(np.float64), ms.fill_chord_m, ms.fill_step_m,
+                                 None if joins is None else joins[k]), at, len(p))
     pts = scan.astype(np.float64)
     level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
     x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, guess[0], guess[1], guess[2],
@@ -92,7 +95,7 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         a = int(old[np.argmin(d)])
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,
-                                centre=kp[a])
+                                centre=kp[a], joins=[fe.key_joins[k] for k in near] if fe.key_joins else None)
         if found is None:
             continue
         pose, hit = found

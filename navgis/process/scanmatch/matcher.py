@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
 from .grid import GridLevel, logit
 from .ground import ReliefMap
+from .map_points import BeamLookup, fill_surfaces, kept_joins, to_world
 from .backend import DEFAULT as DEFAULT_BACKEND
 from .backend import kernels
 
@@ -53,6 +54,36 @@ class MatcherSettings:
     # over four seeds: 18 cm with nine, 8 with seven, 10 with six (open scene: 9.0, 8.2, 9.3).
     ground_min_seen: int = 7
     voxel_m: float = 0.1              # one point per cell for matching, so near objects (people) do not outvote far ones
+    # Beam k of a sweep leaves k * time_increment after the stamp: each return is carried back to
+    # where base_link was at the stamp, moving as the motion prior says (no-op where the format
+    # gives no time increment, as CARMEN). At 1 m/s the UTM-30LX's sweep spans 1.9 cm, and turning
+    # at 0.6 rad/s 0.65 degrees: the open scene's turns had 0.6 degree yaw errors without it.
+    deskew: bool = True
+    # Where the scan constrains a direction less than this per point (Hessian units; the angle's
+    # 25 times, i.e. 5 m of lever arm), the motion prior holds it. A good match's smallest
+    # eigenvalue is 1-10 per point, so this changes little there; at the open scene's turns, where
+    # a scan has 30 returns and one direction 0.03-0.1 per point, Gauss-Newton slid 2 m along it.
+    # As a fixed 100, not per point, it held the Intel log's 180-beam scans to its raw odometry
+    # (ATE 0.11 -> 4 m).
+    prior_floor: float = 100.0
+    # No map update from a scan matched more poorly than this (quality, see FrontEnd). Off: at 0.3
+    # it kept a slide out of the open scene's map (30 cm in its last turn), but the Intel log's
+    # 180-beam scans have lower quality throughout, and starved of updates it failed (0.11 -> 7 m).
+    min_update_quality: float = 0.0
+    # See map_points.py. Filling only where few returns ended on the ground: on a slope the car's
+    # pitch stretches what is ahead by 1/cos(pitch), and sharp filled walls locked that in (ramp,
+    # four seeds: 5.8 cm filled everywhere, 4.3 without the scans with over 30 ground returns).
+    fill_chord_m: float = 0.6
+    fill_step_m: float = 0.05
+    fill_max_ground_beams: int = 30
+    # The filled cells' own rays, over their last metres only: between two beams more than a cell
+    # apart (beyond 11 m at 0.25 degrees) no return's ray carves the free space in front of a wall,
+    # and without it the wall's face is a comb of free and unknown cells. Whole rays, there and
+    # back, cost a fifth of the front end's speed.
+    surface_ray_m: float = 6.0
+    confirm_updates: bool = True
+    confirm_margin_m: float = 0.15
+    confirm_margin_per_m: float = 0.02
 
 
 def beam_directions(scans: LaserScans, mount: LaserMount) -> np.ndarray:
@@ -65,10 +96,29 @@ def scan_xy(scans: LaserScans, mount: LaserMount, i: int, s: MatcherSettings = M
     """Valid returns of scan i in base_link (x, y), within the matcher's range limits."""
     from . import kernels_numpy  # one scan at a time: the plain version costs no compilation
 
-    pts, _ = kernels_numpy.matcher_points(scans.ranges_m[i], beam_directions(scans, mount), mount.mount[:3, 3],
+    pts, _, _ = kernels_numpy.matcher_points(scans.ranges_m[i], beam_directions(scans, mount), mount.mount[:3, 3],
                                           float(s.min_range_m), float(s.max_range_m), None, None, 0.0, 0.0, 1.0,
-                                          0.0, 0.0, 0.0, 0.0, 9, False)
+                                          0.0, 0.0, 0.0, 0.0, 9, False, 0.0, 0.0, 0.0, 0.0)
     return pts
+
+
+def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int], pose: tuple[float, float, float],
+             ranges: np.ndarray, lookup: BeamLookup, mapper: Mapper, key_points: list[np.ndarray],
+             key_joins: list[np.ndarray], s: MatcherSettings) -> int:
+    """Put the waiting keyframe (its returns, traced, and its surface cells) into the map without
+    what the scan at `pose` saw through, and leave the same out of its key points (the loop
+    closures' submaps). Returns how many points it left out."""
+    rays, surface, at, k = pending
+    pts = np.concatenate([rays, surface])
+    keep = ~lookup.seen_through(to_world(pts, at), pose, ranges, s.confirm_margin_m, s.confirm_margin_per_m)
+    mapper.update(np.ascontiguousarray(pts[keep]), np.array(at), int(keep[:len(rays)].sum()))
+    kp = key_points[k]
+    keep_k = ~lookup.seen_through(to_world(kp.astype(np.float64), at), pose, ranges, s.confirm_margin_m,
+                                  s.confirm_margin_per_m)
+    if not keep_k.all():
+        key_joins[k] = kept_joins(key_joins[k], keep_k)
+        key_points[k] = kp[keep_k]
+    return int(len(pts) - keep.sum())
 
 
 def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
@@ -105,7 +155,7 @@ class Mapper:
         H = np.zeros((3, 3))
         sq = 0.0
         # The motion prior as a Gaussian factor: Lambda (xi_prior - xi) joins the normal equations.
-        lam = np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts)
+        lam = np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts) + np.diag([1.0, 1.0, 25.0]) * s.prior_floor
         for level, n_iter in zip(self.levels, s.iterations):
             x, y, th, H, sq = self.k.gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
                                                  guess[0], guess[1], guess[2], s.max_angle_step_rad)
@@ -119,7 +169,12 @@ class Mapper:
         pose, H, _ = self.match(pts, np.array([x, y, th]))
         return pose, H
 
-    def update(self, pts: np.ndarray, pose: np.ndarray) -> None:
+    def update(self, pts: np.ndarray, pose: np.ndarray, n_rays: int | None = None) -> None:
+        """Whole rays to the first `n_rays` points (all by default); to the rest, surface cells
+        filled in between returns, only over their last `surface_ray_m` (see kernels.update_map)."""
+        if len(pts) == 0:
+            return
+        n_rays = len(pts) if n_rays is None else n_rays
         c, sn = math.cos(pose[2]), math.sin(pose[2])
         w = pts @ np.array([[c, sn], [-sn, c]]) + pose[:2]
         lo, hi = w.min(axis=0), w.max(axis=0)
@@ -127,8 +182,12 @@ class Mapper:
         for level in self.levels:
             if self.grow:
                 level.ensure(lo[0], lo[1], hi[0], hi[1])
+            # Every level gets the surface: leaving it to the finest (the UTM-30LX's beams are 11 cm
+            # apart at 25 m, within a 0.1 m cell) made the Intel log's 1-degree scans dotted on the
+            # coarse levels, and its ATE went from 0.12 to 3.8 m.
             self.k.update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
-                       pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0)
+                       pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0,
+                       n_rays, int(math.ceil(self.s.surface_ray_m / level.res)))
 
 
 @dataclass(frozen=True)
@@ -196,6 +255,8 @@ class FrontEnd:
     key_index: np.ndarray        # (m,) scans that updated the map
     key_points: list[np.ndarray]  # their points in base_link (voxel-filtered, float32)
     ground_beams: np.ndarray     # (n,) horizontal returns left out as ground
+    key_joins: list[np.ndarray] = field(default_factory=list)  # key point k and k+1 from neighbouring beams
+    transient_points: int = 0    # map points left out because a later scan saw through them
 
     def trajectory(self, source: str = "scan matching") -> Trajectory:
         return Trajectory.planar(self.stamp_ns, self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], self.quality, source)
@@ -211,14 +272,16 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
 
 def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
               settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None,
-              ground: GroundInputs | None = None, relief: ReliefMap | None = None) -> FrontEnd:
+              ground: GroundInputs | None = None, relief: ReliefMap | None = None,
+              start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> FrontEnd:
     """base_link pose at every scan of the horizontal laser, in the local frame of the first scan.
 
     `prior` (e.g. dead reckoning) supplies the motion between scans; without it the last motion
     is repeated (constant velocity). With `ground` (the inclined laser), horizontal beams that
     end on ground the inclined laser saw flat are not matched (see ground.py). `relief`: what the
     inclined laser saw over the whole survey, placed by an earlier pass; the sweeps are still
-    added as they come, placed by this pass. The poses are planar.
+    added as they come, placed by this pass. `start`: the first scan's pose in the frame of
+    `relief` (by default the frame is the first scan's). The poses are planar.
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
@@ -239,6 +302,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     inclined = _Inclined(ground, s, relief) if ground is not None and ground.scans is not None and len(ground.scans) else None
     key_index: list[int] = []
     key_points: list[np.ndarray] = []
+    key_joins: list[np.ndarray] = []   # key point k and k+1 came from beams with none left out between
     directions = beam_directions(scans, mount)
     k = mapper.k
     reach = s.max_range_m + float(np.abs(mount.mount[:2, 3]).max()) + 1.0
@@ -247,8 +311,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
 
     def voxels(pts: np.ndarray, i: int) -> np.ndarray:
         if vox_stamp is None or len(pts) == 0:
-            return pts
-        return np.ascontiguousarray(pts[k.voxel_first(pts, s.voxel_m, vox_stamp, vox_half, i)])
+            return np.arange(len(pts))
+        return k.voxel_first(pts, s.voxel_m, vox_stamp, vox_half, i)
 
     # The per-scan bookkeeping below is in Python floats: on 3-vectors each numpy call costs more
     # than its arithmetic, and at 40 Hz they added up to a third of the front end's time.
@@ -264,9 +328,14 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     px = py = pth = 0.0
     dt = 0.0
     stamp_list = stamps.tolist()
+    beam_dt = float(scans.spec.time_increment_s) if s.deskew else 0.0
+    from . import kernels_numpy as k_np  # a keyframe's voxels: one call per 0.4 m, no stamp grid needed
+    lookup = BeamLookup(directions, mount.mount[:2, 3])
+    pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
+    transients = 0
     for i in range(n):
         if i == 0:
-            gx = gy = gth = 0.0
+            gx, gy, gth = (float(v) for v in start)
         else:
             dt = (stamp_list[i] - stamp_list[i - 1]) * 1e-9
             if prior_dxy is not None:
@@ -281,15 +350,20 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             c, sn = math.cos(pth), math.sin(pth)
             gx, gy, gth = px + c * dlx - sn * dly, py + sn * dlx + c * dly, pth + dth
         guess = np.array([gx, gy, gth])
+        if i > 0 and dt > 0 and beam_dt > 0:  # base_link's velocity during the sweep, in its own frame
+            svx, svy, svth = dlx / dt, dly / dt, dth / dt
+        else:
+            svx = svy = svth = 0.0
         if inclined is not None:
             if i > 0:
                 inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
             rm = inclined.relief
-            pts, ground_beams[i] = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, rm.zmin, rm.zmax, rm.ox,
-                                                    rm.oy, rm.res, gx, gy, gth, s.ground_relief_m, s.ground_min_seen, True)
+            pts, beam, ground_beams[i] = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, rm.zmin, rm.zmax, rm.ox,
+                                                    rm.oy, rm.res, gx, gy, gth, s.ground_relief_m, s.ground_min_seen, True,
+                                                    svx, svy, svth, beam_dt)
         else:
-            pts, _ = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, no_relief, no_relief, 0.0, 0.0, 1.0,
-                                      gx, gy, gth, 0.0, 9, False)
+            pts, beam, _ = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, no_relief, no_relief, 0.0, 0.0, 1.0,
+                                      gx, gy, gth, 0.0, 9, False, svx, svy, svth, beam_dt)
         vox = None
         if i == 0:
             x, y, th = gx, gy, gth
@@ -297,7 +371,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             x, y, th = gx, gy, gth
             flagged[i] = True
         else:
-            vox = voxels(pts, i)
+            vox_i = voxels(pts, i)
+            vox = np.ascontiguousarray(pts[vox_i])
             pose, H, _ = mapper.match(vox, guess)
             if not np.all(np.isfinite(pose)) or math.hypot(pose[0] - gx, pose[1] - gy) > s.max_correction_m:
                 pose, H = mapper.recover(vox, guess)
@@ -340,16 +415,32 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         px, py, pth = x, y, th
         moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
                                         or abs(th - last_update[2]) > s.update_angle_rad)
-        if moved and len(pts) >= 20:
+        trusted = i == 0 or (not flagged[i] and quality[i] >= s.min_update_quality)
+        if moved and len(pts) >= 20 and trusted:
             if vox is None:
-                vox = voxels(pts, i)
+                vox_i = voxels(pts, i)
+                vox = np.ascontiguousarray(pts[vox_i])
             last_update = (x, y, th)
             # The filtered points also carve free space: near the car the full scan's rays overlap anyway.
-            mapper.update(vox, poses[i])
+            if s.fill_chord_m > 0 and ground_beams[i] <= s.fill_max_ground_beams:
+                # The returns and the surface between them, one point per finest cell (near the car
+                # the full scan puts ten returns in each).
+                surface = fill_surfaces(pts, s.fill_chord_m, s.fill_step_m, np.diff(beam) == 1)
+                surface = surface[k_np.voxel_first(surface, s.fill_step_m, None, 0, 0)]
+            else:
+                surface = vox[:0]
             key_index.append(i)
             key_points.append(vox.astype(np.float32))
+            key_joins.append(np.diff(beam[vox_i]) == np.diff(vox_i))
+            if s.confirm_updates and len(key_index) > 1:
+                if pending is not None:
+                    transients += _confirm(pending, (x, y, th), ranges[i], lookup, mapper, key_points, key_joins, s)
+                pending = (vox, surface, (x, y, th), len(key_index) - 1)
+            else:  # the first scan is the map: nothing later can confirm it before it is needed
+                mapper.update(np.ascontiguousarray(np.concatenate([vox, surface])), poses[i], len(vox))
         if progress is not None and i % 200 == 0:
             progress("localise", i / n)
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
-    return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams)
+    return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
+                    key_joins, transients)
