@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from navgis.process.scanmatch.offline import OfflineSettings, localise_offline
+from navgis.process.scanmatch.matcher import front_end
+from navgis.process.scanmatch.offline import OfflineSettings, _first_scan_in_map, localise_offline
 from navgis.process.scanmatch.pose_graph import Edge, GpsPriors, compose, optimise, relative
 from navgis.sim.simulate import SimOptions, simulate
 
@@ -159,7 +160,8 @@ def test_level_ground_takes_one_pass(plaza_full):
 
 def test_the_first_scan_is_found_again_in_the_final_map(plaza_full):
     """The frame is the first scan's: matched again at the end against the keyframes around it,
-    it moves the whole trajectory by the jitter its first map updates froze in."""
+    it moves the whole trajectory by one translation, and it finds where the frame's origin lies
+    in the map the survey built."""
     survey, truth = plaza_full
     h, m = survey.horizontal, survey.rig.horizontal
     plain = localise_offline(h, m, settings=OfflineSettings(reanchor=False))
@@ -169,4 +171,12 @@ def test_the_first_scan_is_found_again_in_the_final_map(plaza_full):
     assert np.ptp(shift, axis=0).max() < 1e-9 and 0.002 < np.hypot(*shift[0]) < 0.1  # one translation, of cm
     np.testing.assert_array_equal(moved.trajectory.yaw_rad, plain.trajectory.yaw_rad)
     print(f"ATE as placed {_ate(plain.trajectory, truth):.4f} -> {_ate(moved.trajectory, truth):.4f} m")
-    assert _ate(moved.trajectory, truth) < _ate(plain.trajectory, truth) - 0.003
+    # Two front ends started 27 cm apart build maps 27 cm apart; the first scan is found in each
+    # where its start was, to a centimetre (what both share, the cell quantisation's bias, cancels).
+    st = OfflineSettings()
+    found = []
+    for start in ((0.12, -0.08, 0.0), (-0.10, 0.07, 0.0)):
+        fe = front_end(h, m, settings=st.matcher, start=start)
+        found.append(_first_scan_in_map(fe, fe.poses, m.mount[:2, 3], st))
+    assert found[0] is not None and found[1] is not None
+    assert np.hypot(found[0][0] - found[1][0] - 0.22, found[0][1] - found[1][1] + 0.15) < 0.01

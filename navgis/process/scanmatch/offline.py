@@ -10,6 +10,7 @@ keyframes around it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -47,6 +48,11 @@ class OfflineSettings:
     # where the laser saw nothing. Tighter (0.1 m/m) made the open scene worse: 13.5 against 8.7 cm.
     odometry_sigma_per_m: float = 1.0
     odometry_sigma_rad_per_m: float = 0.5
+    # A keyframe step is a gap (its edge left to the odometry) only where the laser gave nothing for
+    # this long. A single failed match (a person crossing) used to make it one: the front end had
+    # already found the map again, and the odometry's steering bias then turned the graph (open
+    # scene: 4.6 -> 6.0 cm).
+    gap_s: float = 0.5
     match_sigma_m: float = 0.005            # front end between keyframes, at full quality (measured: ~4 cm
                                             # over 100 m on the plaza, so about 3 mm per 0.2 m step)
     match_sigma_per_m: float = 0.01
@@ -74,17 +80,21 @@ class OfflineResult:
     closures: int
     closure_candidates: int
     report: dict = field(default_factory=dict)
+    start_in_map: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the first scan's pose in this pass's map
 
 
 def _match_edges(fe: FrontEnd, nodes: np.ndarray, st: OfflineSettings) -> list[Edge]:
     edges = []
     p = fe.poses[nodes]
+    period = float(np.median(np.diff(fe.stamp_ns))) * 1e-9 if len(fe.stamp_ns) > 1 else 0.0
     for k in range(len(nodes) - 1):
         a, b = nodes[k], nodes[k + 1]
         d = relative(p[k], p[k + 1])
         dist = float(np.hypot(d[0], d[1]))
-        q = float(fe.quality[a + 1:b + 1].min()) if b > a else 1.0
-        gap = bool(fe.flagged[a + 1:b + 1].any())
+        fl = fe.flagged[a + 1:b + 1]
+        seen = fe.quality[a + 1:b + 1][~fl]   # flagged poses have quality 0 by definition
+        q = float(seen.min()) if len(seen) else (1.0 if b == a else 0.0)
+        gap = bool(fl.sum() * period > st.gap_s)
         scale = 1.0 / max(q, 0.05)
         sxy = (st.match_sigma_m + st.match_sigma_per_m * dist) * scale
         sth = (0.002 + 0.02 * abs(d[2])) * scale
@@ -138,26 +148,34 @@ def _spread(fe: FrontEnd, nodes: np.ndarray, optimised: np.ndarray) -> np.ndarra
     return out
 
 
-def _reanchor(fe: FrontEnd, poses: np.ndarray, sensor_xy: np.ndarray, st: OfflineSettings) -> tuple[np.ndarray, bool]:
-    """The trajectory in the frame of the first scan as found in the final map (see reanchor)."""
+def _first_scan_in_map(fe: FrontEnd, poses: np.ndarray, sensor_xy: np.ndarray, st: OfflineSettings) -> np.ndarray | None:
+    """Where the first scan lies in the final map (see reanchor), or None where the gates refuse."""
     keys = fe.key_index
     if len(keys) < 3 or keys[0] != 0:
-        return poses, False
+        return None
     kp = poses[keys]
     near = np.flatnonzero(np.hypot(kp[:, 0] - poses[0, 0], kp[:, 1] - poses[0, 1]) <= st.reanchor_radius_m)
     near = near[near > 0]
     if len(near) < 3:
-        return poses, False
+        return None
     found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[0], poses[0], sensor_xy,
-                            st.matcher, replace(st.loops, window_m=0.2, window_deg=2.0))
-    if found is None:
-        return poses, False
-    first, _ = found
-    # Only the position moves: a rotation estimated from one scan would turn the far end of the
-    # survey by more than it corrects near the start (0.02 degrees is 2 cm at 50 m).
-    out = poses.copy()
-    out[:, :2] -= first[:2] - poses[0, :2]
-    return out, True
+                            st.matcher, replace(st.loops, window_m=0.2, window_deg=2.0),
+                            joins=[fe.key_joins[k] for k in near] if fe.key_joins else None)
+    return None if found is None else found[0]
+
+
+def _in_first_scan_frame(poses: np.ndarray, origin_xy: np.ndarray) -> np.ndarray:
+    """The trajectory in the frame whose origin is the first scan's position `origin_xy` and whose
+    x axis is its heading as this pass placed it. Only the position comes from re-matching the first
+    scan: a rotation estimated from one scan would turn the far end of the survey by more than it
+    corrects near the start (0.02 degrees is 2 cm at 50 m)."""
+    th0 = float(poses[0, 2])
+    c, s = math.cos(th0), math.sin(th0)
+    d = poses[:, :2] - origin_xy
+    out = np.empty_like(poses)
+    out[:, 0], out[:, 1] = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    out[:, 2] = poses[:, 2] - th0
+    return out
 
 
 def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
@@ -167,21 +185,30 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
     st = settings
     passes = max(st.ground_passes, 1) if ground is not None else 1
-    result = _one_pass(scans, mount, prior, gps, st, ground, None, progress, 0.0, 1.0 / passes)
+    result = _one_pass(scans, mount, prior, gps, st, ground, None, progress, 0.0, 1.0 / passes, passes == 1)
     for k in range(1, passes):
-        if result.front.ground_beams.mean() < st.ground_pass_min_beams:
+        if _level(result.front, st):
             break
         relief = relief_along(ground, result.trajectory, st.matcher)
-        result = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes)
+        # The relief lies in the last pass's map frame, where the first scan was found at `start`:
+        # this pass starts there, so that its map and the relief agree.
+        result = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes,
+                           k == passes - 1, result.start_in_map)
         result.report["passes"] = k + 1
     if progress is not None:
         progress("localise", 1.0)
     return result
 
 
+def _level(fe: FrontEnd, st: OfflineSettings) -> bool:
+    """Too few level beams ended on the ground for another pass to change anything."""
+    return bool(fe.ground_beams.mean() < st.ground_pass_min_beams)
+
+
 def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gps: GpsInput | None,
               st: OfflineSettings, ground: GroundInputs | None, relief: ReliefMap | None,
-              progress: Progress | None, f0: float, f1: float) -> OfflineResult:
+              progress: Progress | None, f0: float, f1: float, last_pass: bool,
+              start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OfflineResult:
     def report_progress(f: float) -> None:
         if progress is not None:
             progress("localise", f0 + (f1 - f0) * f)
@@ -189,7 +216,7 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     def fe_progress(stage: str, f: float) -> None:
         report_progress(0.8 * f)
 
-    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief)
+    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief, start)
     nodes = fe.key_index
     if len(nodes) < 2 or nodes[0] != 0:
         nodes = np.unique(np.concatenate([[0], nodes, [len(fe.poses) - 1]]))
@@ -210,9 +237,18 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     report_progress(0.92)
     result = optimise(fe.poses[nodes], edges, priors)
     poses = _spread(fe, nodes, result.poses)
-    shifted = False
+    # The first scan's position in this pass's map: where re-matching it finds it, else where the
+    # front end started. Only the pass whose trajectory is the answer moves into the first scan's
+    # frame; an earlier one places the relief for the next, which starts there (see localise_offline).
+    first = None
     if st.reanchor and priors is None:  # with GPS priors the graph has fixed the frame on the Earth
-        poses, shifted = _reanchor(fe, poses, mount.mount[:2, 3], st)
+        first = _first_scan_in_map(fe, poses, mount.mount[:2, 3], st)
+    origin = poses[0, :2].copy() if first is None else np.asarray(first[:2], dtype=np.float64)
+    start_in_map = (float(origin[0]), float(origin[1]), float(poses[0, 2]))
+    final = last_pass or _level(fe, st)
+    shifted = first is not None and final
+    if final and priors is None:
+        poses = _in_first_scan_frame(poses, origin)
     quality = fe.quality.copy()
     # Keyframe steps the graph pulled apart from what the matcher said: less trust in those poses.
     match_cost = result.edge_cost[:len(nodes) - 1]
@@ -232,8 +268,9 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         "ground_beams_left_out": float(fe.ground_beams.mean()),
         "passes": 1,
         "reanchored": shifted,
+        "transient_points": int(fe.transient_points),
     }
     parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
         + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
     traj = Trajectory.planar(fe.stamp_ns, poses[:, 0], poses[:, 1], poses[:, 2], quality, " + ".join(parts))
-    return OfflineResult(traj, fe, len(closures), candidates, report)
+    return OfflineResult(traj, fe, len(closures), candidates, report, start_in_map)
