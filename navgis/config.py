@@ -38,6 +38,12 @@ class LocalisationConfig(_Section):
     gps_sigma_m: float = Field(2.5, gt=0, le=100, description="Scan matching: GPS fix standard deviation in the pose graph.")
     ground_filter: bool = Field(True, description="Scan matching: leave out horizontal returns that ended on ground "
                                                   "the inclined laser saw flat (ramps, banks, people who moved).")
+    deskew: bool = Field(True, description="Scan matching: place each return of a sweep where base_link was when that beam "
+                                           "left (the UTM-30LX takes 19 ms a sweep; turning, that is 0.6 degrees).")
+    transient_filter: bool = Field(True, description="Scan matching: keep out of the map what the next keyframe's beams "
+                                                     "passed through (people walking by).")
+    fill_surfaces: bool = Field(True, description="Scan matching: mark the map's cells between neighbouring returns on one "
+                                                  "surface, so that a far wall is a line, not dots 10-20 cm apart.")
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
                                                           "with the inclined laser's relief of the whole survey, where many "
                                                           "level beams ended on the ground (ramp scene: 30 -> 8 cm); "

@@ -73,7 +73,9 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
 
     settings = OfflineSettings(
         matcher=MatcherSettings(prior_weight=loc.prior_weight if odometry is not None else 0.0,
-                                update_distance_m=loc.map_update_distance_m),
+                                update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
+                                confirm_updates=loc.transient_filter,
+                                fill_chord_m=MatcherSettings.fill_chord_m if loc.fill_surfaces else 0.0),
         loop_closure=loc.loop_closure, use_gps=loc.gps_priors, ground_passes=loc.ground_passes)
     ground = None
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
