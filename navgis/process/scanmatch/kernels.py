@@ -289,7 +289,7 @@ def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, 
         px = r * directions[k, 0] + offset[0]
         py = r * directions[k, 1] + offset[1]
         # a = vth * tau is at most a few hundredths of a radian: two terms of each series are exact
-        # to 1e-9 and cost a tenth of cos and sin (which at 1081 beams were a tenth of the front end)
+        # to 1e-9, and written out they are the same floats in the numpy fallback
         tau = k * beam_dt
         a = vth * tau
         ca, sa = 1.0 - 0.5 * a * a, a - a * a * a / 6.0

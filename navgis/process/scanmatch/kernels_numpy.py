@@ -253,14 +253,14 @@ def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, 
     r = ranges.astype(np.float64)
     ok = (r >= lo) & (r <= hi)  # NaN compares False, silently
     base = r[ok, None] * directions[ok, :2] + offset[:2]
+    beam = np.flatnonzero(ok)
     if beam_dt != 0.0 and (vx != 0.0 or vy != 0.0 or vth != 0.0):
-        tau = np.flatnonzero(ok) * beam_dt
+        tau = beam * beam_dt
         a = vth * tau
         ca, sa = 1.0 - 0.5 * a * a, a - a * a * a / 6.0   # kernels.matcher_points' series
         px, py = base[:, 0].copy(), base[:, 1].copy()
         base[:, 0] = ca * px - sa * py + vx * tau
         base[:, 1] = sa * px + ca * py + vy * tau
-    beam = np.flatnonzero(ok)
     if not use_ground:
         return np.ascontiguousarray(base), beam, 0
     c, s = math.cos(th), math.sin(th)

@@ -95,7 +95,7 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         a = int(old[np.argmin(d)])
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,
-                                centre=kp[a], joins=[fe.key_joins[k] for k in near] if fe.key_joins else None)
+                                centre=kp[a], joins=fe.joins_of(near))
         if found is None:
             continue
         pose, hit = found

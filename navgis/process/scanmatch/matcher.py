@@ -59,12 +59,11 @@ class MatcherSettings:
     # gives no time increment, as CARMEN). At 1 m/s the UTM-30LX's sweep spans 1.9 cm, and turning
     # at 0.6 rad/s 0.65 degrees: the open scene's turns had 0.6 degree yaw errors without it.
     deskew: bool = True
-    # Where the scan constrains a direction less than this per point (Hessian units; the angle's
-    # 25 times, i.e. 5 m of lever arm), the motion prior holds it. A good match's smallest
-    # eigenvalue is 1-10 per point, so this changes little there; at the open scene's turns, where
-    # a scan has 30 returns and one direction 0.03-0.1 per point, Gauss-Newton slid 2 m along it.
-    # As a fixed 100, not per point, it held the Intel log's 180-beam scans to its raw odometry
-    # (ATE 0.11 -> 4 m).
+    # Where the scan constrains a direction less than this (Hessian units, the whole scan's; the
+    # angle's 25 times, i.e. 5 m of lever arm), the motion prior holds it. A good match's smallest
+    # eigenvalue is 500-5000, so this changes little there; at the open scene's turns, where a scan
+    # has 30 returns and one direction 1-4, Gauss-Newton slid 2 m along it. Scaled by the number of
+    # points instead (0.25 each), it failed the open scene once (50 m) and the Intel log (1.6 m).
     prior_floor: float = 100.0
     # No map update from a scan matched more poorly than this (quality, see FrontEnd). Off: at 0.3
     # it kept a slide out of the open scene's map (30 cm in its last turn), but the Intel log's
@@ -112,12 +111,10 @@ def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], 
     pts = np.concatenate([rays, surface])
     keep = ~lookup.seen_through(to_world(pts, at), pose, ranges, s.confirm_margin_m, s.confirm_margin_per_m)
     mapper.update(np.ascontiguousarray(pts[keep]), np.array(at), int(keep[:len(rays)].sum()))
-    kp = key_points[k]
-    keep_k = ~lookup.seen_through(to_world(kp.astype(np.float64), at), pose, ranges, s.confirm_margin_m,
-                                  s.confirm_margin_per_m)
-    if not keep_k.all():
-        key_joins[k] = kept_joins(key_joins[k], keep_k)
-        key_points[k] = kp[keep_k]
+    keep_rays = keep[:len(rays)]   # the key points are these returns, stored as float32
+    if not keep_rays.all():
+        key_joins[k] = kept_joins(key_joins[k], keep_rays)
+        key_points[k] = key_points[k][keep_rays]
     return int(len(pts) - keep.sum())
 
 
@@ -258,6 +255,10 @@ class FrontEnd:
     key_joins: list[np.ndarray] = field(default_factory=list)  # key point k and k+1 from neighbouring beams
     transient_points: int = 0    # map points left out because a later scan saw through them
 
+    def joins_of(self, keys: np.ndarray) -> list[np.ndarray] | None:
+        """key_joins of these keyframes, for a submap (None where the front end kept none)."""
+        return [self.key_joins[k] for k in keys] if self.key_joins else None
+
     def trajectory(self, source: str = "scan matching") -> Trajectory:
         return Trajectory.planar(self.stamp_ns, self.poses[:, 0], self.poses[:, 1], self.poses[:, 2], self.quality, source)
 
@@ -329,7 +330,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     dt = 0.0
     stamp_list = stamps.tolist()
     beam_dt = float(scans.spec.time_increment_s) if s.deskew else 0.0
-    from . import kernels_numpy as k_np  # a keyframe's voxels: one call per 0.4 m, no stamp grid needed
     lookup = BeamLookup(directions, mount.mount[:2, 3])
     pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
     transients = 0
@@ -425,8 +425,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             if s.fill_chord_m > 0 and ground_beams[i] <= s.fill_max_ground_beams:
                 # The returns and the surface between them, one point per finest cell (near the car
                 # the full scan puts ten returns in each).
-                surface = fill_surfaces(pts, s.fill_chord_m, s.fill_step_m, np.diff(beam) == 1)
-                surface = surface[k_np.voxel_first(surface, s.fill_step_m, None, 0, 0)]
+                surface = voxel_filter(fill_surfaces(pts, s.fill_chord_m, s.fill_step_m, np.diff(beam) == 1),
+                                       s.fill_step_m)
             else:
                 surface = vox[:0]
             key_index.append(i)

@@ -160,7 +160,7 @@ def _first_scan_in_map(fe: FrontEnd, poses: np.ndarray, sensor_xy: np.ndarray, s
         return None
     found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[0], poses[0], sensor_xy,
                             st.matcher, replace(st.loops, window_m=0.2, window_deg=2.0),
-                            joins=[fe.key_joins[k] for k in near] if fe.key_joins else None)
+                            joins=fe.joins_of(near))
     return None if found is None else found[0]
 
 
