@@ -12,73 +12,76 @@ import math
 import numpy as np
 
 
-_last_scan: list = [None, None, None, 0.0]
+_last_scan: list = [None, None, 0.0]
 
 
 def _per_scan(pts):
-    """The points as rows (x, y, 1) and (x, y), and their reach, shared by the three levels of one
-    match (the same array object): built per level they cost a tenth of the matching."""
+    """The points as rows (x, y, 1), and their reach, shared by the three levels of one match
+    (the same array object): built per level they cost a tenth of the matching."""
     if _last_scan[0] is not pts:
-        t = np.ascontiguousarray(pts.T)
-        _last_scan[:] = [pts, np.vstack([t, np.ones(len(pts))]), t,
-                         float(np.sqrt((pts ** 2).sum(axis=1).max())) if len(pts) else 0.0]
-    return _last_scan[1], _last_scan[2], _last_scan[3]
+        h = np.empty((3, len(pts)))
+        h[:2] = pts.T
+        h[2] = 1.0
+        _last_scan[:] = [pts, h, float(np.sqrt((h[0] * h[0] + h[1] * h[1]).max())) if len(pts) else 0.0]
+    return _last_scan[1], _last_scan[2]
 
 
 class _Level:
     """What every step on one grid shares: numpy's per-call overhead (a few µs, more than the
     arithmetic at a few hundred points) makes even a tuple-to-array conversion count. The points
-    are kept as rows (2, N) and (3, N), so that every array below is contiguous."""
+    are kept as rows (3, N), so that every array below is contiguous."""
 
     def __init__(self, prob, ox, oy, res, pts):
         ny, nx = prob.shape
         self.flat, self.ox, self.oy, self.inv, self.nx, self.ny = prob.reshape(-1), ox, oy, 1.0 / res, nx, ny
         self.hi = np.array([[nx - 1], [ny - 1]], dtype=np.float64)
-        self.pts_h, self.pts_t, reach_m = _per_scan(pts)
+        self.pts_h, reach_m = _per_scan(pts)
         self.reach = reach_m / res + 1.0
-        self.a = np.zeros((2, 3))
-        self.r = np.zeros((2, 2))
+        self.a = np.zeros((4, 3))
+        self.stride = np.array([1.0, float(nx)])
 
     def step(self, x, y, th):
         """kernels.gauss_newton_step over all points at once: one product places every point in
-        cell units, four gathers take the corners, one product sums H, b and the squared residual."""
+        cell units and turns it into the map's axes, four gathers take the corners, one product
+        sums H, b and the squared residual."""
         c, s, inv = math.cos(th), math.sin(th), self.inv
-        a, rot = self.a, self.r
+        a = self.a
         a[0, 0], a[0, 1], a[1, 0], a[1, 1] = c * inv, -s * inv, s * inv, c * inv
         a[0, 2], a[1, 2] = (x - self.ox) * inv - 0.5, (y - self.oy) * inv - 0.5
-        f = a @ self.pts_h                               # (2, N): column, row
-        w = self.pts_t
+        a[2, 0], a[2, 1], a[3, 0], a[3, 1] = c, -s, s, c
+        fw = np.dot(a, self.pts_h)                       # (4, N): column, row; then the rotated point
+        f = fw[:2]
         # every point lies within `reach` cells of the pose: when that circle is inside, so are they;
         # else a cell and its +1 neighbours must be inside (and f >= 0, where truncation is floor)
         if not (self.reach < a[0, 2] < self.nx - self.reach and self.reach < a[1, 2] < self.ny - self.reach) and (
                 f.min() < 0 or not (f < self.hi).all()):
-            ok = (f >= 0).all(axis=0) & (f < self.hi).all(axis=0)
-            f, w = f[:, ok], w[:, ok]
+            fw = fw[:, (f >= 0).all(axis=0) & (f < self.hi).all(axis=0)]
+            f = fw[:2]
         whole = np.trunc(f)
         a_, b_ = f - whole
-        cell = whole.astype(np.intp)
+        # the flat index as a product of exact integers in float64: one cast instead of three int ops
+        k = np.dot(self.stride, whole).astype(np.intp)
         flat, nx = self.flat, self.nx
-        k = cell[1] * nx
-        k += cell[0]
-        # four gathers of contiguous corners: an (N, 4) index built by broadcasting cost twice as much
+        # four gathers of contiguous corners: an (N, 4) index built by broadcasting, or a strided
+        # (2, 2) view of the grid, cost twice as much
         m00, m01, m10, m11 = flat[k], flat[k + 1], flat[k + nx], flat[k + (nx + 1)]  # float32, as numba reads them
-        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, -s, s, c
-        wx, wy = rot @ w                                 # the points in the map's axes
         dx0 = m01 - m00
         dy0 = m10 - m00
+        cross = m11 - m10
+        cross -= dx0                                     # the bilinear's a b term
         jr = np.empty((4, len(k)))
         gx, gy, gth, val = jr
-        np.multiply(b_, (m11 - m10) - dx0, out=gx)
+        np.multiply(b_, cross, out=gx)
         gx += dx0
-        np.multiply(a_, (m11 - m01) - dy0, out=gy)
+        np.multiply(a_, cross, out=gy)
         gy += dy0
-        np.multiply(gy, wx, out=gth)
-        gth -= gx * wy
+        np.multiply(gy, fw[2], out=gth)
+        gth -= gx * fw[3]
         np.multiply(a_, dx0, out=val)
         val += m00
         val += b_ * gy
         val -= 1.0                                      # minus the residual 1 - M(S(xi))
-        return jr @ jr.T, int(len(k))
+        return np.dot(jr, jr.T), int(len(k))
 
 
 def _scaled(m, inv):
@@ -149,36 +152,42 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     ej, ei, whole = ej[inside], ei[inside], whole[inside]
     dj, di = ej - j0, ei - i0
     n = np.maximum(np.abs(dj), np.abs(di))
-    first = np.where(whole, 0, np.maximum(n - tail, 0))   # surface cells: the ray's last `tail` cells
+    first = np.where(whole, 0, np.maximum(n - tail, 0))
     count = n - first
-    ray = np.repeat(np.arange(len(n)), count)
-    # floor((2 step d + n) / 2n) in float64: numerator and denominator are exact integers, so the
-    # correctly rounded quotient is exact where it is an integer and at least 1/2n away from one
-    # elsewhere; its floor is the integer division's, at a quarter of int64 division's cost.
-    # In place throughout: on 100k cells a scan, temporaries cost as much as the arithmetic.
-    two_step = np.arange(int(count.sum()), dtype=np.float64)
-    two_step -= np.repeat((np.cumsum(count) - count - first).astype(np.float64), count)
-    two_step *= 2.0
-    nn = n.astype(np.float64)[ray]
-    two_n = nn * 2.0
-    along = []
-    for dd in (dj, di):
-        t = dd.astype(np.float64)[ray]
-        t *= two_step
-        t += nn
-        t /= two_n
-        along.append(np.floor(t, out=t).astype(np.intp))
-    crossed = along[1]
-    crossed += i0
-    crossed *= nx
-    crossed += along[0]
-    crossed += j0
+    # The DDA's floor((2 step d + n) / 2n) is step * sign(d) along the major axis (|d| = n), so only
+    # the minor axis needs it. In float64, not int64, whose division costs four times as much:
+    # numerator and denominator are exact integers, so the correctly rounded quotient is exact
+    # where it is an integer and at least 1/2n away from one elsewhere, and its floor is the
+    # integer division's. Each cell is then start + step * major stride + minor * minor stride
+    # (exact below 2^53), cast once; in place throughout, as temporaries cost as much as the arithmetic.
+    major_j = np.abs(dj) >= np.abs(di)
+    sgn_j, sgn_i = np.sign(dj), np.sign(di)
+    major_stride = np.where(major_j, sgn_j, sgn_i * nx).astype(np.float64)
+    minor_stride = np.where(major_j, nx, 1).astype(np.float64)
+    minor_d = np.where(major_j, di, dj).astype(np.float64)
+    nf = n.astype(np.float64)
+    step = np.arange(int(count.sum()), dtype=np.float64)
+    step -= np.repeat((np.cumsum(count) - count - first).astype(np.float64), count)
+    # (step d + n/2) / n: numerator and denominator halved, the same quotient
+    minor = np.repeat(minor_d, count)
+    minor *= step
+    minor += np.repeat(nf * 0.5, count)
+    minor /= np.repeat(nf, count)
+    np.floor(minor, out=minor)
+    minor *= np.repeat(minor_stride, count)
+    step *= np.repeat(major_stride, count)
+    step += minor
+    step += float(i0 * nx + j0)
+    crossed = step.astype(np.intp)
     ends = ei * nx + ej
     flat_stamp, flat_l, flat_p = stamp.reshape(-1), logodds.reshape(-1), prob.reshape(-1)
-    end_mark = 3 * scan_id + 1
-    flat_stamp[ends] = end_mark
-    crossed = crossed[flat_stamp[crossed] != end_mark]
-    # A cell listed twice gets the same value twice: each is updated once, without sorting for unique.
+    # Rays overlap (each cell is listed 2-8 times): each listing writes its own position, negative
+    # so that no mark of a scan equals it; the endpoints then overwrite theirs, and a listing that
+    # still finds its own position is the last of a crossed cell that is no endpoint.
+    pos = np.arange(-1, -1 - len(crossed), -1, dtype=stamp.dtype)
+    flat_stamp[crossed] = pos
+    flat_stamp[ends] = 3 * scan_id + 1
+    crossed = crossed[flat_stamp[crossed] == pos]
     lf = flat_l[crossed].astype(np.float64)             # float64 then stored, as numba does
     lf += l_free
     np.maximum(lf, -l_max, out=lf)
@@ -231,42 +240,55 @@ def insert_relief(zmin, zmax, ox, oy, res, xyz):
 
 
 def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):
-    """kernels.flat_places. Unseen cells hold +inf (lowest) and -inf (highest), so the minimum and
-    maximum over the 3x3 leave them out by themselves."""
+    """kernels.flat_places."""
+    return _flat(zmin, zmax, ox, oy, res, xy[:, 0], xy[:, 1], relief, min_seen)
+
+
+def _flat(zmin, zmax, ox, oy, res, wx, wy, relief, min_seen):
+    """Unseen cells hold +inf (lowest) and -inf (highest), so the minimum and maximum over the 3x3
+    leave them out by themselves."""
     ny, nx = zmin.shape
     inv = 1.0 / res
-    j = np.floor((xy[:, 0] - ox) * inv).astype(np.int64)
-    i = np.floor((xy[:, 1] - oy) * inv).astype(np.int64)
-    out = np.zeros(len(xy), dtype=bool)
+    j = np.floor((wx - ox) * inv).astype(np.int64)
+    i = np.floor((wy - oy) * inv).astype(np.int64)
+    out = np.zeros(len(wx), dtype=bool)
     ok = (i >= 1) & (j >= 1) & (i < ny - 1) & (j < nx - 1)
     # (9, N): the reductions then run across rows, which numpy does far faster than along short rows
     idx = np.array([-nx - 1, -nx, -nx + 1, -1, 0, 1, nx - 1, nx, nx + 1])[:, None] + (i[ok] * nx + j[ok])
     lo, hi = zmin.reshape(-1)[idx], zmax.reshape(-1)[idx]
     seen = lo <= hi
-    out[ok] = seen[4] & (np.count_nonzero(seen, axis=0) >= min_seen) & (hi.max(axis=0) - lo.min(axis=0) < relief)
+    # a byte sum counts the nine at a third of count_nonzero's cost
+    n_seen = seen.view(np.uint8).sum(axis=0, dtype=np.uint8)
+    out[ok] = seen[4] & (n_seen >= min_seen) & (hi.max(axis=0) - lo.min(axis=0) < relief)
     return out
 
 
 def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen, use_ground,
                    vx, vy, vth, beam_dt):
-    """kernels.matcher_points."""
+    """kernels.matcher_points, on columns: the same expressions in the same order, so the same floats."""
     r = ranges.astype(np.float64)
-    ok = (r >= lo) & (r <= hi)  # NaN compares False, silently
-    base = r[ok, None] * directions[ok, :2] + offset[:2]
-    beam = np.flatnonzero(ok)
+    beam = np.flatnonzero((r >= lo) & (r <= hi))  # NaN compares False, silently
+    r = r[beam]
+    bx = r * directions[beam, 0]
+    bx += offset[0]
+    by = r * directions[beam, 1]
+    by += offset[1]
     if beam_dt != 0.0 and (vx != 0.0 or vy != 0.0 or vth != 0.0):
         tau = beam * beam_dt
         a = vth * tau
         ca, sa = 1.0 - 0.5 * a * a, a - a * a * a / 6.0   # kernels.matcher_points' series
-        px, py = base[:, 0].copy(), base[:, 1].copy()
-        base[:, 0] = ca * px - sa * py + vx * tau
-        base[:, 1] = sa * px + ca * py + vy * tau
-    if not use_ground:
-        return np.ascontiguousarray(base), beam, 0
-    c, s = math.cos(th), math.sin(th)
-    wxy = base @ np.array([[c, s], [-s, c]]) + (x, y)
-    on_ground = flat_places(zmin, zmax, ox, oy, res, wxy, relief, min_seen)
-    return np.ascontiguousarray(base[~on_ground]), beam[~on_ground], int(on_ground.sum())
+        bx, by = ca * bx - sa * by + vx * tau, sa * bx + ca * by + vy * tau
+    if use_ground:
+        c, s = math.cos(th), math.sin(th)
+        keep = ~_flat(zmin, zmax, ox, oy, res, x + c * bx - s * by, y + s * bx + c * by, relief, min_seen)
+        n_ground = len(beam) - int(np.count_nonzero(keep))
+        bx, by, beam = bx[keep], by[keep], beam[keep]
+    else:
+        n_ground = 0
+    out = np.empty((len(beam), 2))
+    out[:, 0] = bx
+    out[:, 1] = by
+    return out, beam, n_ground
 
 
 def voxel_first(pts, cell, stamp, half, scan_id):
