@@ -144,6 +144,7 @@ class Mapper:
         self.sensor = np.asarray(sensor_xy, dtype=np.float64)
         self.l_occ, self.l_free = logit(settings.p_hit), logit(settings.p_miss)
         self.updates = 0
+        self._lam_floor = np.diag([1.0, 1.0, 25.0]) * settings.prior_floor   # built per scan it cost 4 % of the front end
 
     def match(self, pts: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Coarse to fine Gauss-Newton from `guess`; returns pose, the finest Hessian and residual."""
@@ -152,7 +153,8 @@ class Mapper:
         H = np.zeros((3, 3))
         sq = 0.0
         # The motion prior as a Gaussian factor: Lambda (xi_prior - xi) joins the normal equations.
-        lam = np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts) + np.diag([1.0, 1.0, 25.0]) * s.prior_floor
+        lam = self._lam_floor if s.prior_weight == 0 else (
+            np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts) + self._lam_floor)
         for level, n_iter in zip(self.levels, s.iterations):
             x, y, th, H, sq = self.k.gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
                                                  guess[0], guess[1], guess[2], s.max_angle_step_rad)
@@ -374,9 +376,11 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             vox_i = voxels(pts, i)
             vox = np.ascontiguousarray(pts[vox_i])
             pose, H, _ = mapper.match(vox, guess)
-            if not np.all(np.isfinite(pose)) or math.hypot(pose[0] - gx, pose[1] - gy) > s.max_correction_m:
+            x, y, th = pose.tolist()
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)) \
+                    or math.hypot(x - gx, y - gy) > s.max_correction_m:
                 pose, H = mapper.recover(vox, guess)
-            x, y, th = (float(v) for v in pose)
+                x, y, th = pose.tolist()
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)) \
                     or math.hypot(x - gx, y - gy) > s.max_correction_m:
                 x, y, th = gx, gy, gth  # diverged: keep the prior, flag the pose
@@ -394,8 +398,9 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                     ddx, ddy = ddx * (gate_xy / dist), ddy * (gate_xy / dist)
                 x, y, th = gx + ddx, gy + ddy, gth + max(-gate_th, min(gate_th, th - gth))
             # the smaller eigenvalue of the position block, in closed form (eigvalsh costs 40 us a scan)
-            (a_, b_, _), (_, c_, _), _ = H.tolist()
-            ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if np.isfinite(H).all() else 0.0
+            h = H.ravel().tolist()
+            a_, b_, c_ = h[0], h[1], h[4]
+            ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if all(map(math.isfinite, h)) else 0.0
             quality[i] = ev0 / (ev0 + 200.0) if ev0 > 0 else 0.0
         if i > 0 and dt > 0 and not flagged[i]:
             c0, s0 = math.cos(pth), math.sin(pth)
