@@ -228,7 +228,10 @@ class _Inclined:
             b = min(int(np.searchsorted(t, sc.stamp_ns[k] + self.offsets[-1])) + 1, len(t))
             tk = (t[a:b] - t[a]).astype(np.float64)
             bt = (sc.stamp_ns[k] + self.offsets[ok] - t[a]).astype(np.float64)
-            x, y, yaw = (np.interp(bt, tk, np.unwrap(poses[a:b, 2]) if j == 2 else poses[a:b, j]) for j in range(3))
+            yaw = poses[a:b, 2]
+            if len(yaw) > 1 and np.abs(np.diff(yaw)).max() >= math.pi:  # else unwrap returns it as it is, at 10x the cost
+                yaw = np.unwrap(yaw)
+            x, y, yaw = np.interp(bt, tk, poses[a:b, 0]), np.interp(bt, tk, poses[a:b, 1]), np.interp(bt, tk, yaw)
             local = self.beam[ok] * r[ok, None] + self.origin
             c, sn = np.cos(yaw), np.sin(yaw)
             self.relief.insert(np.column_stack([x + c * local[:, 0] - sn * local[:, 1],
