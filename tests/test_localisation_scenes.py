@@ -29,3 +29,23 @@ def test_every_scene_within_five_centimetres(scene, laps):
         placed = float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
         assert se2_ate(p[:, :2], tt.xyz_m[:, :2]) <= 0.05, (scene, prior is not None)
         assert placed <= 0.06, (scene, prior is not None)
+
+
+@pytest.mark.slow
+def test_intel_log_against_its_corrected_trajectory(shared_data):
+    """Real data (CARMEN, raw odometry): the Intel Research Lab's 45 minutes, 1-degree scans.
+
+    Measured: odometry alone 24 m, scan matching without loop closure 0.30 m, with them 0.11 m
+    (after an SE(2) alignment, as the SLAM benchmarks score it). The bounds leave room for the
+    chaos of one changed float, not for a map that tears."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "benchmarks"))
+    from eval_intel import evaluate
+
+    rows, at, ref, *_ = evaluate(shared_data / "carmen")
+    ate = {name: se2_ate(p[at, :2], ref[:, :2]) for name, p, _, _ in rows}
+    odometry, no_loops, loops = ate.values()
+    assert loops <= 0.2 and no_loops <= 0.6, ate
+    assert loops < no_loops < odometry / 5, ate

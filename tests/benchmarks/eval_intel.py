@@ -66,32 +66,32 @@ def draw(scans, mount, poses: np.ndarray, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--scans", type=int, default=0, help="only the first N scans (0: all)")
-    ap.add_argument("--pictures", type=Path)
-    args = ap.parse_args()
+def evaluate(data: Path = DATA, n_scans: int = 0) -> tuple[list[tuple[str, np.ndarray, float, str]], np.ndarray, np.ndarray,
+                                                              object, object, float]:
+    """Raw odometry, then localisation without and with loop closures, on the Intel log.
+
+    Returns (rows of (name, (n, 3) poses, seconds, note), the scan index of each reference pose,
+    the reference poses, the scans, their mount, the log's duration in s)."""
     from navgis.formats.carmen import read_carmen
     from navgis.process.dead_reckoning import from_pose_odometry
     from navgis.process.scanmatch.matcher import MatcherSettings
     from navgis.process.scanmatch.offline import OfflineSettings, localise_offline
 
-    survey = read_carmen(DATA / "intel.clf.bz2")
+    survey = read_carmen(data / "intel.clf.bz2")
     scans, mount = survey.horizontal, survey.rig.horizontal
-    if args.scans:
+    if n_scans:
         from navgis.model import LaserScans
 
-        scans = LaserScans(scans.sensor, scans.spec, scans.stamp_ns[:args.scans], scans.ranges_m[:args.scans])
+        scans = LaserScans(scans.sensor, scans.spec, scans.stamp_ns[:n_scans], scans.ranges_m[:n_scans])
     odo = from_pose_odometry(survey.pose_odometry, 40.0, int(scans.stamp_ns[0]), int(scans.stamp_ns[-1]))
-    ref_t, ref_p = read_reference(DATA / "intel-corrected.log.gz")
+    ref_t, ref_p = read_reference(data / "intel-corrected.log.gz")
     # The corrected log keeps 910 of the 13,631 scans; both carry the logger's timestamp.
-    log_t = read_scan_log_times(DATA / "intel.clf.bz2")[:len(scans)]
+    log_t = read_scan_log_times(data / "intel.clf.bz2")[:len(scans)]
     keep = ref_t <= log_t[-1]
     ref_t, ref_p = ref_t[keep], ref_p[keep]
     at = np.clip(np.searchsorted(log_t, ref_t), 0, len(log_t) - 1)
     prev = np.maximum(at - 1, 0)
     at = np.where(np.abs(log_t[prev] - ref_t) < np.abs(log_t[at] - ref_t), prev, at)
-    ref = ref_p
     duration = (scans.stamp_ns[-1] - scans.stamp_ns[0]) * 1e-9
     ms = MatcherSettings(max_range_m=40.0, update_distance_m=0.2, max_correction_m=0.5)
     rows = []
@@ -103,6 +103,15 @@ def main() -> None:
         el = time.perf_counter() - t
         p = np.column_stack([r.trajectory.xyz_m[:, :2], r.trajectory.yaw_rad])
         rows.append((name, p, el, f"{r.report['loop_closures']} closures"))
+    return rows, at, ref_p, scans, mount, duration
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scans", type=int, default=0, help="only the first N scans (0: all)")
+    ap.add_argument("--pictures", type=Path)
+    args = ap.parse_args()
+    rows, at, ref, scans, mount, duration = evaluate(DATA, args.scans)
     print(f"Intel Research Lab, {len(scans)} scans, {duration:.0f} s; ATE after SE(2) alignment to intel-corrected.log")
     for name, p, el, extra in rows:
         speed = f", {el:.1f} s = {duration / el:.0f}x real time" if el else ""
