@@ -27,7 +27,13 @@ class LoopSettings:
     window_m: float = 0.8        # correlative search: +- this around the front-end guess
     window_deg: float = 6.0
     submap_path_m: float = 5.0   # the older visit: keyframes within this much path of the match
-    every_m: float = 2.0         # try a closure every this much of path
+    # Every second of those keyframes (they are 0.4 m apart and see the same walls), tried every
+    # 3 m of path rather than every keyframe's 2: building the submaps was half of the ramp's two
+    # laps (153 s of survey in 14.7 s, now 10.0). Four seeds each, with and without odometry, cm:
+    # ramp 4.1 -> 3.8 as placed (3.2 aligned either way), plaza 2.3 -> 2.2, open 4.7 -> 4.6;
+    # the Intel log 0.114 -> 0.116 m with 79 closures instead of 127, in 11 s instead of 17.
+    submap_stride: int = 2
+    every_m: float = 3.0
     min_hit_ratio: float = 0.55  # share of points on occupied cells after the match
     min_eigen: float = 1500.0    # smallest Hessian eigenvalue of the match (position)
     sigma_xy_m: float = 0.03
@@ -94,6 +100,7 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         last_try = s_path[b]
         a = int(old[np.argmin(d)])
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
+        near = near[::ls.submap_stride]
         found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,
                                 centre=kp[a], joins=fe.joins_of(near))
         if found is None:

@@ -155,7 +155,7 @@ def _first_scan_in_map(fe: FrontEnd, poses: np.ndarray, sensor_xy: np.ndarray, s
         return None
     kp = poses[keys]
     near = np.flatnonzero(np.hypot(kp[:, 0] - poses[0, 0], kp[:, 1] - poses[0, 1]) <= st.reanchor_radius_m)
-    near = near[near > 0]
+    near = near[near > 0][::st.loops.submap_stride]   # as the loop closures' submaps
     if len(near) < 3:
         return None
     found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[0], poses[0], sensor_xy,
