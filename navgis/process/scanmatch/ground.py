@@ -34,7 +34,7 @@ class ReliefMap:
         self.zmin = np.full((int(80 / res), int(80 / res)), np.inf)
         self.zmax = np.full_like(self.zmin, -np.inf)
 
-    def _ensure(self, lo: np.ndarray, hi: np.ndarray) -> None:
+    def _ensure(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
         ny, nx = self.zmin.shape
         x1, y1 = self.ox + nx * self.res, self.oy + ny * self.res
         if lo[0] >= self.ox and lo[1] >= self.oy and hi[0] < x1 and hi[1] < y1:
@@ -58,9 +58,13 @@ class ReliefMap:
         return new
 
     def insert(self, xyz: np.ndarray) -> None:
-        xyz = np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)])
+        self.insert_finite(np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)]))
+
+    def insert_finite(self, xyz: np.ndarray) -> None:
+        """insert, for a C-contiguous (n, 3) float64 array known to hold no NaN or inf."""
         if len(xyz):
-            self._ensure(xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0))
+            x, y = xyz[:, 0], xyz[:, 1]   # column by column: min(axis=0) over (n, 2) costs four times as much
+            self._ensure((x.min(), y.min()), (x.max(), y.max()))
             self.k.insert_relief(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
 
     def flat(self, xy: np.ndarray, relief_m: float, min_seen: int = 9) -> np.ndarray:

@@ -34,6 +34,7 @@ class LoopSettings:
     # the Intel log 0.114 -> 0.116 m with 79 closures instead of 127, in 11 s instead of 17.
     submap_stride: int = 2
     every_m: float = 3.0
+    coarse_search: bool = True
     min_hit_ratio: float = 0.55  # share of points on occupied cells after the match
     min_eigen: float = 1500.0    # smallest Hessian eigenvalue of the match (position)
     sigma_xy_m: float = 0.03
@@ -57,9 +58,20 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
         sub.update(fill_surfaces(p.astype(np.float64), ms.fill_chord_m, ms.fill_step_m,
                                  None if joins is None else joins[k]), at, len(p))
     pts = scan.astype(np.float64)
-    level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
-    x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, guess[0], guess[1], guess[2],
-                                           ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
+    x, y, th = guess[:3]
+    if ls.coarse_search and len(sub.levels) > 2:
+        # The whole window on the coarse grid at its half cell and 1 degree, then +-1 step of it on
+        # the next grid: an eighth of the poses of one fine search.
+        coarse = sub.levels[0]
+        x, y, th, _ = sub.k.correlative_search(coarse.prob, coarse.ox, coarse.oy, coarse.res, pts, x, y, th, ls.window_m,
+                                               coarse.res / 2, math.radians(ls.window_deg), math.radians(1.0))
+        level = sub.levels[1]
+        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, x, y, th, coarse.res / 2,
+                                               level.res / 2, math.radians(1.0), math.radians(0.5))
+    else:
+        level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
+        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, x, y, th,
+                                               ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
     pose, H, _ = sub.match(pts, np.array([x, y, th]))
     fine = sub.levels[-1]
     c, s = math.cos(pose[2]), math.sin(pose[2])

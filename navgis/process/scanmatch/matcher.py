@@ -176,11 +176,12 @@ class Mapper:
         n_rays = len(pts) if n_rays is None else n_rays
         c, sn = math.cos(pose[2]), math.sin(pose[2])
         w = pts @ np.array([[c, sn], [-sn, c]]) + pose[:2]
-        lo, hi = w.min(axis=0), w.max(axis=0)
         self.updates += 1
+        if self.grow:   # column by column: min(axis=0) over (n, 2) costs four times as much
+            x0, y0, x1, y1 = w[:, 0].min(), w[:, 1].min(), w[:, 0].max(), w[:, 1].max()
         for level in self.levels:
             if self.grow:
-                level.ensure(lo[0], lo[1], hi[0], hi[1])
+                level.ensure(x0, y0, x1, y1)
             # Every level gets the surface: leaving it to the finest (the UTM-30LX's beams are 11 cm
             # apart at 25 m, within a 0.1 m cell) made the Intel log's 1-degree scans dotted on the
             # coarse levels, and its ATE went from 0.12 to 3.8 m.
@@ -216,26 +217,36 @@ class _Inclined:
 
         `t`, `poses`: the horizontal scans matched so far; only the few around the sweep are
         interpolated, so feeding stays constant-time as the survey grows."""
-        sc = self.g.scans
         while self.next < len(self.ends) and self.ends[self.next] <= upto_ns:
-            k = self.next
             self.next += 1
-            r = sc.ranges_m[k].astype(np.float64)
-            ok = np.isfinite(r) & (r >= self.lo) & (r <= self.hi)
-            if not ok.any() or sc.stamp_ns[k] < t[0]:
-                continue
-            a = max(int(np.searchsorted(t, sc.stamp_ns[k], side="right")) - 1, 0)
-            b = min(int(np.searchsorted(t, sc.stamp_ns[k] + self.offsets[-1])) + 1, len(t))
-            tk = (t[a:b] - t[a]).astype(np.float64)
-            bt = (sc.stamp_ns[k] + self.offsets[ok] - t[a]).astype(np.float64)
-            yaw = poses[a:b, 2]
-            if len(yaw) > 1 and np.abs(np.diff(yaw)).max() >= math.pi:  # else unwrap returns it as it is, at 10x the cost
-                yaw = np.unwrap(yaw)
-            x, y, yaw = np.interp(bt, tk, poses[a:b, 0]), np.interp(bt, tk, poses[a:b, 1]), np.interp(bt, tk, yaw)
-            local = self.beam[ok] * r[ok, None] + self.origin
-            c, sn = np.cos(yaw), np.sin(yaw)
-            self.relief.insert(np.column_stack([x + c * local[:, 0] - sn * local[:, 1],
-                                                y + sn * local[:, 0] + c * local[:, 1], local[:, 2]]))
+            self._place(self.next - 1, t, poses)
+
+    def _place(self, k: int, t: np.ndarray, poses: np.ndarray) -> None:
+        sc = self.g.scans
+        r = sc.ranges_m[k].astype(np.float64)
+        ok = np.isfinite(r) & (r >= self.lo) & (r <= self.hi)
+        if not ok.any() or sc.stamp_ns[k] < t[0]:
+            return
+        a = max(int(np.searchsorted(t, sc.stamp_ns[k], side="right")) - 1, 0)
+        b = min(int(np.searchsorted(t, sc.stamp_ns[k] + self.offsets[-1])) + 1, len(t))
+        tk = (t[a:b] - t[a]).astype(np.float64)
+        bt = (sc.stamp_ns[k] + self.offsets[ok] - t[a]).astype(np.float64)
+        yaw = poses[a:b, 2]
+        if len(yaw) > 1 and np.abs(np.diff(yaw)).max() >= math.pi:  # else unwrap returns it as it is, at 10x the cost
+            yaw = np.unwrap(yaw)
+        x, y, yaw = np.interp(bt, tk, poses[a:b, 0]), np.interp(bt, tk, poses[a:b, 1]), np.interp(bt, tk, yaw)
+        rk = r[ok]
+        beam = self.beam[ok]
+        c, sn = np.cos(yaw), np.sin(yaw)
+        lx = beam[:, 0] * rk
+        lx += self.origin[0]
+        ly = beam[:, 1] * rk
+        ly += self.origin[1]
+        xyz = np.empty((len(rk), 3))
+        xyz[:, 0] = x + c * lx - sn * ly
+        xyz[:, 1] = y + sn * lx + c * ly
+        xyz[:, 2] = beam[:, 2] * rk + self.origin[2]
+        self.relief.insert_finite(xyz)   # finite: the ranges were checked, and the poses are the matcher's
 
 
 def relief_along(ground: GroundInputs, trajectory: Trajectory, settings: MatcherSettings = MatcherSettings()) -> ReliefMap:
