@@ -63,6 +63,10 @@ class OfflineSettings:
     # made single runs both better and worse (7 -> 18 cm once).
     ground_passes: int = 2
     ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
+    # A pass that only places the relief for the next needs no loop closures: its trajectory is
+    # drawn into 0.2 m cells. Ramp, four seeds with and without odometry: 3.85 (3.23) cm with them,
+    # 3.84 (3.21) without, and 153 s of survey in 7.2 s instead of 8.0-8.8.
+    closures_final_pass_only: bool = True
     # The frame is the first scan's pose, but the scans after it are matched against a map of one
     # scan, and the first map updates freeze a centimetre or two of that jitter into everything
     # after. At the end the first scan is matched again, against the keyframes around it as the
@@ -225,7 +229,8 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     if prior is not None and len(prior) >= 2:
         edges += _odometry_edges(prior, stamps, st)
     closures, candidates = [], 0
-    if st.loop_closure and len(fe.key_index) >= 3:
+    final = last_pass or _level(fe, st)
+    if st.loop_closure and len(fe.key_index) >= 3 and (final or not st.closures_final_pass_only):
         report_progress(0.85)
         found = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops)
         node_of_key = np.searchsorted(nodes, fe.key_index)
@@ -245,7 +250,6 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         first = _first_scan_in_map(fe, poses, mount.mount[:2, 3], st)
     origin = poses[0, :2].copy() if first is None else np.asarray(first[:2], dtype=np.float64)
     start_in_map = (float(origin[0]), float(origin[1]), float(poses[0, 2]))
-    final = last_pass or _level(fe, st)
     shifted = first is not None and final
     if final and priors is None:
         poses = _in_first_scan_frame(poses, origin)
