@@ -3,7 +3,8 @@
     python tests/benchmarks/bench_localise.py [--runs 3]
 
 One core (the kernels are sequential), against dead reckoning on the same survey as the
-trivial baseline, with the ATE of each against the simulator's truth.
+trivial baseline, with the ATE of each against the simulator's truth; then the ramp, the slow
+case, which is matched twice.
 """
 
 from __future__ import annotations
@@ -35,9 +36,9 @@ def main() -> None:
         times.append(time.perf_counter() - t)
     dr = dead_reckon(survey.odometry, survey.rig.wheelbase_m)
 
-    def ate(tr) -> float:
-        p, _ = tr.interpolate(tt.stamp_ns)
-        return float(np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))))
+    def ate(tr, truth_traj=tt) -> float:
+        p, _ = tr.interpolate(truth_traj.stamp_ns)
+        return float(np.sqrt(np.mean(np.sum((p[:, :2] - truth_traj.xyz_m[:, :2]) ** 2, axis=1))))
 
     g = GroundInputs(survey.inclined, survey.rig.inclined)
     full_times = []
@@ -69,6 +70,17 @@ def main() -> None:
     mf = statistics.median(full_times)
     print(f"whole localisation (ground filter, loop closures, pose graph): {mf:.2f} s = "
           f"{survey.duration_s / mf:.0f}x real time, {full.closures} closures, ATE {100 * ate(full.trajectory):.1f} cm")
+    # The ramp is matched twice (the second time with the whole survey's relief): the slow case.
+    ramp, ramp_truth = simulate(SimOptions(scene="ramp", laps=2))
+    rg = GroundInputs(ramp.inclined, ramp.rig.inclined)
+    ramp_times = []
+    for _ in range(args.runs):
+        t = time.perf_counter()
+        r = localise_offline(ramp.horizontal, ramp.rig.horizontal, ground=rg)
+        ramp_times.append(time.perf_counter() - t)
+    mr = statistics.median(ramp_times)
+    print(f"whole localisation on the ramp, two laps ({ramp.duration_s:.0f} s, {r.report['passes']} passes): {mr:.2f} s = "
+          f"{ramp.duration_s / mr:.0f}x real time, {r.closures} closures, ATE {100 * ate(r.trajectory, ramp_truth.trajectory):.1f} cm")
 
 
 if __name__ == "__main__":
