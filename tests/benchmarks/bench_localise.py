@@ -16,6 +16,16 @@ import time
 import numpy as np
 
 
+def timed(fn, runs: int):
+    """(median seconds over `runs` calls, the last call's result)."""
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3)
@@ -29,11 +39,7 @@ def main() -> None:
     survey, truth = simulate(SimOptions(scene="plaza"))
     tt = truth.trajectory
     localise(survey.horizontal, survey.rig.horizontal)  # compile
-    times = []
-    for _ in range(args.runs):
-        t = time.perf_counter()
-        traj = localise(survey.horizontal, survey.rig.horizontal)
-        times.append(time.perf_counter() - t)
+    m, traj = timed(lambda: localise(survey.horizontal, survey.rig.horizontal), args.runs)
     dr = dead_reckon(survey.odometry, survey.rig.wheelbase_m)
 
     def ate(tr, truth_traj=tt) -> float:
@@ -41,12 +47,7 @@ def main() -> None:
         return float(np.sqrt(np.mean(np.sum((p[:, :2] - truth_traj.xyz_m[:, :2]) ** 2, axis=1))))
 
     g = GroundInputs(survey.inclined, survey.rig.inclined)
-    full_times = []
-    for _ in range(args.runs):
-        t = time.perf_counter()
-        full = localise_offline(survey.horizontal, survey.rig.horizontal, ground=g)
-        full_times.append(time.perf_counter() - t)
-    m = statistics.median(times)
+    mf, full = timed(lambda: localise_offline(survey.horizontal, survey.rig.horizontal, ground=g), args.runs)
     n = len(survey.horizontal)
     print(f"scan matching, plaza {survey.duration_s:.0f} s, {n} scans x 1081 beams: {m:.2f} s = "
           f"{survey.duration_s / m:.0f}x real time ({1000 * m / n:.2f} ms/scan); ATE {100 * ate(traj):.1f} cm "
@@ -57,28 +58,20 @@ def main() -> None:
     dur_part = (part.stamp_ns[-1] - part.stamp_ns[0]) * 1e-9
     per_backend = {}
     for backend in ("numba", "numpy"):
-        runs = []
-        for _ in range(3):  # the median of three: one run of a few seconds swings by 5 % on this machine
-            t = time.perf_counter()
-            fe = front_end(part, survey.rig.horizontal, settings=MatcherSettings(backend=backend), ground=g)
-            runs.append(time.perf_counter() - t)
-        per_backend[backend] = (statistics.median(runs), fe.poses)
+        # the median of three: one run of a few seconds swings by 5 % on this machine
+        sec, fe = timed(lambda: front_end(part, survey.rig.horizontal, settings=MatcherSettings(backend=backend),
+                                          ground=g), 3)
+        per_backend[backend] = (sec, fe.poses)
     diff = float(np.abs(per_backend["numba"][1] - per_backend["numpy"][1])[:, :2].max())
     print(f"front end with the ground filter, first {dur_part:.0f} s: numba {dur_part / per_backend['numba'][0]:.0f}x, "
           f"numpy fallback {dur_part / per_backend['numpy'][0]:.1f}x real time "
           f"({per_backend['numpy'][0] / per_backend['numba'][0]:.1f}x slower), poses agree to {diff:.1e} m")
-    mf = statistics.median(full_times)
     print(f"whole localisation (ground filter, loop closures, pose graph): {mf:.2f} s = "
           f"{survey.duration_s / mf:.0f}x real time, {full.closures} closures, ATE {100 * ate(full.trajectory):.1f} cm")
     # The ramp is matched twice (the second time with the whole survey's relief): the slow case.
     ramp, ramp_truth = simulate(SimOptions(scene="ramp", laps=2))
     rg = GroundInputs(ramp.inclined, ramp.rig.inclined)
-    ramp_times = []
-    for _ in range(args.runs):
-        t = time.perf_counter()
-        r = localise_offline(ramp.horizontal, ramp.rig.horizontal, ground=rg)
-        ramp_times.append(time.perf_counter() - t)
-    mr = statistics.median(ramp_times)
+    mr, r = timed(lambda: localise_offline(ramp.horizontal, ramp.rig.horizontal, ground=rg), args.runs)
     print(f"whole localisation on the ramp, two laps ({ramp.duration_s:.0f} s, {r.report['passes']} passes): {mr:.2f} s = "
           f"{ramp.duration_s / mr:.0f}x real time, {r.closures} closures, ATE {100 * ate(r.trajectory, ramp_truth.trajectory):.1f} cm")
 
