@@ -373,4 +373,30 @@ cli.add_command(emulate)
 
 
 def main() -> None:
-    cli(prog_name="navgis")
+    try:
+        cli(prog_name="navgis")
+    except SystemExit as done:   # click ends every command this way
+        code = done.code
+    else:
+        code = 0
+    if isinstance(code, str):
+        click.echo(code, err=True)
+        code = 1
+    _exit(code or 0)
+
+
+def _exit(code: int) -> None:
+    """Leave without the interpreter's teardown of every module: with numba, scipy, GDAL and
+    pyproj loaded it took 0.3 s of the 5.4 s that `navgis export` with scan matching takes on the
+    demo survey. The exit handlers still run (logging, tqdm), and every output is already closed
+    and renamed into place."""
+    import atexit
+    import os
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (`navgis info | head`) or stream
+            pass
+    os._exit(code)
