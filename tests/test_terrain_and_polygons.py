@@ -68,6 +68,20 @@ def test_grid_clustering_separates_objects_and_joins_neighbours():
     assert n == 2 and labels[0] == labels[1] == labels[2] != labels[3]
 
 
+def test_grid_clustering_gives_scipy_ndimage_labels():
+    """The graph components number the clusters as scipy.ndimage.label (8-connected) does."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        xy = rng.uniform(0, rng.uniform(1, 30), size=(int(rng.integers(1, 3000)), 2))
+        labels, n = cluster_points(xy, 0.2)
+        grid = Grid.covering(xy, 0.2)
+        comp, expected = ndimage.label(grid.count(xy) > 0, structure=np.ones((3, 3), dtype=bool))
+        i, j = grid.index(xy)
+        assert n == expected and np.array_equal(labels, comp[i, j] - 1)
+
+
 def test_mask_to_polygon_is_exact():
     m = np.zeros((5, 6), dtype=bool)
     m[1:4, 1:5] = True

@@ -2,14 +2,16 @@
 
 Euclidean clustering is done as connected components on a 2D grid of cell `cluster_cell_m`
 (8-connected): the same clusters PCL's Euclidean extraction finds at tolerance ~ one cell, in
-linear time and memory (open3d's DBSCAN is 150-250x slower here and needs ~190 B/point).
+linear time and memory (open3d's DBSCAN is 150-250x slower here and needs ~190 B/point). The
+components are scipy.sparse.csgraph's over the occupied cells, not scipy.ndimage.label over the
+grid: the same labels, and the pose graph has already imported scipy.sparse, where
+scipy.ndimage costs 0.12 s more of every command's start-up.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import shapely
-from scipy import ndimage
 from shapely.geometry import MultiPolygon
 
 from ..config import PolygonConfig
@@ -21,11 +23,33 @@ def cluster_points(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
     """Cluster label (0..n-1) per point by 8-connected grid components; returns (labels, n)."""
     if len(xy) == 0:
         return np.zeros(0, np.int64), 0
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     grid = Grid.covering(xy, cell_m)
     occupied = grid.count(xy) > 0
-    comp, n = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
+    cells = np.flatnonzero(occupied)                    # raster order
+    node = np.full(occupied.size, -1, dtype=np.int64)
+    node[cells] = np.arange(len(cells))
+    node = node.reshape(occupied.shape)
+    ny, nx = occupied.shape
+    a, b = [], []
+    # each cell with its right, lower-left, lower and lower-right neighbours: all 8 links, once
+    for di, dj in ((0, 1), (1, -1), (1, 0), (1, 1)):
+        src = node[:ny - di, max(-dj, 0):nx - max(dj, 0)]
+        dst = node[di:, max(dj, 0):nx + min(dj, 0)]
+        both = (src >= 0) & (dst >= 0)
+        a.append(src[both])
+        b.append(dst[both])
+    a, b = np.concatenate(a), np.concatenate(b)
+    n, comp = connected_components(coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(len(cells), len(cells))),
+                                   directed=False)
+    # numbered by first cell in raster order, as scipy.ndimage.label numbers them
+    _, first = np.unique(comp, return_index=True)
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(n)
     i, j = grid.index(xy)
-    return comp[i, j] - 1, int(n)
+    return rank[comp[node[i, j]]], int(n)
 
 
 def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> tuple[Obstacle, ...]:
