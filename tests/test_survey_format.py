@@ -102,3 +102,26 @@ def test_write_is_atomic(short_sim, tmp_path, monkeypatch):
         write_survey(survey, target)
     assert target.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["keep.mcap"]
+
+
+@pytest.mark.parametrize("frame", ["", "a", "ab", "abc", "laser", "horizontal_laser"])
+def test_laser_scans_read_with_numpy_as_rosbags_decodes_them(short_sim, frame):
+    """The fast path for LaserScan payloads against rosbags, at every alignment of frame_id; what
+    it cannot read (big-endian, cut short) it leaves to rosbags."""
+    from dataclasses import replace
+
+    from navgis.formats import ros_messages as rm
+    from navgis.formats import ros_types as rt
+    from navgis.formats.survey_mcap import _laser_scan_le
+
+    mount = replace(short_sim[0].rig.horizontal, sensor=frame)
+    ranges = np.array([1.5, np.nan, np.inf, 0.0, 29.9], dtype=np.float32)
+    for inten in (None, np.array([1, 2, 3, 4, 5], dtype=np.float32)):
+        msg = rm.laser_scan(mount, 1_700_000_000_123_456_789, ranges, inten)
+        data = bytes(rt.typestore().serialize_cdr(msg, rt.LASER_SCAN))
+        stamp, got_frame, got_r, got_i = _laser_scan_le(data)
+        back = rt.typestore().deserialize_cdr(data, rt.LASER_SCAN)
+        assert stamp == rt.stamp_of(back) == 1_700_000_000_123_456_789 and got_frame == frame
+        assert np.array_equal(got_r, back.ranges, equal_nan=True) and np.array_equal(got_i, back.intensities)
+        assert _laser_scan_le(data[:-1]) is None and _laser_scan_le(data + b"\0") is None
+        assert _laser_scan_le(bytes(rt.typestore().serialize_cdr(msg, rt.LASER_SCAN, little_endian=False))) is None

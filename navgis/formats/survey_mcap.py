@@ -137,6 +137,38 @@ def is_navgis_survey(path: Path) -> bool:
     return False
 
 
+_SCAN_HEAD = struct.Struct("<4xiiI")   # CDR little-endian encapsulation, stamp sec, nanosec, frame_id length
+
+
+def _laser_scan_le(data: bytes | memoryview) -> tuple[int, str, np.ndarray, np.ndarray] | None:
+    """A little-endian sensor_msgs/LaserScan payload read with numpy: (stamp ns, frame_id, ranges,
+    intensities), or None where its layout is not the plain one (then rosbags decodes it).
+
+    By hand because rosbags builds a message object per scan: reading the demo survey (5,209
+    scans) took 0.37 s with it and takes 0.31 s with this, of the 5 s `navgis export` may take."""
+    if len(data) < 12 or data[1] != 1:   # 0x0001: CDR little-endian
+        return None
+    sec, nsec, n = _SCAN_HEAD.unpack_from(data, 0)
+    at = 16 + n
+    if n == 0 or at > len(data) or data[at - 1] != 0:
+        return None
+    frame = bytes(data[16:at - 1]).decode("utf-8", "replace")
+    at = 4 + (at - 4 + 3) // 4 * 4 + 28   # aligned to 4 from the payload's start; seven float32 fields
+    if at + 4 > len(data):
+        return None
+    (nr,) = struct.unpack_from("<I", data, at)
+    at += 4
+    if at + 4 * nr + 4 > len(data):
+        return None
+    ranges = np.frombuffer(data, "<f4", nr, at)
+    at += 4 * nr
+    (ni,) = struct.unpack_from("<I", data, at)
+    at += 4
+    if at + 4 * ni != len(data):
+        return None
+    return sec * 1_000_000_000 + nsec, frame, ranges, np.frombuffer(data, "<f4", ni, at)
+
+
 def read_survey(path: str | Path) -> Survey:
     """Read a navgis survey file (exactly what write_survey or live capture wrote)."""
     p = Path(path)
@@ -164,6 +196,13 @@ def read_survey(path: str | Path) -> Survey:
             meta[rec.name] = dict(rec.metadata)
         elif isinstance(rec, Message):
             topic, typename = channels.get(rec.channel_id, ("", ""))
+            fast = _laser_scan_le(rec.data) if typename == rt.LASER_SCAN else None
+            if fast is not None:
+                entry = scans.setdefault(fast[1], ([], [], []))
+                entry[0].append(fast[0])
+                entry[1].append(fast[2])
+                entry[2].append(fast[3])
+                continue
             try:
                 msg = ts.deserialize_cdr(rec.data, typename) if typename in ts.types else None
             except Exception as err:  # rosbags raises assorted errors on a bad payload
