@@ -4,8 +4,6 @@ Written by hand: hector_mapping is C++/ROS-only, and no Python library offers sc
 Newton on a bilinearly interpolated occupancy grid. The maths is hector's (Kohlbrecher et al.
 2011; the thesis's eqs. 3.8-3.13): minimise sum (1 - M(S_i(xi)))^2 over the pose xi = (x, y, theta).
 Grids use cell centres at origin + (index + 0.5) * res; row = y, column = x.
-The kernels let go of the GIL (nogil): the desktop app localises on a worker thread, and its
-window keeps repainting and answering the cancel button meanwhile.
 """
 
 from __future__ import annotations
@@ -34,7 +32,7 @@ def _sample(prob, fx, fy):
     return v, gx, gy, True
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def gauss_newton_step(prob, ox, oy, res, pts, x, y, th):
     """One Gauss-Newton step. pts: (N, 2) in base_link. Returns H (3x3), b (3), residual sum, points used."""
     c, s = math.cos(th), math.sin(th)
@@ -82,7 +80,7 @@ def _dda_step(q, r, two_d, two_n):
     return q, r
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail):
     """Ray-trace one scan into the log-odds grid: every cell a ray crosses is free once, every
     endpoint cell occupied once, and an endpoint beats a crossing (order-independent, so that the
@@ -147,7 +145,7 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
             prob[i1, j1] = 1.0 - 1.0 / (1.0 + math.exp(l))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th):
     """Brute-force best pose on a window around (x, y, th): the sum of occupancy at the endpoints.
 
@@ -182,7 +180,7 @@ def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_
     return bx, by, bth, best / max(pts.shape[0], 1)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def _solve3(a, b):
     """3x3 solve by Cramer's rule (a Python-level np.linalg.solve costs more than the whole GN step)."""
     det = (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]) - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
@@ -199,7 +197,7 @@ def _solve3(a, b):
     return out, True
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gth, max_angle_step):
     """n_iter Gauss-Newton steps on one level, with the prior Lambda (xi_prior - xi) in the normal equations."""
     H = np.zeros((3, 3))
@@ -222,7 +220,7 @@ def gauss_newton_level(prob, ox, oy, res, pts, x, y, th, n_iter, lam, gx, gy, gt
     return x, y, th, H, sq
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def insert_relief(zmin, zmax, ox, oy, res, xyz):  # pragma: no cover - numba
     ny, nx = zmin.shape
     inv = 1.0 / res
@@ -257,7 +255,7 @@ def _flat_one(zmin, zmax, ox, oy, inv, x, y, relief, min_seen):  # pragma: no co
     return seen >= min_seen and hi - lo < relief
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no cover - numba
     """True where the cell of a point and at least `min_seen` of the 3x3 around it were seen, and
     nothing in the seen ones stands out."""
@@ -268,7 +266,7 @@ def flat_places(zmin, zmax, ox, oy, res, xy, relief, min_seen):  # pragma: no co
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, x, y, th, relief, min_seen,
                    use_ground, vx, vy, vth, beam_dt):  # pragma: no cover - numba
     """A scan's returns within [lo, hi] in base_link (x, y) at the scan's stamp, without those
@@ -307,7 +305,7 @@ def matcher_points(ranges, directions, offset, lo, hi, zmin, zmax, ox, oy, res, 
     return out[:m].copy(), beam[:m].copy(), n_ground
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True)
 def voxel_first(pts, cell, stamp, half, scan_id):  # pragma: no cover - numba
     """Indices of the first point in each cell, in order: matcher.voxel_filter without sorting.
 
