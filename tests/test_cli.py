@@ -85,3 +85,13 @@ def test_installed_entry_point_reports_without_traceback(tmp_path):
     assert out.returncode == 1
     assert out.stderr.strip().count("\n") == 0 and "Traceback" not in out.stderr
     assert out.stderr.startswith("navgis: error:")
+
+
+def test_the_command_leaves_with_its_exit_code_and_all_its_output():
+    """navgis skips the interpreter's teardown (cli.main._exit): what it printed must still arrive
+    whole, and the exit code must be click's."""
+    dump = subprocess.run([sys.executable, "-m", "navgis", "config", "dump"], capture_output=True, text=True)
+    assert dump.returncode == 0 and len(dump.stdout) > 2000
+    assert dump.stdout == CliRunner().invoke(cli, ["config", "dump"]).output
+    assert subprocess.run([sys.executable, "-m", "navgis", "no-such-command"], capture_output=True).returncode == 2
+    assert subprocess.run([sys.executable, "-m", "navgis", "--help"], capture_output=True).returncode == 0

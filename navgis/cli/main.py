@@ -388,11 +388,15 @@ def main() -> None:
 def _exit(code: int) -> None:
     """Leave without the interpreter's teardown of every module: with numba, scipy, GDAL and
     pyproj loaded it took 0.3 s of the 5.4 s that `navgis export` with scan matching takes on the
-    demo survey. The exit handlers still run (logging, tqdm), and every output is already closed
-    and renamed into place."""
+    demo survey. Non-daemon threads are still waited for and the exit handlers still run
+    (logging, tqdm), and every output is already closed and renamed into place."""
     import atexit
     import os
+    import threading
 
+    for t in threading.enumerate():   # as the interpreter would: wait for the non-daemon threads
+        if t is not threading.current_thread() and not t.daemon:
+            t.join()
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
