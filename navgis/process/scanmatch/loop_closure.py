@@ -34,6 +34,8 @@ class LoopSettings:
     # the Intel log 0.114 -> 0.116 m with 79 closures instead of 127, in 11 s instead of 17.
     submap_stride: int = 2
     every_m: float = 3.0
+    # The correlative search on the coarse grid first, then +-1 step on the next: ramp 10.0 ->
+    # 9.3 s (ATE within the seeds' spread), Intel 0.116 -> 0.109 m, 77 closures, 9.7 s.
     coarse_search: bool = True
     min_hit_ratio: float = 0.55  # share of points on occupied cells after the match
     min_eigen: float = 1500.0    # smallest Hessian eigenvalue of the match (position)
