@@ -42,6 +42,10 @@ class LocalisationConfig(_Section):
                                            "left (the UTM-30LX takes 19 ms a sweep; turning, that is 0.6 degrees).")
     transient_filter: bool = Field(True, description="Scan matching: keep out of the map what the next keyframe's beams "
                                                      "passed through (people walking by).")
+    calibrate_odometry: bool = Field(True, description="Scan matching with wheel odometry: learn its scale and yaw-rate "
+                                                       "bias from the steps the laser fixed well, over the last 30 m, "
+                                                       "and correct the motion prior with them (open scene with odometry: "
+                                                       "4.9 -> 4.0 cm).")
     fill_surfaces: bool = Field(True, description="Scan matching: mark the map's cells between neighbouring returns on one "
                                                   "surface, so that a far wall is a line, not dots 10-20 cm apart.")
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "

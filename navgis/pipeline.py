@@ -74,7 +74,7 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     settings = OfflineSettings(
         matcher=MatcherSettings(prior_weight=loc.prior_weight if odometry is not None else 0.0,
                                 update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
-                                confirm_updates=loc.transient_filter,
+                                confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,
                                 fill_chord_m=MatcherSettings.fill_chord_m if loc.fill_surfaces else 0.0),
         loop_closure=loc.loop_closure, use_gps=loc.gps_priors, ground_passes=loc.ground_passes)
     ground = None

@@ -80,6 +80,16 @@ class MatcherSettings:
     # and without it the wall's face is a comb of free and unknown cells. Whole rays, there and
     # back, cost a fifth of the front end's speed.
     surface_ray_m: float = 6.0
+    # Wheel odometry's errors are systematic (the simulator's: +1 % on speed, 0.1 degree on the
+    # steering), and where a scan leaves one direction unconstrained the prior holds it (see
+    # prior_floor), so they leak into the trajectory. Its scale and yaw-rate bias are learned from
+    # the steps the laser fixed well (quality >= 0.5) over the last calibrate_m of travel, and the
+    # prior is corrected with them. Four seeds (open: six) with odometry, cm as placed (aligned):
+    # open 4.9 (3.2) -> 4.0 (2.2), worst 5.4 -> 4.5; plaza 2.1 -> 2.1; ramp 4.2 -> 3.8. Intel (raw
+    # odometry): 0.299 -> 0.276 m without loop closures, 0.109 -> 0.122 with them (0.105 with a
+    # 15 m window, 0.129 with 60: chaotic at that level).
+    calibrate_prior: bool = True
+    calibrate_m: float = 30.0
     confirm_updates: bool = True
     confirm_margin_m: float = 0.15
     confirm_margin_per_m: float = 0.02
@@ -116,6 +126,13 @@ def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], 
         key_joins[k] = kept_joins(key_joins[k], keep_rays)
         key_points[k] = key_points[k][keep_rays]
     return int(len(pts) - keep.sum())
+
+
+def _calibration(cal: list[float]) -> tuple[float, float]:
+    """Odometry scale (within +-10 %) and yaw-rate bias from front_end's running sums; none until
+    a metre and five seconds of well-fixed steps are in."""
+    scale = max(0.9, min(1.1, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
+    return scale, (cal[2] / cal[3] if cal[3] > 5.0 else 0.0)
 
 
 def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
@@ -270,6 +287,8 @@ class FrontEnd:
     ground_beams: np.ndarray     # (n,) horizontal returns left out as ground
     key_joins: list[np.ndarray] = field(default_factory=list)  # key point k and k+1 from neighbouring beams
     transient_points: int = 0    # map points left out because a later scan saw through them
+    prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
+    prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
 
     def joins_of(self, keys: np.ndarray) -> list[np.ndarray] | None:
         """key_joins of these keyframes, for a submap (None where the front end kept none)."""
@@ -350,6 +369,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     lookup = BeamLookup(directions, mount.mount[:2, 3])
     pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
     transients = 0
+    cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
+    raw = (0.0, 0.0, 0.0)
     for i in range(n):
         if i == 0:
             gx, gy, gth = (float(v) for v in start)
@@ -362,6 +383,10 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 ca, sa = math.cos(a0), math.sin(a0)
                 dlx, dly = ca * (x1 - x0) + sa * (y1 - y0), -sa * (x1 - x0) + ca * (y1 - y0)
                 dth = prior_th[i] - a0
+                raw = (dlx, dly, dth)
+                if s.calibrate_prior:
+                    scale, yaw_bias = _calibration(cal)
+                    dlx, dly, dth = dlx * scale, dly * scale, dth + yaw_bias * dt
             else:
                 dlx, dly, dth = vx * dt, vy * dt, vth * dt
             c, sn = math.cos(pth), math.sin(pth)
@@ -432,6 +457,17 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             if speed > s.max_speed_mps:
                 vx, vy = vx * (s.max_speed_mps / speed), vy * (s.max_speed_mps / speed)
             vth = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, vth))
+        if s.calibrate_prior and prior_dxy is not None and i > 0 and not flagged[i] and quality[i] >= 0.5:
+            # the odometry's scale and yaw-rate bias, from steps the laser fixed well, over the last
+            # calibrate_m of travel (an exponential window)
+            c0, s0 = math.cos(pth), math.sin(pth)
+            mdx, mdy = c0 * (x - px) + s0 * (y - py), -s0 * (x - px) + c0 * (y - py)
+            step_m = math.hypot(raw[0], raw[1])
+            decay = math.exp(-step_m / s.calibrate_m)
+            cal[0] = cal[0] * decay + (mdx * raw[0] + mdy * raw[1]) / max(step_m, 1e-9)
+            cal[1] = cal[1] * decay + step_m
+            cal[2] = cal[2] * decay + ((th - pth) - raw[2])
+            cal[3] = cal[3] * decay + dt
         poses[i] = (x, y, th)
         px, py, pth = x, y, th
         moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
@@ -464,4 +500,4 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
-                    key_joins, transients)
+                    key_joins, transients, *_calibration(cal))
