@@ -63,7 +63,7 @@ class ReliefMap:
     def insert_finite(self, xyz: np.ndarray) -> None:
         """insert, for a C-contiguous (n, 3) float64 array known to hold no NaN or inf."""
         if len(xyz):
-            x, y = xyz[:, 0], xyz[:, 1]   # column by column: min(axis=0) over (n, 2) costs four times as much
+            x, y = xyz[:, 0], xyz[:, 1]   # column by column: min(axis=0) over (n, 2) costs 3-20 times as much
             self._ensure((x.min(), y.min()), (x.max(), y.max()))
             self.k.insert_relief(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
 

@@ -194,7 +194,7 @@ class Mapper:
         c, sn = math.cos(pose[2]), math.sin(pose[2])
         w = pts @ np.array([[c, sn], [-sn, c]]) + pose[:2]
         self.updates += 1
-        if self.grow:   # column by column: min(axis=0) over (n, 2) costs four times as much
+        if self.grow:   # column by column: min(axis=0) over (n, 2) costs 3-20 times as much
             x0, y0, x1, y1 = w[:, 0].min(), w[:, 1].min(), w[:, 0].max(), w[:, 1].max()
         for level in self.levels:
             if self.grow:
