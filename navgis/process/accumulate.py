@@ -38,10 +38,15 @@ def accumulate(scans: LaserScans | None, mount: LaserMount | None, trajectory: T
             continue
         t = stamps[si, bi]
         pos, rpy = trajectory.interpolate(t)
-        rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
         local = beam_in_base[bi] * r[si, bi, None].astype(np.float64)
-        origin = pos + rot @ origin_in_base
-        xyz = origin + np.einsum("nij,nj->ni", rot, local)
+        if rpy[:, 0].any() or rpy[:, 1].any():
+            rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
+            origin = pos + rot @ origin_in_base
+            xyz = origin + np.einsum("nij,nj->ni", rot, local)
+        else:  # a planar trajectory (scan matching's): the yaw alone, in half the time
+            c, sn = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+            origin = pos + _yawed(c, sn, np.broadcast_to(origin_in_base, local.shape))
+            xyz = origin + _yawed(c, sn, local)
         out_xyz.append(xyz)
         out_t.append(t)
         out_scan.append(si + c0)
@@ -49,3 +54,13 @@ def accumulate(scans: LaserScans | None, mount: LaserMount | None, trajectory: T
     if not out_xyz:
         return PointCloud.empty()
     return PointCloud(np.concatenate(out_xyz), np.concatenate(out_t), np.concatenate(out_scan), np.concatenate(out_origin))
+
+
+def _yawed(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rz(yaw) v row by row, from cos and sin of the yaw: rpy_matrices' matrix with zero roll and
+    pitch, without building n matrices."""
+    out = np.empty(v.shape)
+    out[:, 0] = c * v[:, 0] - s * v[:, 1]
+    out[:, 1] = s * v[:, 0] + c * v[:, 1]
+    out[:, 2] = v[:, 2]
+    return out
