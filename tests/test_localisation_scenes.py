@@ -35,7 +35,7 @@ def test_every_scene_within_five_centimetres(scene, laps):
 def test_intel_log_against_its_corrected_trajectory(shared_data):
     """Real data (CARMEN, raw odometry): the Intel Research Lab's 45 minutes, 1-degree scans.
 
-    Measured: odometry alone 24 m, scan matching without loop closure 0.30 m, with them 0.11 m
+    Measured: odometry alone 24 m, scan matching without loop closure 0.28 m, with them 0.12 m
     (after an SE(2) alignment, as the SLAM benchmarks score it). The bounds leave room for the
     chaos of one changed float, not for a map that tears."""
     import sys

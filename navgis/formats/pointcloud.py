@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..columns import column_min
 from ..errors import FormatError
 from ..model import Georeference, PointCloud
 
@@ -35,7 +36,7 @@ def _cloud(xyz: np.ndarray, path: Path, unit_m: float = 1.0) -> tuple[PointCloud
     if len(xyz) == 0:
         raise FormatError(f"{path}: no finite points")
     # Projected coordinates are ~1e6 m: keep an offset so float32 stores the points to the millimetre.
-    offset = np.floor([xyz[:, k].min() for k in range(3)])   # by column: min(axis=0) is 20x slower on a big cloud
+    offset = np.floor(column_min(xyz))
     n = len(xyz)
     local = (xyz - offset) * unit_m  # the stages' thresholds are in metres
     return PointCloud(local, np.zeros(n, np.int64), np.zeros(n, np.int32), np.full((n, 3), np.nan)), offset

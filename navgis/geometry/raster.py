@@ -8,6 +8,8 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
+from ..columns import column_max, column_min
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -23,9 +25,8 @@ class Grid:
     def covering(cls, xy: np.ndarray, cell: float, margin_cells: int = 1) -> "Grid":
         if len(xy) == 0:
             return cls(0.0, 0.0, cell, 0, 0)
-        # column by column: min(axis=0) over an (n, 2) array costs 3-20 times as much
-        lo = np.floor(np.array([xy[:, 0].min(), xy[:, 1].min()]) / cell) * cell - margin_cells * cell
-        hi = np.array([xy[:, 0].max(), xy[:, 1].max()])
+        lo = np.floor(column_min(xy) / cell) * cell - margin_cells * cell
+        hi = column_max(xy)
         nx, ny = (np.floor((hi - lo) / cell).astype(int) + 1 + margin_cells)
         return cls(float(lo[0]), float(lo[1]), cell, int(nx), int(ny))
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..columns import column_min
 from ..model import LaserMount, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory
 from ..model.rotation import rpy_matrices
 
@@ -82,7 +83,7 @@ def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_mi
 
 def _cells(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float):
     ij = np.floor(p[:, :2] / cell_m).astype(np.int64)
-    lo = (ij[:, 0].min(), ij[:, 1].min())   # by column: min(axis=0) over (n, 2) is 20x slower at 460k points
+    lo = column_min(ij)
     width = int(ij[:, 1].max() - lo[1]) + 1
     keys, inverse = np.unique((ij[:, 0] - lo[0]) * width + (ij[:, 1] - lo[1]), return_inverse=True)
     cells = np.column_stack([keys // width + lo[0], keys % width + lo[1]])

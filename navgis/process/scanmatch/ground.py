@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from ...columns import column_max, column_min
 from .backend import DEFAULT, kernels
 
 GROW_MARGIN_M = 20.0
@@ -34,7 +35,7 @@ class ReliefMap:
         self.zmin = np.full((int(80 / res), int(80 / res)), np.inf)
         self.zmax = np.full_like(self.zmin, -np.inf)
 
-    def _ensure(self, lo: tuple[float, float], hi: tuple[float, float]) -> None:
+    def _ensure(self, lo: np.ndarray, hi: np.ndarray) -> None:
         ny, nx = self.zmin.shape
         x1, y1 = self.ox + nx * self.res, self.oy + ny * self.res
         if lo[0] >= self.ox and lo[1] >= self.oy and hi[0] < x1 and hi[1] < y1:
@@ -51,20 +52,13 @@ class ReliefMap:
         self.ox -= sj * self.res
         self.oy -= si * self.res
 
-    def copy(self) -> ReliefMap:
-        new = ReliefMap.__new__(ReliefMap)
-        new.res, new.k, new.ox, new.oy = self.res, self.k, self.ox, self.oy
-        new.zmin, new.zmax = self.zmin.copy(), self.zmax.copy()
-        return new
-
     def insert(self, xyz: np.ndarray) -> None:
         self.insert_finite(np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)]))
 
     def insert_finite(self, xyz: np.ndarray) -> None:
         """insert, for a C-contiguous (n, 3) float64 array known to hold no NaN or inf."""
         if len(xyz):
-            x, y = xyz[:, 0], xyz[:, 1]   # column by column: min(axis=0) over (n, 2) costs 3-20 times as much
-            self._ensure((x.min(), y.min()), (x.max(), y.max()))
+            self._ensure(column_min(xyz[:, :2]), column_max(xyz[:, :2]))
             self.k.insert_relief(self.zmin, self.zmax, self.ox, self.oy, self.res, xyz)
 
     def flat(self, xy: np.ndarray, relief_m: float, min_seen: int = 9) -> np.ndarray:

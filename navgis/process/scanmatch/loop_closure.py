@@ -60,20 +60,22 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
         sub.update(fill_surfaces(p.astype(np.float64), ms.fill_chord_m, ms.fill_step_m,
                                  None if joins is None else joins[k]), at, len(p))
     pts = scan.astype(np.float64)
+
+    def search(level, x: float, y: float, th: float, half_m: float, half_deg: float, step_deg: float):
+        """The best pose on `level` within +-half_m (at half its cell) and +-half_deg around (x, y, th)."""
+        return sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, x, y, th, half_m, level.res / 2,
+                                        math.radians(half_deg), math.radians(step_deg))[:3]
+
     x, y, th = guess[:3]
     if ls.coarse_search and len(sub.levels) > 2:
-        # The whole window on the coarse grid at its half cell and 1 degree, then +-1 step of it on
-        # the next grid: an eighth of the poses of one fine search.
+        # The whole window on the coarse grid at 1 degree, then +-1 step of it on the next grid:
+        # an eighth of the poses of one fine search.
         coarse = sub.levels[0]
-        x, y, th, _ = sub.k.correlative_search(coarse.prob, coarse.ox, coarse.oy, coarse.res, pts, x, y, th, ls.window_m,
-                                               coarse.res / 2, math.radians(ls.window_deg), math.radians(1.0))
-        level = sub.levels[1]
-        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, x, y, th, coarse.res / 2,
-                                               level.res / 2, math.radians(1.0), math.radians(0.5))
+        x, y, th = search(coarse, x, y, th, ls.window_m, ls.window_deg, 1.0)
+        x, y, th = search(sub.levels[1], x, y, th, coarse.res / 2, 1.0, 0.5)
     else:
-        level = sub.levels[1] if len(sub.levels) > 1 else sub.levels[0]
-        x, y, th, _ = sub.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, x, y, th,
-                                               ls.window_m, level.res / 2, math.radians(ls.window_deg), math.radians(0.5))
+        x, y, th = search(sub.levels[1] if len(sub.levels) > 1 else sub.levels[0], x, y, th,
+                          ls.window_m, ls.window_deg, 0.5)
     pose, H, _ = sub.match(pts, np.array([x, y, th]))
     fine = sub.levels[-1]
     c, s = math.cos(pose[2]), math.sin(pose[2])

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...columns import column_max, column_min
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
 from .grid import GridLevel, logit
@@ -191,11 +192,10 @@ class Mapper:
         if len(pts) == 0:
             return
         n_rays = len(pts) if n_rays is None else n_rays
-        c, sn = math.cos(pose[2]), math.sin(pose[2])
-        w = pts @ np.array([[c, sn], [-sn, c]]) + pose[:2]
+        w = to_world(pts, pose)
         self.updates += 1
-        if self.grow:   # column by column: min(axis=0) over (n, 2) costs 3-20 times as much
-            x0, y0, x1, y1 = w[:, 0].min(), w[:, 1].min(), w[:, 0].max(), w[:, 1].max()
+        if self.grow:
+            (x0, y0), (x1, y1) = column_min(w), column_max(w)
         for level in self.levels:
             if self.grow:
                 level.ensure(x0, y0, x1, y1)
@@ -218,7 +218,7 @@ class GroundInputs:
 class _Inclined:
     """Feeds the inclined laser's sweeps into the relief map once their poses are known."""
 
-    def __init__(self, g: GroundInputs, s: MatcherSettings, seed: ReliefMap | None = None) -> None:
+    def __init__(self, g: GroundInputs, s: MatcherSettings) -> None:
         self.g = g
         spec = g.scans.spec
         self.beam = beam_directions(g.scans, g.mount)
@@ -227,7 +227,7 @@ class _Inclined:
         self.lo, self.hi = max(spec.range_min_m, 0.1), spec.range_max_m
         self.ends = (g.scans.stamp_ns + self.offsets[-1]).tolist()  # ints: compared every scan
         self.next = 0
-        self.relief = ReliefMap(s.ground_cell_m, s.backend) if seed is None else seed.copy()
+        self.relief = ReliefMap(s.ground_cell_m, s.backend)
 
     def feed(self, upto_ns: int, t: np.ndarray, poses: np.ndarray) -> None:
         """Insert every sweep that ended before `upto_ns`, each beam at its own time's (planar) pose.
@@ -317,8 +317,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     end on ground the inclined laser saw flat are not matched (see ground.py). `relief`: what the
     inclined laser saw over the whole survey, placed by an earlier pass, used as it is (adding the
     sweeps again at this pass's poses, centimetres from the last's, only blurred it and cost 4 %
-    of the time; the ramp's ATE over four seeds was the same). `start`: the first scan's pose in the frame of
-    `relief` (by default the frame is the first scan's). The poses are planar.
+    of the time; the ramp's ATE over four seeds was the same). `start`: the first scan's pose in
+    the frame of `relief` (by default the frame is the first scan's). The poses are planar.
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
@@ -336,7 +336,9 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     if np.any(np.diff(stamps) < 0):
         k = int(np.flatnonzero(np.diff(stamps) < 0)[0]) + 1
         raise InputError(f"horizontal laser: time goes backwards at scan {k}")
-    inclined = _Inclined(ground, s, relief) if ground is not None and ground.scans is not None and len(ground.scans) else None
+    use_ground = ground is not None and ground.scans is not None and len(ground.scans) > 0
+    # with a whole survey's relief given, it is used as it is; else the sweeps are fed as they come
+    inclined = _Inclined(ground, s) if use_ground and relief is None else None
     key_index: list[int] = []
     key_points: list[np.ndarray] = []
     key_joins: list[np.ndarray] = []   # key point k and k+1 came from beams with none left out between
@@ -396,11 +398,10 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             svx, svy, svth = dlx / dt, dly / dt, dth / dt
         else:
             svx = svy = svth = 0.0
-        if inclined is not None:
-            if i > 0:
-                if relief is None:
-                    inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
-            rm = inclined.relief
+        if use_ground:
+            if inclined is not None and i > 0:
+                inclined.feed(int(stamps[i]), stamps[:i], poses[:i])
+            rm = relief if inclined is None else inclined.relief
             pts, beam, ground_beams[i] = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, rm.zmin, rm.zmax, rm.ox,
                                                     rm.oy, rm.res, gx, gy, gth, s.ground_relief_m, s.ground_min_seen, True,
                                                     svx, svy, svth, beam_dt)
@@ -443,31 +444,30 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             a_, b_, c_ = h[0], h[1], h[4]
             ev0 = 0.5 * (a_ + c_) - math.sqrt(0.25 * (a_ - c_) ** 2 + b_ * b_) if all(map(math.isfinite, h)) else 0.0
             quality[i] = ev0 / (ev0 + 200.0) if ev0 > 0 else 0.0
-        if i > 0 and dt > 0 and not flagged[i]:
-            c0, s0 = math.cos(pth), math.sin(pth)
-            dxx, dyy = x - px, y - py
-            mx, my, mth = (c0 * dxx + s0 * dyy) / dt, (-s0 * dxx + c0 * dyy) / dt, (th - pth) / dt
-            # A car's speed changes by at most its acceleration times dt: a bigger jump is a bad match
-            # (one, in the open scene, sent the constant-velocity guess away at metres per second).
-            lim, lim_th = s.max_accel_mps2 * dt, s.max_yaw_accel_rps2 * dt
-            vx += max(-lim, min(lim, mx - vx))
-            vy += max(-lim, min(lim, my - vy))
-            vth += max(-lim_th, min(lim_th, mth - vth))
-            speed = math.hypot(vx, vy)
-            if speed > s.max_speed_mps:
-                vx, vy = vx * (s.max_speed_mps / speed), vy * (s.max_speed_mps / speed)
-            vth = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, vth))
-        if s.calibrate_prior and prior_dxy is not None and i > 0 and not flagged[i] and quality[i] >= 0.5:
-            # the odometry's scale and yaw-rate bias, from steps the laser fixed well, over the last
-            # calibrate_m of travel (an exponential window)
-            c0, s0 = math.cos(pth), math.sin(pth)
-            mdx, mdy = c0 * (x - px) + s0 * (y - py), -s0 * (x - px) + c0 * (y - py)
-            step_m = math.hypot(raw[0], raw[1])
-            decay = math.exp(-step_m / s.calibrate_m)
-            cal[0] = cal[0] * decay + (mdx * raw[0] + mdy * raw[1]) / max(step_m, 1e-9)
-            cal[1] = cal[1] * decay + step_m
-            cal[2] = cal[2] * decay + ((th - pth) - raw[2])
-            cal[3] = cal[3] * decay + dt
+        if i > 0 and not flagged[i]:
+            c0, s0 = math.cos(pth), math.sin(pth)   # the matched step, in the previous pose's frame
+            mdx, mdy, mdth = c0 * (x - px) + s0 * (y - py), -s0 * (x - px) + c0 * (y - py), th - pth
+            if dt > 0:
+                mx, my, mth = mdx / dt, mdy / dt, mdth / dt
+                # A car's speed changes by at most its acceleration times dt: a bigger jump is a bad
+                # match (one, in the open scene, sent the constant-velocity guess away at metres per second).
+                lim, lim_th = s.max_accel_mps2 * dt, s.max_yaw_accel_rps2 * dt
+                vx += max(-lim, min(lim, mx - vx))
+                vy += max(-lim, min(lim, my - vy))
+                vth += max(-lim_th, min(lim_th, mth - vth))
+                speed = math.hypot(vx, vy)
+                if speed > s.max_speed_mps:
+                    vx, vy = vx * (s.max_speed_mps / speed), vy * (s.max_speed_mps / speed)
+                vth = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, vth))
+            if s.calibrate_prior and prior_dxy is not None and quality[i] >= 0.5:
+                # the odometry's scale and yaw-rate bias, from steps the laser fixed well, over the
+                # last calibrate_m of travel (an exponential window)
+                step_m = math.hypot(raw[0], raw[1])
+                decay = math.exp(-step_m / s.calibrate_m)
+                cal[0] = cal[0] * decay + (mdx * raw[0] + mdy * raw[1]) / max(step_m, 1e-9)
+                cal[1] = cal[1] * decay + step_m
+                cal[2] = cal[2] * decay + (mdth - raw[2])
+                cal[3] = cal[3] * decay + dt
         poses[i] = (x, y, th)
         px, py, pth = x, y, th
         moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
