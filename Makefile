@@ -19,7 +19,6 @@ test: install
 bench: install
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m slow -q
 	$(BIN)/python tests/benchmarks/bench_pipeline.py
-	$(BIN)/python tests/benchmarks/bench_pipeline.py --config examples/better.toml
 	$(BIN)/python tests/benchmarks/bench_import.py
 	cd tests/benchmarks && ../../$(BIN)/python bench_export.py
 	$(BIN)/python tests/benchmarks/bench_localise.py

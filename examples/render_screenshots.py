@@ -58,7 +58,7 @@ def main(survey: str, out_dir: str) -> None:
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     # the methods that beat the baseline, so that the survey lies on the orthophoto where it belongs
-    w = MainWindow(load_config(None, ["localisation.method=scan-matching", "terrain.method=grid", "georef.method=auto"]))
+    w = MainWindow(load_config())   # the defaults: navgis's own methods
     w.resize(1400, 800)
     w.show()
     if not w.open_survey(Path(survey)):

@@ -15,6 +15,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .errors import ConfigError
+from .presets import PRESET_HELP, PRESETS
 
 
 class _Section(BaseModel):
@@ -23,9 +24,11 @@ class _Section(BaseModel):
 
 class LocalisationConfig(_Section):
     method: Literal["dead-reckoning", "scan-matching"] = Field(
-        "dead-reckoning",
-        description="How base_link poses are found: 'dead-reckoning' from wheel odometry (bicycle model, the baseline), "
-                    "or 'scan-matching' of the horizontal laser against a growing map (hector style; odometry as prior).",
+        "scan-matching",
+        description="How base_link poses are found: 'scan-matching' of the horizontal laser against a growing map "
+                    "(hector style, with loop closures; wheel odometry as the motion prior when the survey has it, "
+                    "constant velocity when not), or 'dead-reckoning' from wheel odometry alone (bicycle model, the "
+                    "thesis's method: 2.5 m of drift after 100 m on the demo).",
     )
     rate_hz: float = Field(40.0, gt=0, le=1000, description="Rate of the output trajectory when integrating odometry.")
     prior_weight: float = Field(0.0, ge=0, le=1e5, description="Scan matching: pull towards the odometry prior, per point "
@@ -68,9 +71,10 @@ class VehicleConfig(_Section):
 
 class TerrainConfig(_Section):
     method: Literal["ransac", "grid"] = Field(
-        "ransac", description="Ground model. 'ransac': the thesis's single RANSAC plane (open3d segment_plane). "
-                              "'grid': a local ground that follows slopes (2.5D grid, progressive grey opening), "
-                              "with negative obstacles and steep cells."
+        "grid", description="Ground model. 'grid': a local ground that follows slopes (2.5D grid, progressive grey "
+                            "opening), with negative obstacles, steep cells, people removed and missing ground; "
+                            "'ransac': the thesis's single RANSAC plane (open3d segment_plane), which calls ramps "
+                            "and banks obstacles."
     )
     plane_distance_m: float = Field(0.05, gt=0, le=1, description="RANSAC inlier distance when fitting the ground plane.")
     plane_iterations: int = Field(1000, ge=10, le=100000, description="RANSAC iterations for the ground plane.")
@@ -103,9 +107,10 @@ class ControlPointConfig(_Section):
 
 class GeorefConfig(_Section):
     method: Literal["first-fix", "auto", "manual"] = Field(
-        "first-fix", description="'first-fix': the thesis's origin at the first GPS fix plus gamma (the baseline); "
-                                 "'auto': a robust fit of the whole trajectory to the time-matched GPS fixes; "
-                                 "'manual': the local origin at origin_lat_deg/origin_lon_deg, rotated by gamma_deg.")
+        "auto", description="'auto': a robust fit of the whole trajectory to the time-matched GPS fixes (falls back "
+                            "to first-fix, with a warning, when the drive has fewer than 3 usable fixes); "
+                            "'first-fix': the thesis's origin at the first GPS fix plus gamma; "
+                            "'manual': the local origin at origin_lat_deg/origin_lon_deg, rotated by gamma_deg.")
     origin_lat_deg: float | None = Field(None, ge=-90, le=90, description="Manual: latitude of the local origin (the first pose).")
     origin_lon_deg: float | None = Field(None, ge=-180, le=180, description="Manual: longitude of the local origin.")
     gps_latency_s: float | None = Field(0.1, ge=0, le=2, description="Auto: how late the receiver reports a fix. "
@@ -115,7 +120,9 @@ class GeorefConfig(_Section):
         description="Rotation from the local frame's x axis to east, counter-clockwise. Unset: estimated (first-fix: from "
                     "two fixes; auto: by the fit). Set with auto: kept as given, and only the offset is fitted to GPS.",
     )
-    offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation.")
+    offset_e_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the east after rotation (with "
+                                                                   "manual: part of the placement, which control "
+                                                                   "points then refine; otherwise applied last).")
     offset_n_m: float = Field(0.0, ge=-1e5, le=1e5, description="Extra shift to the north after rotation.")
     min_fix_quality: int = Field(1, ge=1, le=5, description="GGA quality below this is not used for georeferencing.")
     gps_bias_sigma_m: float = Field(1.5, gt=0, le=50, description="Auto: the receiver's slowly wandering error (1-sigma, "
@@ -170,6 +177,31 @@ class NavgisConfig(_Section):
     rig: RigConfig = RigConfig()
 
 
+def preset_table(name: str) -> dict[str, dict[str, Any]]:
+    """The keys of preset `name` as a config table (a copy)."""
+    import copy
+
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; expected one of {', '.join(PRESETS)}")
+    return copy.deepcopy(PRESETS[name])
+
+
+def preset_of(config: NavgisConfig) -> str | None:
+    """The preset whose keys `config` has, if any (what the app's chooser shows)."""
+    for name, table in PRESETS.items():
+        if all(getattr(getattr(config, sec), key) == v for sec, keys in table.items() for key, v in keys.items()):
+            return name
+    return None
+
+
+def merged(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    """`top` over `base`, table by table (a config file over a preset keeps the preset's other keys)."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def _explain(err: ValidationError, source: str, model: type[BaseModel]) -> str:
     lines = []
     for e in err.errors():
@@ -200,17 +232,22 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> NavgisConf
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
-                base: dict[str, Any] | None = None, base_source: str = "defaults") -> NavgisConfig:
-    """Read a TOML config (or start from `base`, or the defaults) and apply `KEY=VALUE` overrides (TOML values)."""
+                base: dict[str, Any] | None = None, base_source: str = "defaults",
+                preset: str | None = None) -> NavgisConfig:
+    """The defaults, then `preset`'s keys, then `base` or the TOML file at `path` (table by table),
+    then `KEY=VALUE` overrides (TOML values): each later one wins."""
     import copy
 
-    data: dict[str, Any] = copy.deepcopy(base) if base else {}
-    source = base_source
+    data: dict[str, Any] = preset_table(preset) if preset else {}
+    source = f"preset {preset}" if preset else base_source
+    if base:
+        data = merged(data, copy.deepcopy(base))
+        source = base_source
     if path is not None:
         p = Path(path)
         source = str(p)
         try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
+            data = merged(data, tomllib.loads(p.read_text(encoding="utf-8")))
         except FileNotFoundError:
             raise ConfigError(f"{p}: config file not found") from None
         except tomllib.TOMLDecodeError as err:
@@ -249,7 +286,11 @@ def _literal(value: Any) -> str:
 
 def dump_config(config: NavgisConfig) -> str:
     """TOML of `config` with each key's description as a comment (tomli-w writes no comments)."""
-    out = ["# navgis configuration. Every key is optional; these are the values in force.", ""]
+    preset = preset_of(config)
+    out = ["# navgis configuration. Every key is optional; these are the values in force.",
+           "# Every default is navgis's own method; the thesis's method is `--preset thesis` (examples/thesis.toml).",
+           f"# Preset: {preset} ({PRESET_HELP[preset]})." if preset else
+           "# Preset: none (the methods are a mix of the presets' keys).", ""]
     for section_name in NavgisConfig.model_fields:
         section = getattr(config, section_name)
         out.append(f"[{section_name}]")

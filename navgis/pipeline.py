@@ -25,6 +25,11 @@ STAGES = ("localise", "accumulate", "terrain", "polygons", "georeference")
 EXPORT_SUFFIXES = (".gpkg", ".kmz", ".kml", ".geojson", ".tif", ".laz", ".png")
 
 Progress = Callable[[str, float], None]
+Warn = Callable[[str], None]
+
+
+def _ignore(message: str) -> None:
+    """Where a caller does not collect warnings."""
 
 
 class Cancelled(NavgisError):
@@ -40,6 +45,7 @@ class Result:
     georef: Georeference
     config: NavgisConfig
     survey_hash: str
+    warnings: tuple[str, ...] = ()  # what the run chose instead of what was asked, in plain words
 
 
 def survey_hash(survey: Survey) -> str:
@@ -56,7 +62,8 @@ def survey_hash(survey: Survey) -> str:
     return h.hexdigest()[:16]
 
 
-def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: Progress | None = None) -> Trajectory:
+def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: Progress | None = None,
+             warn: Warn = _ignore) -> Trajectory:
     loc = config.localisation
     odometry = None
     if survey.odometry is not None:
@@ -67,6 +74,12 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
         if odometry is None:
             raise InputError("dead reckoning needs odometry, and this survey has none; "
                              "use --set localisation.method=scan-matching")
+        return odometry
+    if survey.horizontal is None or len(survey.horizontal) == 0:
+        if odometry is None:
+            raise InputError("scan matching needs the horizontal laser, and this survey has neither it nor odometry "
+                             "to dead-reckon from: there is no way to place its scans")
+        warn("localisation: the survey has no horizontal laser scans: localised by dead reckoning from the wheel odometry")
         return odometry
     from .process.scanmatch.matcher import GroundInputs, MatcherSettings
     from .process.scanmatch.offline import OfflineSettings, localise_offline
@@ -117,24 +130,30 @@ def without_transients(cloud: PointCloud, labels: TerrainLabels, survey: Survey,
     return remove_transients(cloud, labels, lasers, trajectory, config.vehicle.max_step_m)
 
 
-def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
+def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, warn: Warn = _ignore) -> Georeference:
     """The method's georeference, then control points (when given), then the manual offsets on top."""
     g = config.georef
     if not g.control_points:
-        return _method_georeference(trajectory, survey, config)
+        return _method_georeference(trajectory, survey, config, warn)
     from dataclasses import replace
 
     from .geometry.control_points import fit_control_points
 
     prior = None
     if len(g.control_points) == 1 or len(survey.gps) or g.method == "manual":
-        prior = _method_georeference(trajectory, survey, config)
+        prior = _method_georeference(trajectory, survey, config, warn)
+    if g.method == "manual":
+        # A manual georeference's offsets are part of where it puts the survey (the app's alignment
+        # tool stores its drags there): the points refine that placement, and adding the offsets
+        # again after the fit moved the map by them (3.2 m on the plaza).
+        return fit_control_points(list(g.control_points), prior, g.control_fit)
+    if prior is not None:
         prior = replace(prior, offset_e_m=prior.offset_e_m - g.offset_e_m, offset_n_m=prior.offset_n_m - g.offset_n_m)
     fitted = fit_control_points(list(g.control_points), prior, g.control_fit)
     return replace(fitted, offset_e_m=fitted.offset_e_m + g.offset_e_m, offset_n_m=fitted.offset_n_m + g.offset_n_m)
 
 
-def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig) -> Georeference:
+def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, warn: Warn) -> Georeference:
     g = config.georef
     if g.method == "manual" or (len(survey.gps) == 0 and g.origin_lat_deg is not None):
         if g.origin_lat_deg is None or g.origin_lon_deg is None:
@@ -146,11 +165,16 @@ def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisC
         raise InputError("the survey has no GPS fix, so it cannot be placed on the Earth automatically; give the "
                          "first pose's position by hand: --set georef.method=manual --set georef.origin_lat_deg=LAT "
                          "--set georef.origin_lon_deg=LON [--gamma DEG]")
+    from .geometry.align import align_to_gps, usable_fixes
+
+    if g.method == "auto" and len(survey.gps) and len(usable_fixes(trajectory, survey.gps, g.min_fix_quality)) < 3:
+        n = len(usable_fixes(trajectory, survey.gps, g.min_fix_quality))
+        warn(f"georeference: only {n} usable GPS fix(es) during the drive, and the automatic fit needs 3; "
+             "placed by the first fix instead (metres off: add control points, or georef.gamma_deg)")
+        return baseline_georeference(trajectory, survey.gps, g)
     if g.method == "first-fix":
         return baseline_georeference(trajectory, survey.gps, g)
     from dataclasses import replace
-
-    from .geometry.align import align_to_gps
 
     fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s,
                        bias_sigma_m=g.gps_bias_sigma_m, bias_tau_s=g.gps_bias_tau_s, gamma_deg=g.gamma_deg).georef
@@ -194,12 +218,13 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
         raise InputError("the survey has no inclined laser: there is nothing to build a terrain map from")
     step("localise", 0.0)
     t0, t1 = survey.time_span_ns()
-    trajectory = localise(survey, config, t0, t1, progress)
+    said: list[str] = []
+    trajectory = localise(survey, config, t0, t1, progress, said.append)
     cloud, labels, layers = map_terrain(survey, trajectory, config, step)
     step("georeference", 0.0)
-    georef = georeference(trajectory, survey, config)
+    georef = georeference(trajectory, survey, config, said.append)
     step("georeference", 1.0)
-    return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey))
+    return Result(trajectory, cloud, labels, layers, georef, config, survey_hash(survey), tuple(said))
 
 
 # Which stage each config section feeds first; a change re-runs from there (the app's re-run).
@@ -233,9 +258,10 @@ def rerun(survey: Survey, previous: Result, config: NavgisConfig, from_stage: st
     if from_stage != "georeference":
         cloud, labels, layers = map_terrain(survey, trajectory, config, step)
     step("georeference", 0.0)
-    georef = georeference(trajectory, survey, config)
+    said = [w for w in previous.warnings if w.startswith("localisation:")]  # the trajectory is reused, and so are they
+    georef = georeference(trajectory, survey, config, said.append)
     step("georeference", 1.0)
-    return Result(trajectory, cloud, labels, layers, georef, config, previous.survey_hash)
+    return Result(trajectory, cloud, labels, layers, georef, config, previous.survey_hash, tuple(said))
 
 
 def run_cloud(cloud: PointCloud, georef: Georeference, config: NavgisConfig, source: str,
@@ -284,6 +310,16 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
                            control_residuals_m=control_point_residuals(list(points), g))
 
 
+def survey_stamp(survey: Survey) -> str | None:
+    """When the survey ended, as ISO 8601 UTC; None for a clock that is not a calendar (a log from t = 0)."""
+    from datetime import datetime, timezone
+
+    _, t1 = survey.time_span_ns()
+    if t1 < 946_684_800 * 10**9:  # before 2000: a relative clock, not a date
+        return None
+    return datetime.fromtimestamp(t1 // 10**6 / 1e3, timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
 def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,
            progress: Progress | None = None) -> list[Path]:
     """Write each output by its suffix: .kml/.kmz, .gpkg, .geojson, .tif, .laz, .png."""
@@ -307,7 +343,7 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         if suffix in (".kml", ".kmz"):
             written.extend(write_kml(ls, out, result.config.export.name, overwrite))
         elif suffix == ".gpkg":
-            written.append(write_gpkg(ls, out, overwrite, crs))
+            written.append(write_gpkg(ls, out, overwrite, crs, survey_stamp(survey)))
         elif suffix == ".geojson":
             written.append(write_geojson(ls, out, result.config.export.name, overwrite))
         elif suffix == ".tif":

@@ -57,8 +57,8 @@ def test_better_methods_beat_the_baseline_end_to_end(plaza, tmp_path):
 
     survey, truth = plaza
     scores = {}
-    for name, sets in (("baseline", []), ("better", ["localisation.method=scan-matching", "georef.method=auto"])):
-        result = pipeline.run(survey, load_config(None, sets))
+    for name, preset in (("baseline", "thesis"), ("better", "navgis")):
+        result = pipeline.run(survey, load_config(preset=preset))
         pipeline.export(result, survey, [tmp_path / f"{name}.gpkg"])
         scores[name] = evaluate(tmp_path / f"{name}.gpkg", truth)
     b, n = scores["baseline"], scores["better"]

@@ -4,10 +4,10 @@ from navgis.config import NavgisConfig, config_from_dict, dump_config, load_conf
 from navgis.errors import ConfigError
 
 
-def test_defaults_match_the_thesis_vehicle():
+def test_defaults_match_the_thesis_vehicle_with_navgis_s_methods():
     c = NavgisConfig()
     assert c.vehicle.max_step_m == 0.15
-    assert c.terrain.method == "ransac"
+    assert c.terrain.method == "grid"
 
 
 def test_misspelt_key_is_named_with_a_suggestion(tmp_path):

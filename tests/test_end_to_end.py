@@ -1,4 +1,5 @@
-"""`navgis demo` end to end, and the baseline scores the README promises."""
+"""`navgis demo` end to end: navgis's defaults beside the thesis's preset, and the README's tables
+that come from it."""
 
 import re
 from pathlib import Path
@@ -14,60 +15,78 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 @pytest.fixture(scope="module")
-def demo_dir(tmp_path_factory):
+def demo_run(tmp_path_factory):
+    """The demo as `navgis demo` runs it, kept for the README checks."""
+    from navgis.demo import run_demo
+
     out = tmp_path_factory.mktemp("demo")
-    r = CliRunner().invoke(cli, ["demo", "-o", str(out)])
+    return run_demo(out)
+
+
+@pytest.fixture(scope="module")
+def demo_cli(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo-cli")
+    r = CliRunner().invoke(cli, ["demo", "-o", str(out), "--duration", "30"])
     assert r.exit_code == 0, r.output
     return out, r.output
 
 
-def test_demo_writes_valid_kml_and_geopackage(demo_dir):
-    out, text = demo_dir
-    for name in ("demo.kml", "demo.kmz", "demo.gpkg", "demo.png", "demo.mcap", "demo.truth.json"):
+def test_demo_command_prints_both_columns_and_writes_valid_maps(demo_cli):
+    out, text = demo_cli
+    for name in ("demo.kml", "demo.kmz", "demo.gpkg", "demo-thesis.gpkg", "demo-thesis.kml", "demo.png",
+                 "demo.mcap", "demo.truth.json", "demo-control-points.csv", "demo-control-points.gpkg"):
         assert (out / name).exists(), name
-        assert str(out / name) in text or name.endswith(("mcap", "json"))
     assert validate_kml((out / "demo.kml").read_bytes()) == []
     validate_gpkg(out / "demo.gpkg")
     for layer in ("obstacles", "navigable", "trajectory"):
         with fiona.open(out / "demo.gpkg", layer=layer) as src:
             assert src.crs.to_epsg() == 4326
             assert len(src) > 0
-    assert "real time" in text
+    header = next(line for line in text.splitlines() if "navgis (defaults)" in line)
+    assert "thesis" in header and "control points" in header
+    assert "real-time factor" in text and "processing + export time (s)" in text
+    assert "navgis finds" in text and "receiver's slowly wandering bias" in text
+    from PIL import Image
+
+    with Image.open(out / "demo.png") as im:  # two maps side by side
+        assert im.width > 1.8 * im.height
 
 
-def _readme_scores() -> dict[str, float]:
-    block = README.read_text().split("<!-- baseline-scores -->")[1]
-    return {m.group(1): float(m.group(2)) for m in re.finditer(r"^\| `(\w+)` \| [^|]* \| ([-0-9.]+) \|", block, re.M)}
+def test_defaults_beat_the_thesis_on_the_demo_and_control_points_remove_the_gps_bias(demo_run):
+    n, c, t = (demo_run.run(k).scores for k in ("navgis", "control", "thesis"))
+    print({k: v for k, v in n.as_dict().items()})
+    # the issue's bar for the defaults' column
+    assert n.obstacle_recall >= 0.95 and n.navigable_iou >= 0.9
+    # the receiver's bias (0.67 m on this drive) shifts every obstacle; without it, and with three
+    # control points, the false obstacle area is within 2 m2
+    assert n.aligned_false_obstacle_area_m2 <= 2.0 and c.false_obstacle_area_m2 <= 2.0
+    assert c.georef_error_m < 0.1 < n.georef_error_m
+    assert c.obstacle_recall >= 0.95 and c.navigable_iou >= 0.95
+    # the thesis's column is the baseline every later change is measured against
+    assert t.obstacle_recall < 0.5 and t.ate_local_m > 1.0 and t.false_obstacle_area_m2 > 10
+    assert n.ate_local_m < 0.05
 
 
-def test_readme_states_the_baseline_scores_of_the_demo(demo_dir):
-    from navgis.evaluate import evaluate
-    from navgis.sim.truth import SimTruth
-
-    out, _ = demo_dir
-    scores = evaluate(out / "demo.gpkg", SimTruth.load(out / "demo.truth.json")).as_dict()
-    stated = _readme_scores()
-    assert len(stated) >= 8
-    for key, value in stated.items():
-        assert scores[key] == pytest.approx(value, abs=6e-3), key
+def _readme_block(name: str) -> str:
+    return README.read_text().split(f"<!-- {name} -->")[1].split(f"<!-- /{name} -->")[0].strip()
 
 
-def test_better_example_config_beats_the_baseline_on_the_demo(demo_dir, tmp_path):
-    """examples/better.toml (scan matching, grid terrain, automatic georeference) end to end."""
-    from navgis.evaluate import evaluate
-    from navgis.sim.truth import SimTruth
+def test_readme_demo_table_is_what_the_demo_prints(demo_run):
+    from navgis.demo import markdown_table
 
-    out, _ = demo_dir
-    better = Path(__file__).resolve().parents[1] / "examples" / "better.toml"
-    r = CliRunner().invoke(cli, ["export", str(out / "demo.mcap"), "--config", str(better), "-o", str(tmp_path / "b.gpkg"),
-                                 "-q"])
-    assert r.exit_code == 0, r.output
-    s = evaluate(tmp_path / "b.gpkg", SimTruth.load(out / "demo.truth.json")).as_dict()
-    base = _readme_scores()
-    print({k: v if v is None else round(v, 4) for k, v in s.items()})
-    assert s["ate_local_m"] < 0.05 < base["ate_local_m"]
-    assert s["georef_error_m"] < 1.5 and s["georef_error_m"] < base["georef_error_m"] / 2
-    assert s["obstacle_recall"] > 0.9 and s["navigable_iou"] > 0.9 and s["phantom_people_area_m2"] < 1.0
-    # with the GPS receiver's bias (0.7 m here) taken out, obstacles stay out of the navigable area
-    assert s["aligned_obstacle_in_navigable"] < 0.01 < base["aligned_obstacle_in_navigable"]
-    assert s["aligned_navigable_iou"] > 0.95
+    assert _readme_block("demo-scores") == markdown_table(demo_run, with_time=False)
+
+
+def test_readme_demo_sentence_is_the_demos(demo_run):
+    from navgis.demo import difference_line, georeference_note
+
+    block = _readme_block("demo-summary")
+    assert difference_line(demo_run) in block
+    assert georeference_note(demo_run) in block
+
+
+def test_readme_says_the_demo_speed_within_reason(demo_run):
+    """Times vary from machine to machine: the README's must be within 3x of this run's."""
+    m = re.search(r"navgis's defaults in ([0-9.]+) s", _readme_block("demo-summary"))
+    assert m, "the README states the defaults' time"
+    assert float(m.group(1)) / 3 < demo_run.run("navgis").seconds < 3 * float(m.group(1))

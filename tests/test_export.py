@@ -67,7 +67,7 @@ def test_gpkg_metadata_carries_provenance(exported, short_result):
 
     meta = pyogrio.read_info(str(exported / "m.gpkg"), layer="obstacles")["dataset_metadata"]
     assert meta["survey_hash"] == short_result.survey_hash
-    assert meta["terrain_method"] == "ransac"
+    assert meta["terrain_method"] == short_result.layers.method == "grid"
     assert float(meta["georef_gamma_deg"]) == pytest.approx(short_result.georef.gamma_deg, abs=1e-6)
 
 

@@ -68,7 +68,13 @@ def test_cancel_stops_processing(window, qtbot, short_survey_file):
     qtbot.waitUntil(lambda: not window.busy, timeout=60_000)
     assert window.result is None
     assert "cancelled" in window.status.text().lower()
+    assert not window.status.text().startswith("error")     # what the user asked for is not an error
     assert window.process_button.isEnabled()
+
+
+def test_the_window_fits_a_small_screen(window):
+    avail = window.screen().availableGeometry()
+    assert window.width() <= avail.width() and window.height() <= avail.height()
 
 
 def test_bad_survey_shows_a_message_and_keeps_the_window(window, qtbot, tmp_path):
@@ -353,6 +359,16 @@ def test_3d_view_shows_the_classified_cloud_and_orbits(shown_processed):
     QTest.mouseMove(vp, QPoint(150, 100))
     QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, QPoint(150, 100))
     assert v.azimuth == pytest.approx((az - 20.0) % 360.0, abs=1e-6)
+    # the wheel zooms (it raised a TypeError on every wheel event)
+    from PySide6.QtCore import QPointF
+    from PySide6.QtGui import QWheelEvent
+
+    before = v.plot.getViewBox().viewRange()
+    wheel = QWheelEvent(QPointF(100, 100), QPointF(100, 100), QPoint(0, 0), QPoint(0, 120), Qt.MouseButton.NoButton,
+                        Qt.KeyboardModifier.NoModifier, Qt.ScrollPhase.NoScrollPhase, False)
+    assert v.eventFilter(vp, wheel)
+    after = v.plot.getViewBox().viewRange()
+    assert np.ptp(after[0]) == pytest.approx(0.85 * np.ptp(before[0]), rel=1e-6)
 
 
 def test_map_shows_the_cloud_by_class_and_gps_residuals_that_follow_the_alignment(window, qtbot, short_survey_file):
@@ -369,3 +385,94 @@ def test_map_shows_the_cloud_by_class_and_gps_residuals_that_follow_the_alignmen
     before = view.gps_residuals_m.copy()
     window.alignment.east.setValue(window.alignment.east.value() + 10.0)  # the map moves 10 m east
     assert np.median(view.gps_residuals_m) > np.median(before) + 5.0
+
+
+def test_the_app_opens_on_the_defaults_with_a_preset_chooser(window):
+    from navgis.config import NavgisConfig
+
+    assert window.config == NavgisConfig()
+    chooser = window.parameters.preset
+    assert chooser.currentText() == "navgis"
+    seen = []
+    window.parameters.changed.connect(seen.append)
+    chooser.setCurrentText("thesis")
+    c = window.config
+    assert (c.localisation.method, c.terrain.method, c.georef.method) == ("dead-reckoning", "ransac", "first-fix")
+    assert window.parameters.editors["terrain.method"].currentText() == "ransac" and len(seen) == 1
+    window.parameters.editors["terrain.method"].setCurrentText("grid")   # a mix of the two
+    assert chooser.currentText() == "custom"
+    chooser.setCurrentText("navgis")
+    assert window.config == NavgisConfig()
+
+
+def test_a_project_saved_with_the_thesis_preset_in_the_app_exports_as_the_cli_preset(window, short_survey_file, tmp_path):
+    assert window.open_survey(short_survey_file)
+    window.parameters.preset.setCurrentText("thesis")
+    project = window.save_project(tmp_path / "thesis.navgis.toml")
+    outs = []
+    for args, name in ((["--project", str(project)], "p.kml"), ([str(short_survey_file), "--preset", "thesis"], "c.kml")):
+        r = CliRunner().invoke(cli, ["export", *args, "-o", str(tmp_path / name), "-q"])
+        assert r.exit_code == 0, r.output
+        outs.append((tmp_path / name).read_bytes())
+    assert outs[0] == outs[1]
+
+
+def test_editing_any_parameter_never_rounds_the_georeference(window):
+    """The panel showed the origin to 4 decimals and wrote it back (40.6331 for 40.63307533: 2.8 m)."""
+    from navgis.config import load_config
+
+    cfg = load_config(None, ["georef.method=manual", "georef.origin_lat_deg=40.63307533",
+                             "georef.origin_lon_deg=-8.659371234", "georef.gamma_deg=23.123456789",
+                             "georef.offset_e_m=1.23456789"])
+    window.config = cfg
+    window.parameters.set_config(cfg)
+    window.parameters.editors["vehicle.max_step_m"].setValue(0.2)
+    window.parameters.editors["localisation.method"].setCurrentText("dead-reckoning")
+    g = window.config.georef
+    assert (g.origin_lat_deg, g.origin_lon_deg, g.gamma_deg, g.offset_e_m) == (40.63307533, -8.659371234,
+                                                                               23.123456789, 1.23456789)
+    assert window.config.vehicle.max_step_m == 0.2 and window.config.localisation.method == "dead-reckoning"
+    assert window.parameters.editors["georef.origin_lat_deg"].text().startswith("40.63307533")
+    # an unset topic stays unset (projects stored horizontal_topic = "None")
+    window.parameters.editors["polygons.simplify_m"].setValue(0.1)
+    assert window.config.imports.horizontal_topic is None
+    assert window.parameters.editors["imports.horizontal_topic"].text() == ""
+
+
+def test_control_points_after_a_hand_alignment_are_not_offset_twice_and_match_the_cli(window, qtbot, short_survey_file,
+                                                                                       short_sim, tmp_path):
+    """A survey nudged by hand (georef manual, offsets) and then pinned by three points: the
+    residuals are the CLI's to 1 mm, and the table follows every change."""
+    from pyproj import Transformer
+
+    from navgis.geometry.georef import local_to_lonlat, local_to_projected
+
+    _, truth = short_sim
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    window.alignment.east.setValue(window.alignment.east.value() + 0.85)   # 0.85 m off by hand
+    assert window.config.georef.method == "manual" and abs(window.config.georef.offset_e_m) > 0.5
+    est = window.result.trajectory
+    window.alignment.pick_button.setChecked(True)
+    for k in np.linspace(0, len(est) - 1, 3).astype(int):
+        g = window.result.georef
+        window.map_clicked(*local_to_projected(est.xyz_m[k:k + 1, :2], g)[0])
+        true_xy, _ = truth.trajectory.interpolate(est.stamp_ns[k:k + 1])
+        lon, lat = local_to_lonlat(true_xy[:, :2], truth.georef)[0]
+        window.map_clicked(*Transformer.from_crs(4326, g.projected_crs, always_xy=True).transform(lon, lat))
+    shown = [float(window.alignment.points.item(r, 3).text()) for r in range(3)]
+    assert max(shown) < 0.1          # scan matching over 20 s: centimetres, not the 3.2 m of a doubled offset
+    project = window.save_project(tmp_path / "cp.navgis.toml")
+    r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml")])
+    assert r.exit_code == 0, r.output
+    import re
+
+    cli_res = [float(v) for v in re.findall(r"residual ([0-9.]+) m", r.output)]
+    assert cli_res == pytest.approx(shown, abs=1e-3)
+    # reprocessing and reopening keep the table in step with the georeference
+    window.parameters.editors["vehicle.max_step_m"].setValue(0.2)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy and window.result.config.vehicle.max_step_m == 0.2,
+                    timeout=60_000)
+    assert [float(window.alignment.points.item(r, 3).text()) for r in range(3)] == pytest.approx(shown, abs=1e-3)

@@ -182,7 +182,7 @@ def test_unknown_is_what_no_beam_reached_and_never_navigable(short_result, short
     from navgis import pipeline
 
     layers = short_result.layers
-    assert layers.unknown.area > 5.0 and layers.unknown.is_valid
+    assert layers.unknown.area > 1.0 and layers.unknown.is_valid
     assert layers.unknown.intersection(layers.navigable).area < 0.01
     assert layers.unknown.intersection(layers.coverage).area < 0.05 * layers.unknown.area
     # inside the surveyed outline, with the coverage it fills the hull

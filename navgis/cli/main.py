@@ -23,6 +23,20 @@ def role_options(fn):  # noqa: ANN001, ANN201 - a click decorator
     return fn
 
 
+def preset_option(fn):  # noqa: ANN001, ANN201 - a click decorator
+    """--preset NAME: a method set as a whole, under any --config and --set."""
+    from ..presets import PRESET_HELP, PRESETS
+
+    names = "; ".join(f"'{k}': {v}" for k, v in PRESET_HELP.items())
+    return click.option("--preset", type=click.Choice(list(PRESETS)), default=None,
+                        help=f"Start from a named method set ({names}). Default: navgis.")(fn)
+
+
+def _warn_all(messages) -> None:  # noqa: ANN001 - an iterable of str
+    for m in messages:
+        click.echo(f"navgis: warning: {m}", err=True)
+
+
 def _role_overrides(roles: dict[str, str | None]) -> list[str]:
     return [f"imports.{k}={json.dumps(v)}" for k, v in roles.items() if v is not None]
 
@@ -70,10 +84,10 @@ def _check_suffix(path: Path, suffix: str) -> None:
         raise click.BadParameter(f"{path}: expected a {suffix} file", param_hint="-o/--output")
 
 
-def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
+def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None = None):  # noqa: ANN202
     from ..config import load_config
 
-    return load_config(config, list(overrides))
+    return load_config(config, list(overrides), preset=preset)
 
 
 @cli.command("export")
@@ -93,11 +107,13 @@ def _config(config: Path | None, overrides: tuple[str, ...]):  # noqa: ANN202
               help="Also save the survey and the configuration in force as a project file.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
+@preset_option
 @role_options
 @report_errors
 def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | None, config: Path | None,
                overrides: tuple[str, ...], gamma: float | None, offset: str | None, control_csv: Path | None,
-               crs: str | None, save_project: Path | None, overwrite: bool, quiet: bool, **roles: str | None) -> None:
+               crs: str | None, save_project: Path | None, overwrite: bool, quiet: bool, preset: str | None,
+               **roles: str | None) -> None:
     """Process SURVEY (any recording navgis reads) or a --project, and write maps."""
     from .. import pipeline
 
@@ -119,17 +135,18 @@ def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | N
     if project is not None:
         from ..project import load_project
 
-        if config is not None:
-            raise click.UsageError("--project carries its own configuration; give --config or --project, not both")
+        if config is not None or preset is not None:
+            raise click.UsageError("--project carries its own configuration; give --config/--preset or --project, "
+                                   "not both (--set still applies on top of the project)")
         proj = load_project(project, extra)
         survey, cfg = survey or proj.survey, proj.config
     else:
         if survey is None:
             raise click.UsageError("give a SURVEY or a --project")
-        cfg = _config(config, tuple(extra))
-    for out in outputs:
-        if out.exists() and not overwrite:
-            raise click.UsageError(f"{out} exists; add --overwrite to replace it")
+        cfg = _config(config, tuple(extra), preset)
+    _check_outputs(list(outputs) + ([save_project] if save_project is not None else []), [survey, project], overwrite)
+    if save_project is not None and save_project.suffix.lower() != ".toml":
+        raise click.BadParameter(f"{save_project}: a project is a .toml file", param_hint="--save-project")
     bar = StageBar(quiet)
     from ..formats.detect import CLOUD_SUFFIXES
 
@@ -140,10 +157,11 @@ def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | N
         result = pipeline.run(s, cfg, bar)
     written = pipeline.export(result, s, list(outputs), overwrite=True, progress=bar)
     bar.close()
+    _warn_all(result.warnings)
     if save_project is not None:
         from ..project import save_project as save
 
-        written.append(save(save_project, survey, cfg))
+        written.append(save(save_project, survey, cfg, overwrite=overwrite))
     if not quiet:
         for p in written:
             click.echo(f"wrote {p}")
@@ -157,6 +175,23 @@ def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | N
     if parts:
         click.echo(f"navgis: note: KML split into {len(parts)} files to stay within Google Maps' limits "
                    "(1,000 features, 10 MB, 3 MB zipped per file)", err=True)
+
+
+def _check_outputs(outputs: list[Path], inputs: list[Path | None], overwrite: bool) -> None:
+    """Before any work: no output is an input or another output, and none exists unless --overwrite."""
+    seen: dict[Path, Path] = {}
+    sources = {p.resolve(): p for p in inputs if p is not None and p.exists()}
+    for out in outputs:
+        key = out.resolve()
+        if key in sources:
+            raise click.UsageError(f"{out} is the input {sources[key]}; navgis never writes over what it reads")
+        if key in seen:
+            raise click.UsageError(f"{out} is given twice as an output ({seen[key]} and {out})")
+        seen[key] = out
+        if out.exists() and not overwrite:
+            raise click.UsageError(f"{out} exists; add --overwrite to replace it")
+        if not out.parent.is_dir() and str(out.parent):
+            raise click.UsageError(f"{out}: folder {out.parent} does not exist")
 
 
 def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
@@ -190,10 +225,11 @@ def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
+@preset_option
 @role_options
 @report_errors
 def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_cell: float, config: Path | None,
-             overrides: tuple[str, ...], overwrite: bool, quiet: bool, **roles: str | None) -> None:
+             overrides: tuple[str, ...], overwrite: bool, quiet: bool, preset: str | None, **roles: str | None) -> None:
     """Localise SURVEY and write its trajectory (TUM or CSV), without the terrain stages."""
     from .. import pipeline
     from ..formats.trajectory_io import write_trajectory_csv, write_tum
@@ -201,19 +237,17 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
     for out in outputs:
         if out.suffix.lower() not in (".tum", ".csv"):
             raise click.BadParameter(f"{out}: expected a .tum or .csv file", param_hint="-o/--output")
-        if out.exists() and not overwrite:
-            raise click.UsageError(f"{out} exists; add --overwrite to replace it")
-    if map_png is not None:
-        if map_png.suffix.lower() != ".png":
-            raise click.BadParameter(f"{map_png}: expected a .png file", param_hint="--map")
-        if map_png.exists() and not overwrite:
-            raise click.UsageError(f"{map_png} exists; add --overwrite to replace it")
-    cfg = _config(config, tuple(overrides) + tuple(_role_overrides(roles)))
+    if map_png is not None and map_png.suffix.lower() != ".png":
+        raise click.BadParameter(f"{map_png}: expected a .png file", param_hint="--map")
+    _check_outputs(list(outputs) + ([map_png] if map_png is not None else []), [survey], overwrite)
+    cfg = _config(config, tuple(overrides) + tuple(_role_overrides(roles)), preset)
     s = load_survey(survey, cfg)
     bar = StageBar(quiet)
     t0, t1 = s.time_span_ns()
-    trajectory = pipeline.localise(s, cfg, t0, t1, bar)
+    said: list[str] = []
+    trajectory = pipeline.localise(s, cfg, t0, t1, bar, said.append)
     bar.close()
+    _warn_all(said)
     for out in outputs:
         written = (write_tum if out.suffix.lower() == ".tum" else write_trajectory_csv)(trajectory, out, overwrite=True)
         if not quiet:
@@ -225,7 +259,8 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
 
         grid = occupancy_grid(s.horizontal, s.rig.horizontal, trajectory, map_cell)
         try:
-            georef = pipeline.georeference(trajectory, s, cfg)
+            georef = pipeline.georeference(trajectory, s, cfg, said.append)
+            _warn_all(w for w in said if w.startswith("georeference:"))
         except InputError as e:
             georef = None
             if not quiet:
@@ -244,50 +279,26 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
 def demo(out_dir: Path, scene: str, duration: float | None, quiet: bool) -> None:
-    """Simulate a survey, process it end to end, write demo.kml, demo.gpkg and demo.png."""
-    import time
+    """Simulate a survey; process it with navgis's defaults and with the thesis's preset; score both."""
+    from ..demo import difference_line, georeference_note, run_demo, score_table, speed_line
 
-    from .. import pipeline
-    from ..config import NavgisConfig
-    from ..evaluate import evaluate
-    from ..formats.survey_mcap import read_survey, write_survey
-    from ..sim.simulate import SimOptions
-    from ..sim.simulate import simulate as run_sim
-
-    out_dir.mkdir(parents=True, exist_ok=True)
     bar = StageBar(quiet)
-    survey, truth = run_sim(SimOptions(scene=scene, duration_s=duration), bar)
-    survey_path = write_survey(survey, out_dir / "demo.mcap")
-    truth_path = truth.save(out_dir / "demo.truth.json")
-    t0 = time.perf_counter()
-    s = read_survey(survey_path)
-    result = pipeline.run(s, NavgisConfig(), bar)
-    outputs = [out_dir / "demo.kml", out_dir / "demo.kmz", out_dir / "demo.gpkg"]
-    pipeline.export(result, s, outputs, progress=bar)
-    elapsed = time.perf_counter() - t0
+    d = run_demo(out_dir, scene, duration, bar)
     bar.close()
-    outputs.append(_truth_preview(out_dir / "demo.png", result, s, truth))
-    scores = evaluate(out_dir / "demo.gpkg", truth)
-    if not quiet:
-        click.echo(f"survey:  {survey_path} ({s.summary()})")
-        click.echo(f"truth:   {truth_path}")
-        for p in outputs:
-            click.echo(f"map:     {p}")
-        click.echo(f"processed in {elapsed:.2f} s ({s.duration_s / elapsed:.0f}x real time)")
-        click.echo(_score_table(scores.as_dict()))
-
-
-def _truth_preview(path: Path, result, survey, truth) -> Path:  # noqa: ANN001
-    """The map with the simulator's truth drawn over it, so the baseline's errors show."""
-    import shapely
-
-    from ..export.preview import write_preview
-    from ..geometry.georef import geometry_to_lonlat
-
-    outlines = geometry_to_lonlat(shapely.union_all([o.polygon for o in truth.obstacles if o.observed]), truth.georef)
-    path_ll = geometry_to_lonlat(shapely.LineString(truth.trajectory.xyz_m[:, :2]), truth.georef)
-    title = f"navgis demo: {result.layers.method} terrain, {result.trajectory.source} (black: simulator truth)"
-    return write_preview(path, result.layers, result.trajectory, survey.gps, result.georef, title, reference=(outlines, path_ll))
+    if quiet:
+        return
+    click.echo(f"survey:  {d.survey_path} ({d.survey.summary()})")
+    click.echo(f"truth:   {d.truth_path}")
+    for r in d.runs:
+        click.echo(f"{r.key + ':':<8} " + ", ".join(str(p) for p in r.outputs))
+    click.echo(f"points:  {d.control_points_path} (the control points, as if read off an orthophoto)")
+    click.echo(f"picture: {d.picture} (navgis beside the thesis, the truth in black)")
+    click.echo("")
+    click.echo(score_table(d))
+    click.echo("")
+    click.echo(difference_line(d))
+    click.echo(georeference_note(d))
+    click.echo(speed_line(d))
 
 
 def _score_table(d: dict) -> str:
@@ -305,6 +316,7 @@ def _score_table(d: dict) -> str:
         "aligned_obstacle_recall": "obstacle recall, trajectory-aligned",
         "aligned_obstacle_in_navigable": "obstacle area in navigable, aligned",
         "aligned_navigable_iou": "navigable IoU, aligned",
+        "aligned_false_obstacle_area_m2": "false obstacle area, aligned (m2)",
         "observed_obstacles": "observed true obstacles",
         "predicted_obstacles": "exported obstacles",
     }
@@ -349,12 +361,13 @@ def config() -> None:
 @config.command("dump")
 @click.option("--config", "path", type=click.Path(path_type=Path), default=None, help="Start from this TOML file.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+@preset_option
 @report_errors
-def config_dump(path: Path | None, overrides: tuple[str, ...]) -> None:
-    """Print the configuration in force as commented TOML."""
+def config_dump(path: Path | None, overrides: tuple[str, ...], preset: str | None) -> None:
+    """Print the configuration in force as commented TOML (the defaults: navgis's own methods)."""
     from ..config import dump_config
 
-    click.echo(dump_config(_config(path, overrides)))
+    click.echo(dump_config(_config(path, overrides, preset)))
 
 
 @cli.command()

@@ -32,12 +32,37 @@ def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
     tmp_path = Path(tmp)
     tmp_path.unlink()  # writers such as GDAL refuse to open an existing empty file
     try:
-        yield tmp_path
-        os.replace(tmp_path, target)
+        try:
+            yield tmp_path
+            _check_written(tmp_path, target)
+            os.replace(tmp_path, target)
+        except OSError as err:  # a writer's own error (a full disk: ENOSPC, EFBIG) names the temporary file
+            kept = "; the previous file is kept" if target.exists() else ""
+            raise OutputError(f"{target}: write failed: {err.strerror or err}{kept}") from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp_path.unlink()
         raise
+
+
+def _check_written(tmp: Path, target: Path) -> None:
+    """Before the rename: the file is there, not empty, and on the disk. A writer that does not
+    report its write errors (GDAL on a full disk) left an empty or missing file, and fsync reports
+    a write the kernel could not place (ENOSPC, EIO); either would have replaced a good file."""
+    try:
+        size = tmp.stat().st_size
+    except FileNotFoundError:
+        raise OutputError(f"{target}: the writer left no file (is the disk full?); the previous file is kept") from None
+    if size == 0:
+        raise OutputError(f"{target}: the writer wrote nothing (is the disk full?); the previous file is kept")
+    try:
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise OutputError(f"{target}: could not be written to disk ({err.strerror}); the previous file is kept") from None
 
 
 def atomic_write_bytes(target: Path, data: bytes, overwrite: bool = True) -> Path:

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import sqlite3
+
 import numpy as np
+import pyogrio.errors
 import pyogrio.raw
 import shapely
 
+from ..errors import OutputError
 from .atomic import atomic_path
 from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
 from .qgis_styles import add_layer_styles
@@ -22,8 +26,17 @@ GEOMETRY_TYPES = {"coverage": "MultiPolygon", "unknown": "MultiPolygon", "naviga
                   "control_points": "Point"}
 
 
-def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, crs: str = "EPSG:4326") -> Path:
-    """`crs`: EPSG:4326, or a projected CRS (the features are reprojected from lon/lat with pyproj)."""
+FIXED_STAMP = "2000-01-01T00:00:00.000Z"
+
+
+def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, crs: str = "EPSG:4326",
+               stamp: str | None = None) -> Path:
+    """`crs`: EPSG:4326, or a projected CRS (the features are reprojected from lon/lat with pyproj).
+
+    `stamp` (ISO 8601, UTC) goes into every `last_change`: the survey's time, so that the same
+    inputs give the same bytes (the app's and the CLI's exports are compared byte for byte);
+    GDAL would write the clock's time otherwise."""
+    stamp = stamp or FIXED_STAMP
     target = Path(path)
     to_crs = None
     if crs != "EPSG:4326":
@@ -31,24 +44,34 @@ def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, cr
 
         to_crs = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     # No fsync per transaction: the file is a temporary one until the final rename.
-    pyogrio.set_gdal_config_options({"OGR_SQLITE_SYNCHRONOUS": "OFF"})
+    pyogrio.set_gdal_config_options({"OGR_SQLITE_SYNCHRONOUS": "OFF", "OGR_CURRENT_DATE": stamp})
     with atomic_path(target, overwrite) as tmp:
-        for k, layer in enumerate(LAYER_ORDER):
-            feats = layer_set.layers.get(layer, ())
-            gtype = GEOMETRY_TYPES[layer]
-            geoms = [f.geometry for f in feats]
-            if to_crs is not None:
-                geoms = [shapely.transform(g, lambda c: np.column_stack(to_crs.transform(c[:, 0], c[:, 1]))) for g in geoms]
-            if gtype == "MultiPolygon":
-                geoms = [g if g.geom_type == "MultiPolygon" else shapely.MultiPolygon([g]) for g in geoms]
-            fields = LAYER_FIELDS[layer]
-            data = [np.array([f.properties[name] for f in feats], dtype=object if kind is str else kind) for name, kind in fields]
-            wkb = np.empty(len(geoms), dtype=object)
-            wkb[:] = list(shapely.to_wkb(geoms)) if geoms else []
-            pyogrio.raw.write(
-                str(tmp), wkb, data, [name for name, _ in fields], layer=layer, driver="GPKG",
-                geometry_type=gtype, crs=crs, dataset_metadata=layer_set.metadata if k == 0 else None,
-                layer_options={"SPATIAL_INDEX": "YES"},
-            )
-        add_layer_styles(tmp, list(LAYER_ORDER))
+        try:
+            _write_layers(layer_set, tmp, crs, to_crs)
+            add_layer_styles(tmp, list(LAYER_ORDER), stamp)
+        except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, sqlite3.Error) as err:
+            # GDAL's message may carry kilobytes of SQL: its first line is what the user needs
+            first = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__
+            kept = "; the previous file is kept" if target.exists() else ""
+            raise OutputError(f"{target}: the GeoPackage could not be written ({first}; is the disk full?){kept}") from None
     return target
+
+
+def _write_layers(layer_set: LayerSet, tmp: Path, crs: str, to_crs) -> None:  # noqa: ANN001 - a pyproj Transformer
+    for k, layer in enumerate(LAYER_ORDER):
+        feats = layer_set.layers.get(layer, ())
+        gtype = GEOMETRY_TYPES[layer]
+        geoms = [f.geometry for f in feats]
+        if to_crs is not None:
+            geoms = [shapely.transform(g, lambda c: np.column_stack(to_crs.transform(c[:, 0], c[:, 1]))) for g in geoms]
+        if gtype == "MultiPolygon":
+            geoms = [g if g.geom_type == "MultiPolygon" else shapely.MultiPolygon([g]) for g in geoms]
+        fields = LAYER_FIELDS[layer]
+        data = [np.array([f.properties[name] for f in feats], dtype=object if kind is str else kind) for name, kind in fields]
+        wkb = np.empty(len(geoms), dtype=object)
+        wkb[:] = list(shapely.to_wkb(geoms)) if geoms else []
+        pyogrio.raw.write(
+            str(tmp), wkb, data, [name for name, _ in fields], layer=layer, driver="GPKG",
+            geometry_type=gtype, crs=crs, dataset_metadata=layer_set.metadata if k == 0 else None,
+            layer_options={"SPATIAL_INDEX": "YES"},
+        )

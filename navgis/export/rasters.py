@@ -91,7 +91,26 @@ def write_geotiff(path: str | Path, layers: MapLayers, cloud: PointCloud, g: Geo
                                (2, "mean point height (m)"), (3, "slope of the height (degrees)")):
                 dst.set_band_description(band, text)
             dst.update_tags(**(tags or {}))
+        _verify_raster(tmp, target, (3, height, width))
     return target
+
+
+def _verify_raster(tmp: Path, target: Path, shape: tuple[int, int, int]) -> None:
+    """Read the raster back before it replaces anything: GDAL does not raise on a failed block
+    write (a full disk), it logs and goes on, and the file it leaves cannot be read."""
+    import rasterio
+    from rasterio.errors import RasterioError
+
+    from ..errors import OutputError
+
+    try:
+        with rasterio.open(tmp) as src:
+            ok = (src.count, src.height, src.width) == shape and src.read().shape == shape
+    except (RasterioError, OSError) as err:
+        raise OutputError(f"{target}: the GeoTIFF did not write whole ({err}; is the disk full?); "
+                          "the previous file is kept") from None
+    if not ok:
+        raise OutputError(f"{target}: the GeoTIFF did not write whole (is the disk full?); the previous file is kept")
 
 
 def write_laz(path: str | Path, cloud: PointCloud, labels: TerrainLabels, g: Georeference, crs_name: str,

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
+import math
 from pathlib import Path
 
 from ..errors import InputError
@@ -29,6 +31,21 @@ def read_control_points(path: str | Path) -> str:
             values = {c: float(row[c]) for c in COLUMNS[1:]}
         except (TypeError, ValueError):
             raise InputError(f"{p}, line {k}: {row}: x_m, y_m, lon_deg, lat_deg must be numbers") from None
+        bad = [c for c, v in values.items() if not math.isfinite(v)]
+        if bad:
+            raise InputError(f"{p}, line {k}: {', '.join(bad)} = {', '.join(row[c] for c in bad)}: expected finite numbers")
         name = json.dumps(row.get("name") or f"point {k - 1}")
         items.append("{ name = " + name + ", " + ", ".join(f"{c} = {v!r}" for c, v in values.items()) + " }")
     return "[" + ", ".join(items) + "]"
+
+
+def write_control_points(path: str | Path, points: list[dict], overwrite: bool = True) -> Path:
+    """Points (dicts with the CSV's columns) as the CSV `read_control_points` reads, written atomically."""
+    from ..export.atomic import atomic_write_text
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for pt in points:
+        w.writerow({c: (pt[c] if c == "name" else repr(float(pt[c]))) for c in COLUMNS})
+    return atomic_write_text(Path(path), buf.getvalue(), overwrite)

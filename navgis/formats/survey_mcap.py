@@ -110,18 +110,52 @@ def write_survey(survey: Survey, path: str | Path, overwrite: bool = True) -> Pa
 
 
 def _records(path: Path, damage: list[str]) -> Iterator[Any]:
-    """Every record in file order; a file cut short (a crash while recording) ends at its last whole record."""
-    if path.stat().st_size == 0:
+    """Every record in file order, salvaging what a damaged file still holds.
+
+    A file cut short (a crash while recording) ends at its last whole record. A chunk whose data
+    is damaged (a bad block: zstd or its CRC fails) is skipped and the chunks after it are read;
+    where a record's framing itself is broken, reading stops there and keeps what came before.
+    Each loss is said in `damage` (time span and byte offset), for `navgis info` to report."""
+    size = path.stat().st_size
+    if size == 0:
         raise FormatError(f"{path}: empty file; expected a navgis survey (.mcap)")
+    import zstandard
+
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+
+    bad = (McapError, zstandard.ZstdError, ValueError, KeyError, struct.error, EndOfFile)
+    yielded = 0
     with open(path, "rb") as f:
+        # record_size_limit: a damaged length field must not make the reader allocate gigabytes
+        reader = StreamReader(f, skip_magic=False, emit_chunks=True, record_size_limit=size)
         try:
-            yield from StreamReader(f, skip_magic=False).records
-        except EndOfFile:
-            damage.append(f"file ends inside a record at byte {f.tell()}: read up to the last complete chunk")
+            for rec in reader.records:
+                if not isinstance(rec, Chunk):
+                    yielded += 1
+                    yield rec
+                    continue
+                try:
+                    inner = breakup_chunk(rec, validate_crc=True)
+                except bad as err:
+                    damage.append(f"damaged chunk near byte {f.tell()} ({type(err).__name__}): the messages from "
+                                  f"t={rec.message_start_time} to t={rec.message_end_time} ns are lost, "
+                                  "the rest is read")
+                    continue
+                yielded += len(inner)
+                yield from inner
         except InvalidMagic:
-            raise FormatError(f"{path}: not an MCAP file (bad magic bytes); expected a navgis survey") from None
-        except (McapError, ValueError, KeyError, struct.error) as err:
-            raise FormatError(f"{path}: corrupt MCAP record near byte {f.tell()}: {err or type(err).__name__}") from None
+            if yielded == 0:
+                raise FormatError(f"{path}: not an MCAP file (bad magic bytes); expected a navgis survey") from None
+            damage.append(f"the closing magic bytes are damaged at byte {f.tell()}: everything before was read")
+        except EndOfFile:
+            damage.append(f"file ends inside a record at byte {f.tell()} of {size}: read up to the last complete chunk")
+        except bad as err:
+            if yielded == 0:
+                raise FormatError(f"{path}: corrupt MCAP record near byte {f.tell()}: "
+                                  f"{err or type(err).__name__}; expected a navgis survey") from None
+            damage.append(f"the file's structure is broken near byte {f.tell()} of {size} "
+                          f"({type(err).__name__}): read up to there")
 
 
 def is_navgis_survey(path: Path) -> bool:
@@ -233,7 +267,7 @@ def read_survey(path: str | Path) -> Survey:
     if events:
         provenance = {**provenance, "capture_events": events}
     if damage:
-        provenance = {**provenance, "read_warning": damage[0]}
+        provenance = {**provenance, "read_warning": "; ".join(damage)}
 
     def laser(mount: LaserMount | None) -> LaserScans | None:
         if mount is None or mount.sensor not in scans:

@@ -88,12 +88,19 @@ def fixes_on_plane(gps: GpsFixes, used: np.ndarray) -> tuple[Georeference, np.nd
     return probe, np.column_stack([e, n])
 
 
+def usable_fixes(trajectory: Trajectory, gps: GpsFixes, min_quality: int = 1) -> np.ndarray:
+    """Indices of the fixes of at least `min_quality` taken while the trajectory runs."""
+    if not len(trajectory) or not len(gps):
+        return np.zeros(0, np.int64)
+    return np.flatnonzero((gps.quality >= min_quality) & (gps.stamp_ns >= trajectory.stamp_ns[0])
+                          & (gps.stamp_ns <= trajectory.stamp_ns[-1]))
+
+
 def align_to_gps(trajectory: Trajectory, gps: GpsFixes, lever_arm_m: np.ndarray, min_quality: int = 1,
                  latency_s: float | None = None, seed: int = 0, bias_sigma_m: float = 1.5,
                  bias_tau_s: float = 90.0, gamma_deg: float | None = None) -> Alignment:
     """`gamma_deg`: a rotation the user knows (from an orthophoto, a compass): then only the offset is fitted."""
-    used = np.flatnonzero((gps.quality >= min_quality) & (gps.stamp_ns >= trajectory.stamp_ns[0])
-                          & (gps.stamp_ns <= trajectory.stamp_ns[-1]) if len(trajectory) else np.zeros(0, bool))
+    used = usable_fixes(trajectory, gps, min_quality)
     if len(used) < 3:
         raise InputError(f"automatic georeference: {len(used)} usable GPS fixes during the drive (need 3 or more); "
                          "set georef.gamma_deg and the offsets by hand")

@@ -73,7 +73,8 @@ class AlignmentPanel(QWidget):
         """(x, y, lon, lat, residual) per control point."""
         self.points.setRowCount(len(rows))
         for k, (x, y, lon, lat, res) in enumerate(rows):
-            for col, text in enumerate((f"{x:.2f}", f"{y:.2f}", f"{lon:.7f}, {lat:.7f}", f"{res:.3f}")):
+            shown = f"{res:.3f}" if res == res else "–"  # NaN: not placed yet
+            for col, text in enumerate((f"{x:.2f}", f"{y:.2f}", f"{lon:.7f}, {lat:.7f}", shown)):
                 self.points.setItem(k, col, QTableWidgetItem(text))
 
     def _spin(self, lo: float, hi: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:

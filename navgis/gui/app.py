@@ -30,12 +30,22 @@ EXPORT_FILTER = ("GeoPackage (*.gpkg);;KMZ, Google Earth (*.kmz);;KML (*.kml);;G
                  "GeoTIFF terrain raster (*.tif);;LAZ classified cloud (*.laz);;Map picture (*.png)")
 
 
+def _fitting_size(width: int, height: int) -> tuple[int, int]:
+    """The preferred size, shrunk to the screen it opens on (a 1366x768 laptop: every tab and the
+    status line on screen), leaving room for the window manager's frame and panels."""
+    screen = QApplication.primaryScreen()
+    if screen is None:
+        return width, height
+    avail = screen.availableGeometry()
+    return min(width, int(avail.width() * 0.95)), min(height, int(avail.height() * 0.9))
+
+
 class MainWindow(QMainWindow):
     def __init__(self, config: NavgisConfig | None = None) -> None:
         super().__init__()
         self.setWindowTitle("navgis")
-        self.resize(1100, 800)
-        self.config = config or NavgisConfig()
+        self.resize(*_fitting_size(1100, 800))
+        self._config = config or NavgisConfig()
         self.survey = None
         self.result = None
         self.survey_path: Path | None = None
@@ -103,6 +113,17 @@ class MainWindow(QMainWindow):
         self.recent_menu = menu.addMenu("Open &recent")
         self._refresh_recent()
 
+    @property
+    def config(self) -> NavgisConfig:
+        """The single source of truth: every panel shows it and every edit goes through here."""
+        return self._config
+
+    @config.setter
+    def config(self, value: NavgisConfig) -> None:
+        self._config = value
+        if hasattr(self, "parameters") and self.parameters.current() != value:
+            self.parameters.set_config(value)   # a control point or an alignment edit: the panel follows
+
     # -- actions -------------------------------------------------------------------------
     def open_survey(self, path: Path) -> bool:
         path = Path(path)
@@ -128,9 +149,9 @@ class MainWindow(QMainWindow):
             self.show_error(str(err))
             return False
         self.config = proj.config
-        self.parameters.set_config(proj.config)
         self.project_path = Path(path)
         self.open_survey(proj.survey)
+        self._show_control_points()
         self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
         return True
@@ -224,10 +245,10 @@ class MainWindow(QMainWindow):
             "method": "manual", "origin_lat_deg": g.origin_lat_deg, "origin_lon_deg": g.origin_lon_deg,
             "gamma_deg": g.gamma_deg, "offset_e_m": g.offset_e_m, "offset_n_m": g.offset_n_m})
         self.config = self.config.model_copy(update={"georef": geo})
-        self.parameters.set_config(self.config)
         georef = pipeline.georeference(self.result.trajectory, self.survey, self.config)
         self.result = replace(self.result, georef=georef, config=self.config)
-        self.map_view.set_georef(georef)
+        self._place(georef)
+        self._show_control_points()
         self.status.setText(f"aligned: γ {georef.gamma_deg:.3f}°, offset {georef.offset_e_m:.2f}, {georef.offset_n_m:.2f} m")
 
     def map_clicked(self, east: float, north: float) -> None:
@@ -253,7 +274,6 @@ class MainWindow(QMainWindow):
         from dataclasses import replace
 
         from ..config import ControlPointConfig
-        from ..geometry.control_points import control_point_residuals
 
         geo = self.config.georef
         points = list(geo.control_points) + [ControlPointConfig(name=f"point {len(geo.control_points) + 1}", x_m=x_m,
@@ -265,10 +285,32 @@ class MainWindow(QMainWindow):
             self.status.setText(f"control point added; {err}")
             georef = self.result.georef
         self.result = replace(self.result, georef=georef, config=self.config)
-        self.map_view.set_georef(georef)
+        self._place(georef)
         self.alignment.stack.clear()  # the points now place the map; undo would fight them
         self.alignment._show(georef)
-        res = control_point_residuals(points, georef)
+        self._show_control_points()
+
+    def _place(self, georef) -> None:  # noqa: ANN001 - a Georeference
+        """Move the survey's layers to `georef`; on another tangent plane (a new origin) the map's
+        frame itself changes, so everything drawn in it (basemap, GPS fixes) is drawn again."""
+        shown = self.map_view.georef
+        if shown is not None and shown.projected_crs != georef.projected_crs:
+            r = self.result
+            self.map_view.show_result(r.layers, r.trajectory, self.survey.gps, georef, r.cloud, r.labels,
+                                      self.survey.rig.gps_antenna_m)
+        else:
+            self.map_view.set_georef(georef)
+
+    def _show_control_points(self) -> None:
+        """The residual table from the config and the georeference in force: called on every change
+        of either (a point, an alignment edit, a new result, an opened project)."""
+        from ..geometry.control_points import control_point_residuals
+
+        points = list(self.config.georef.control_points)
+        if self.result is None:
+            self.alignment.show_points([(p.x_m, p.y_m, p.lon_deg, p.lat_deg, float("nan")) for p in points])
+            return
+        res = control_point_residuals(points, self.result.georef)
         self.alignment.show_points([(p.x_m, p.y_m, p.lon_deg, p.lat_deg, r) for p, r in zip(points, res)])
 
     def process(self) -> None:
@@ -334,6 +376,10 @@ class MainWindow(QMainWindow):
                 self._on_progress(*args)
             elif kind == "finished":
                 self._on_finished(*args)
+            elif kind == "cancelled":  # what the user asked for: said on the status line, not as an error
+                self.progress.setValue(0)
+                self.status.setText("processing cancelled; the previous map is kept" if self.result is not None
+                                    else "processing cancelled")
             else:
                 self._on_failed(*args)
         if not run.alive() and run.messages.empty():
@@ -348,7 +394,10 @@ class MainWindow(QMainWindow):
                                   result.labels, survey.rig.gps_antenna_m)
         self.view3d.set_cloud(result.cloud, result.labels, result.trajectory)
         self.alignment.set_georef(result.georef)
+        self._show_control_points()
         self.progress.setValue(100)
+        for w in result.warnings:
+            self.status.setText(f"warning: {w}")
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
                             f"{result.layers.navigable.area:.0f} m² navigable")
         self.export_button.setEnabled(True)

@@ -8,14 +8,16 @@ import types
 import typing
 from typing import Any, Literal, get_args, get_origin
 
-from PySide6.QtCore import Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGroupBox, QLineEdit, QScrollArea,
                                QSpinBox, QVBoxLayout, QWidget)
 
-from ..config import NavgisConfig, config_from_dict
+from ..config import NavgisConfig, config_from_dict, merged, preset_of, preset_table
 from ..errors import ConfigError
+from ..presets import PRESET_HELP, PRESETS
 
 UNSET = "unset"
+CUSTOM = "custom"
 
 
 def _bounds(field: Any, step: float) -> tuple[float | None, float | None]:
@@ -55,12 +57,22 @@ class ParametersPanel(QScrollArea):
         self._config = config
         body = QWidget()
         lay = QVBoxLayout(body)
+        self.preset = QComboBox()
+        self.preset.addItems([*PRESETS, CUSTOM])
+        for k, name in enumerate(PRESETS):
+            self.preset.setItemData(k, PRESET_HELP[name], Qt.ItemDataRole.ToolTipRole)
+        self.preset.setToolTip("A named method set: 'navgis' (the defaults) or 'thesis' (the originating thesis's "
+                               "method); 'custom' when the methods are a mix")
+        self.preset.currentTextChanged.connect(self._on_preset)
+        top = QFormLayout()
+        top.addRow("Preset", self.preset)
+        lay.addLayout(top)
         for section_name in NavgisConfig.model_fields:
             section = getattr(config, section_name)
             box = QGroupBox(section_name)
             form = QFormLayout(box)
             for key, field in type(section).model_fields.items():
-                editor = self._editor(field, getattr(section, key))
+                editor = self._editor(field, getattr(section, key), key)
                 if editor is None:
                     continue
                 editor.setToolTip(field.description or "")
@@ -69,8 +81,23 @@ class ParametersPanel(QScrollArea):
             lay.addWidget(box)
         lay.addStretch(1)
         self.setWidget(body)
+        self._show_preset()
 
-    def _editor(self, field: Any, value: Any) -> QWidget | None:
+    def _show_preset(self) -> None:
+        self.preset.blockSignals(True)
+        self.preset.setCurrentText(preset_of(self._config) or CUSTOM)
+        self.preset.blockSignals(False)
+
+    def _on_preset(self, name: str) -> None:
+        """A preset's keys over the config in force (the other keys are kept), as `--preset` does."""
+        if name == CUSTOM:
+            self._show_preset()  # custom is what a mix is called, not something to choose
+            return
+        data = merged(self._config.model_dump(mode="python"), preset_table(name))
+        self.set_config(config_from_dict(data, f"preset {name}"))
+        self.changed.emit(self._config)
+
+    def _editor(self, field: Any, value: Any, key: str = "") -> QWidget | None:
         kind, optional = _scalar(field.annotation)
         lo, hi = _bounds(field, 1.0 if kind is int else 1e-4)
         if kind is bool:
@@ -84,8 +111,8 @@ class ParametersPanel(QScrollArea):
             w.currentTextChanged.connect(self._emit)
         elif kind in (int, float):
             w = QSpinBox() if kind is int else QDoubleSpinBox()
-            if kind is float:
-                w.setDecimals(4)
+            if kind is float:  # a latitude or longitude to 1e-8 deg (1 mm); what is shown is never written back
+                w.setDecimals(8 if key.endswith(("lat_deg", "lon_deg")) else 4)
             big = 2_000_000_000 if kind is int else 1e9
             lo_, hi_ = (lo if lo is not None else -big), (hi if hi is not None else big)
             if optional:  # the lowest value stands for "unset", as Qt spin boxes do it
@@ -95,7 +122,9 @@ class ParametersPanel(QScrollArea):
             w.setValue((int(lo_) if kind is int else lo_) if value is None else value)
             w.valueChanged.connect(self._emit)
         elif kind is str:
-            w = QLineEdit(str(value))
+            w = QLineEdit("" if value is None else str(value))
+            if optional:
+                w.setPlaceholderText(UNSET)   # empty is unset (a project once stored the string "None")
             w.editingFinished.connect(self._emit)
         else:
             return None
@@ -112,17 +141,37 @@ class ParametersPanel(QScrollArea):
             elif isinstance(w, (QSpinBox, QDoubleSpinBox)):
                 v = None if w.property("optional") and w.value() == w.minimum() else w.value()
             else:
-                v = w.text()
+                v = None if w.property("optional") and not w.text().strip() else w.text()
             out[key] = v
         return out
 
     def config(self) -> NavgisConfig:
-        """The config in force with the panel's values (what the panel does not edit is kept)."""
+        """The config in force with the values the user changed in the panel. An editor that still
+        shows the config's value (a spin box shows it rounded) leaves the value at full precision:
+        writing back what a widget shows moved an aligned survey by metres (40.6331 for 40.63307533)."""
         data = self._config.model_dump(mode="python")
         for key, v in self.values().items():
             section, name = key.split(".")
-            data[section][name] = v
+            if v != self._shown(self.editors[key], data[section][name]):
+                data[section][name] = v
         return config_from_dict(data, "the Parameters panel")
+
+    @staticmethod
+    def _shown(w: QWidget, value: Any) -> Any:
+        """What editor `w` shows for `value`, in the form `values()` reads it back."""
+        if isinstance(w, QDoubleSpinBox):
+            return None if value is None and w.property("optional") else round(float(value), w.decimals())
+        if isinstance(w, QSpinBox) and value is None and w.property("optional"):
+            return None
+        if isinstance(w, QLineEdit) and value is None and w.property("optional"):
+            return None
+        if isinstance(w, (QComboBox, QLineEdit)):
+            return str(value)
+        return value
+
+    def current(self) -> NavgisConfig:
+        """The config the panel last showed or made."""
+        return self._config
 
     def set_config(self, config: NavgisConfig) -> None:
         self._config = config
@@ -137,8 +186,9 @@ class ParametersPanel(QScrollArea):
             elif isinstance(w, (QSpinBox, QDoubleSpinBox)):
                 w.setValue(w.minimum() if v is None else v)
             else:
-                w.setText(str(v))
+                w.setText("" if v is None else str(v))
             w.blockSignals(False)
+        self._show_preset()
 
     def _emit(self, *_: Any) -> None:
         try:
@@ -147,5 +197,6 @@ class ParametersPanel(QScrollArea):
             self.setToolTip(str(err))
             return
         self.setToolTip("")
+        self._show_preset()
         self.changed.emit(self._config)
 

@@ -100,6 +100,7 @@ class View3D(QWidget):
             self._drag = None
             return True
         if t == event.Type.Wheel:
-            self.plot.getViewBox().scaleBy(s=0.85 if event.angleDelta().y() > 0 else 1 / 0.85)
+            f = 0.85 if event.angleDelta().y() > 0 else 1 / 0.85
+            self.plot.getViewBox().scaleBy(x=f, y=f)   # pyqtgraph's s= wants a pair, not a float
             return True
         return super().eventFilter(obj, event)

@@ -36,7 +36,7 @@ def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any, previous: Any
         else:
             result = pipeline.run(survey, config, report, cancel.is_set)
     except pipeline.Cancelled:
-        post(("failed", "Processing cancelled."))
+        post(("cancelled",))
         return
     except NavgisError as err:
         post(("failed", str(err)))

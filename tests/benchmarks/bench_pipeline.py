@@ -1,10 +1,12 @@
 """End-to-end and per-stage speed of the pipeline on the demo survey, as ratios.
 
-    python tests/benchmarks/bench_pipeline.py [--runs 5] [--scene plaza]
+    python tests/benchmarks/bench_pipeline.py [--runs 5] [--scene plaza] [--preset navgis --preset thesis]
 
-Reports the real-time factor (survey duration / processing wall time, start-up excluded),
-each stage's share, and the KML writer against simplekml on the same features (alternating
-A, B, A, B in this process so that machine drift cancels). Medians after one warm-up.
+For each preset (by default navgis's defaults and the thesis's, in one run): the real-time factor
+(survey duration / processing wall time, start-up excluded), each stage's share, and the whole
+`navgis export` command as a user runs it; then their ratio, and the KML writer against simplekml
+on the same features (alternating A, B, A, B in this process so that machine drift cancels).
+Medians after one warm-up.
 """
 
 from __future__ import annotations
@@ -47,32 +49,14 @@ def simplekml_write(layer_set, path: Path) -> None:
     kml.save(str(path))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--scene", default="plaza")
-    ap.add_argument("--config", type=Path, default=None,
-                    help="a TOML config, e.g. examples/better.toml (default: the baseline's defaults)")
-    args = ap.parse_args()
-
+def in_process(path: Path, cfg, runs: int, outputs: list[Path]):  # noqa: ANN001, ANN201
+    """Median seconds of read + pipeline + export, each stage's median, and the last result."""
     from navgis import pipeline
-    from navgis.config import load_config
-    from navgis.export.kml import write_kml
-    from navgis.formats.survey_mcap import read_survey, write_survey
-    from navgis.sim.simulate import SimOptions, simulate
-
-    tmp = Path(tempfile.mkdtemp(prefix="navgis-bench-"))
-    sim_s, (survey, _) = _timed(lambda: simulate(SimOptions(scene=args.scene)))
-    path = write_survey(survey, tmp / "s.mcap")
-    duration = survey.duration_s
-    print(f"survey: {args.scene}: {survey.summary()} (simulated in {sim_s:.1f} s)")
-    cfg = load_config(args.config)
-    print(f"config: {args.config or 'defaults (the baseline)'}")
-    outputs = [tmp / "o.kmz", tmp / "o.gpkg"]
+    from navgis.formats.survey_mcap import read_survey
 
     stage_times: dict[str, list[float]] = {}
     totals = []
-    for run in range(args.runs + 1):
+    for run in range(runs + 1):
         t0 = time.perf_counter()
         starts: list[tuple[str, float]] = [("read", t0)]  # each stage's start time
         s = read_survey(path)
@@ -88,26 +72,61 @@ def main() -> None:
             this_run[name] = this_run.get(name, 0.0) + t_next - t
         for name, dt in this_run.items():
             stage_times.setdefault(name, []).append(dt)
-    total = statistics.median(totals)
-    print(f"end to end (read survey -> KMZ + GPKG): median {total:.3f} s over {args.runs} runs "
-          f"= {duration / total:.1f}x real time")
-    for name, ts in stage_times.items():
-        m = statistics.median(ts)
-        print(f"  {name:<14} {m * 1000:8.1f} ms  {100 * m / total:5.1f} %")
+    return statistics.median(totals), {k: statistics.median(v) for k, v in stage_times.items()}, r, s
 
-    # The whole command, start-up and imports included, as a user runs it.
+
+def as_command(path: Path, preset: str, tmp: Path, runs: int = 3) -> float:
+    """Median wall time of the whole `navgis export` process, start-up and imports included."""
     import subprocess
     import sys
 
     walls = []
-    for _ in range(3):
+    for _ in range(runs):
         t = time.perf_counter()
-        extra = ["--config", str(args.config)] if args.config else []
         subprocess.run([sys.executable, "-m", "navgis", "export", str(path), "-o", str(tmp / "c.kmz"),
-                        "-o", str(tmp / "c.gpkg"), "--overwrite", "-q", *extra], check=True, capture_output=True)
+                        "-o", str(tmp / "c.gpkg"), "--overwrite", "-q", "--preset", preset], check=True,
+                       capture_output=True)
         walls.append(time.perf_counter() - t)
-    wall = statistics.median(walls)
-    print(f"`navgis export` whole process: median {wall:.2f} s = {duration / wall:.1f}x real time (start-up included)")
+    return statistics.median(walls)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--scene", default="plaza")
+    ap.add_argument("--preset", dest="presets", action="append", default=None,
+                    help="a preset to time (repeatable; default: navgis and thesis)")
+    args = ap.parse_args()
+    presets = args.presets or ["navgis", "thesis"]
+
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.export.kml import write_kml
+    from navgis.formats.survey_mcap import write_survey
+    from navgis.sim.simulate import SimOptions, simulate
+
+    tmp = Path(tempfile.mkdtemp(prefix="navgis-bench-"))
+    sim_s, (survey, _) = _timed(lambda: simulate(SimOptions(scene=args.scene)))
+    path = write_survey(survey, tmp / "s.mcap")
+    duration = survey.duration_s
+    print(f"survey: {args.scene}: {survey.summary()} (simulated in {sim_s:.1f} s)")
+    outputs = [tmp / "o.kmz", tmp / "o.gpkg"]
+    summary = {}
+    for preset in presets:
+        total, stages, r, s = in_process(path, load_config(preset=preset), args.runs, outputs)
+        print(f"preset {preset}: end to end (read survey -> KMZ + GPKG): median {total:.3f} s over {args.runs} runs "
+              f"= {duration / total:.1f}x real time")
+        for name, m in stages.items():
+            print(f"  {name:<14} {m * 1000:8.1f} ms  {100 * m / total:5.1f} %")
+        wall = as_command(path, preset, tmp)
+        print(f"preset {preset}: `navgis export` whole process: median {wall:.2f} s = {duration / wall:.1f}x real time "
+              "(start-up included)")
+        summary[preset] = (total, wall)
+    if len(summary) > 1:
+        first = presets[0]
+        for preset in presets[1:]:
+            print(f"{first} / {preset}: {summary[first][0] / summary[preset][0]:.2f}x the time in process, "
+                  f"{summary[first][1] / summary[preset][1]:.2f}x as a command")
 
     # KML writer vs simplekml, same features, alternating.
     ls = pipeline.layer_set(r, s)

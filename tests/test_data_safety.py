@@ -1,0 +1,129 @@
+"""Nothing lost: what an export writes never replaces an input or a good file with a bad one, and a
+damaged survey gives back what it still holds."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from navgis.cli.main import cli
+
+
+def test_save_project_never_overwrites_the_survey_or_an_existing_file(short_survey_file, tmp_path):
+    survey = tmp_path / "s3.mcap"
+    survey.write_bytes(short_survey_file.read_bytes())
+    before = survey.read_bytes()
+    r = CliRunner().invoke(cli, ["export", str(survey), "-o", str(tmp_path / "p.gpkg"), "--save-project", str(survey)])
+    assert r.exit_code == 2 and "is the input" in r.output
+    assert survey.read_bytes() == before and not (tmp_path / "p.gpkg").exists()   # refused before any work
+    existing = tmp_path / "old.toml"
+    existing.write_text("# mine\n")
+    r = CliRunner().invoke(cli, ["export", str(survey), "-o", str(tmp_path / "p.kml"), "--save-project", str(existing)])
+    assert r.exit_code == 2 and "exists; add --overwrite" in r.output and existing.read_text() == "# mine\n"
+    assert not (tmp_path / "p.kml").exists()
+    r = CliRunner().invoke(cli, ["export", str(survey), "-o", str(tmp_path / "p.kml"), "--save-project",
+                                 str(tmp_path / "p.kml")])
+    assert r.exit_code == 2 and "given twice" in r.output
+    r = CliRunner().invoke(cli, ["export", str(survey), "-o", str(tmp_path / "nowhere" / "p.kml")])
+    assert r.exit_code == 2 and "does not exist" in r.output
+    r = CliRunner().invoke(cli, ["export", str(survey), "-o", str(tmp_path / "p.kml"), "--save-project",
+                                 str(existing), "--overwrite", "-q"])
+    assert r.exit_code == 0, r.output
+    assert "schema_version" in existing.read_text()
+
+
+def test_localise_refuses_to_write_over_its_survey(short_survey_file, tmp_path):
+    survey = tmp_path / "s.csv"
+    survey.write_bytes(b"not really")
+    r = CliRunner().invoke(cli, ["localise", str(survey), "-o", str(survey)])
+    assert r.exit_code == 2 and "is the input" in r.output and survey.read_bytes() == b"not really"
+
+
+FULL_DISK = """
+import resource, signal, sys
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)          # a write past the limit fails with EFBIG, as on a full disk
+resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
+from navgis.cli.main import main
+sys.argv = ["navgis"] + sys.argv[1:]
+main()
+"""
+
+
+@pytest.mark.parametrize("suffix", [".tif", ".gpkg", ".kmz", ".laz"])
+def test_a_full_disk_keeps_the_previous_good_output_and_says_which_file(short_survey_file, tmp_path, suffix):
+    out = tmp_path / f"z{suffix}"
+    r = CliRunner().invoke(cli, ["export", str(short_survey_file), "-o", str(out), "-q", "--preset", "thesis"])
+    assert r.exit_code == 0, r.output
+    good = out.read_bytes()
+    limit = max(4096, len(good) // 3)
+    script = tmp_path / "full.py"
+    script.write_text(FULL_DISK.format(limit=limit))
+    p = subprocess.run([sys.executable, str(script), "export", str(short_survey_file), "-o", str(out), "--overwrite",
+                        "-q", "--preset", "thesis", "--set", "export.raster_cell_m=0.05"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stderr
+    assert str(out) in p.stderr and "Traceback" not in p.stderr and "wrote" not in p.stdout
+    assert out.read_bytes() == good
+    assert [f.name for f in tmp_path.iterdir() if ".part" in f.name] == []
+
+
+def _chunk_spans(path: Path):
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    spans = []
+    with open(path, "rb") as f:
+        for rec in StreamReader(f, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                spans.append((f.tell() - len(rec.data), f.tell(), rec.message_start_time, rec.message_end_time))
+    return spans
+
+
+def test_a_damaged_chunk_loses_only_its_own_messages(short_sim, tmp_path):
+    from navgis.formats.survey_mcap import SurveyWriter, read_survey
+    from navgis.formats import ros_messages as rm
+    from navgis.formats import ros_types as rt
+    from navgis.health import health_report
+
+    survey, _ = short_sim
+    path = tmp_path / "chunks.mcap"
+    with open(path, "wb") as f:   # small chunks, as live capture's half-second flushes make them
+        w = SurveyWriter(f, survey.rig, survey.provenance, chunk_size=64 << 10)
+        for topic, typename, msg, stamp in rm.survey_messages(survey):
+            w.write(topic, typename, msg, stamp)
+        w.close()
+    whole = read_survey(path)
+    spans = _chunk_spans(path)
+    assert len(spans) > 10
+    data = bytearray(path.read_bytes())
+    start, end, t0, t1 = spans[len(spans) // 2]
+    data[start + 100:start + 400] = bytes(300)            # a zeroed block inside one chunk's compressed data
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    got = read_survey(damaged)
+    lost = len(whole.horizontal) - len(got.horizontal)
+    assert 0 < lost < 0.2 * len(whole.horizontal)
+    kept = ~((whole.horizontal.stamp_ns >= t0) & (whole.horizontal.stamp_ns <= t1))
+    assert np.array_equal(got.horizontal.stamp_ns, whole.horizontal.stamp_ns[kept])
+    assert len(got.inclined) > 0.8 * len(whole.inclined) and len(got.gps) > 0.8 * len(whole.gps)
+    warning = got.provenance["read_warning"]
+    assert "damaged chunk" in warning and str(t0) in warning
+    assert any("damaged chunk" in w for w in health_report(got)["warnings"])
+    r = CliRunner().invoke(cli, ["info", str(damaged)])
+    assert r.exit_code == 0 and "damaged chunk" in r.output
+
+
+def test_a_survey_cut_in_its_framing_keeps_what_came_before(short_survey_file, tmp_path):
+    from navgis.formats.survey_mcap import read_survey
+
+    data = bytearray(short_survey_file.read_bytes())
+    cut = len(data) // 2
+    data[cut:cut + 16] = b"\xff" * 16     # garbage where a record header may be: framing may be lost
+    bad = tmp_path / "framing.mcap"
+    bad.write_bytes(bytes(data))
+    got = read_survey(bad)                # never an internal error: what could be read, and why not the rest
+    assert len(got.horizontal) > 0 and got.provenance.get("read_warning")
