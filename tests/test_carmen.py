@@ -119,3 +119,79 @@ def test_random_and_mutated_lines_never_crash(tmp_path, lines):
         assert "fuzz.log" in str(err)
         return
     assert s.horizontal is None or np.all(np.diff(s.horizontal.stamp_ns) >= 0)
+
+
+def _intel_head(shared_data, n_lines: int = 4000) -> list[str]:
+    with bz2.open(shared_data / "carmen" / "intel.clf.bz2", "rt") as f:
+        lines = [next(f) for _ in range(n_lines)]
+    return [ln for ln in lines if ln.startswith(("ODOM", "FLASER"))]
+
+
+def _with_stamps(lines: list[str], stamp) -> str:
+    """The lines with both trailing times replaced by stamp(k) for the k-th record."""
+    out = []
+    for k, ln in enumerate(lines):
+        tok = ln.split()
+        tok[-3] = tok[-1] = stamp(k)
+        out.append(" ".join(tok))
+    return "\n".join(out) + "\n"
+
+
+@pytest.mark.parametrize("clock", ["zero", "constant", "negative", "wrapped-constant"])
+def test_a_broken_clock_is_rebuilt_from_file_order_and_gives_the_same_poses(shared_data, tmp_path, clock):
+    """Freiburg campus (every stamp 0), the Infinite Corridor (negative, then a 32-bit value printed
+    with %g), and a clock stuck at one value: the scans land at the odometry they were logged with."""
+    from navgis.process.dead_reckoning import from_pose_odometry
+
+    lines = _intel_head(shared_data)
+    good = tmp_path / "good.log"
+    good.write_text("".join(ln if ln.endswith("\n") else ln + "\n" for ln in lines))
+    stamps = {"zero": lambda k: "0", "constant": lambda k: "1134864629.5",
+              "negative": lambda k: f"{-0.04 * k:.6f}",
+              "wrapped-constant": lambda k: f"{-0.04 * k:.6f}" if k < 40 else "4.29497e+09"}[clock]
+    bad = tmp_path / f"{clock}.log"
+    bad.write_text(_with_stamps(lines, stamps))
+    ref, got = read_carmen(good), read_carmen(bad)
+    assert len(got.horizontal) == len(ref.horizontal) and np.all(np.diff(got.horizontal.stamp_ns) >= 0)
+    assert any("times rebuilt from the file's order" in w for w in got.provenance["warnings"])
+    pose = {}
+    for name, s in (("ref", ref), ("got", got)):
+        tr = from_pose_odometry(s.pose_odometry, 40.0, *s.time_span_ns())
+        xyz, _ = tr.interpolate(s.horizontal.stamp_ns)
+        pose[name] = xyz[:, :2]
+    # Intel's odometry comes in pairs 3 ms apart every 0.3-0.6 s, and 66 of these scans are out of
+    # file order by up to 0.8 s: a uniform file-order clock places most scans within centimetres of
+    # where the true clock does, and none by more than a couple of odometry steps
+    err = np.hypot(*(pose["got"] - pose["ref"]).T)
+    assert np.median(err) < 0.02 and np.percentile(err, 90) < 0.08 and err.max() < 0.3
+    # every scan is kept (in file order, where the good clock sorts 66 of them differently)
+    rows = [sorted(np.nan_to_num(s.horizontal.ranges_m, posinf=-1).tobytes()[k:k + 720]
+                   for k in range(0, s.horizontal.ranges_m.nbytes, 720)) for s in (got, ref)]
+    assert rows[0] == rows[1]
+
+
+def test_odometry_in_flaser_lines_is_read_when_there_are_no_odom_lines(shared_data, tmp_path):
+    """MIT CSAIL has no ODOM lines: the odometry is in each FLASER line's odom_x odom_y odom_theta."""
+    s = read_carmen(shared_data / "carmen" / "mit-csail.clf.bz2")
+    assert s.pose_odometry is not None and len(s.pose_odometry) == len(s.horizontal) == 1988
+    assert any("FLASER lines' odometry fields" in w for w in s.provenance["warnings"])
+    assert not any("rebuilt" in w for w in s.provenance["warnings"])
+    path = np.hypot(np.diff(s.pose_odometry.x_m), np.diff(s.pose_odometry.y_m)).sum()
+    assert 300 < path < 500                         # the 380 m path, not nothing
+    from navgis.health import health_report
+
+    assert health_report(s)["odometry"]["poses"] == 1988
+
+
+def test_a_clock_jump_of_a_day_does_not_make_millions_of_poses(tmp_path):
+    from navgis.model import PoseOdometry
+    from navgis.process.dead_reckoning import from_pose_odometry
+
+    t = np.concatenate([np.arange(0, 60e9, 25e6), 86400e9 + np.arange(0, 60e9, 25e6)]).astype(np.int64)
+    n = len(t)
+    odo = PoseOdometry(t, np.linspace(0, 10, n), np.zeros(n), np.zeros(n), np.ones(n), np.zeros(n))
+    tr = from_pose_odometry(odo, 40.0)
+    assert len(tr) <= n + 2                          # the two minutes, not the day between them
+    wrapped = PoseOdometry(np.array([0, 4_294_967_296 * 10**9 // 1000 * 1000], dtype=np.int64), np.zeros(2),
+                           np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    assert len(from_pose_odometry(wrapped, 40.0)) == 2

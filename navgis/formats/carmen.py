@@ -1,8 +1,10 @@
 """CARMEN robot logs (.clf, .log; plain, .gz, .bz2): lasers, odometry, parameters.
 
 Understands FLASER/RLASER (old and new layouts), ROBOTLASER1, RAWLASER1..4, ODOM, PARAM and
-comments. Times are the IPC timestamp, or the logger timestamp where the IPC one is zero;
-relative times stay relative. A stream whose clock jumps back by more than a minute is taken to
+comments; a log without ODOM lines takes its odometry from the FLASER lines' odometry fields.
+Times are the IPC timestamp, or the logger timestamp where the IPC one is zero; relative times
+stay relative. A clock that cannot order the log (all zero, stuck at one value, running
+backwards) is rebuilt from the file's order at the odometry's cadence, with a warning. A stream whose clock jumps back by more than a minute is taken to
 have wrapped and is made continuous. Small backward steps (the Intel log has 631) are put back
 in time order, and both are reported. A reading at the laser's maximum range is a no-return
 (+inf, ROS REP 117).
@@ -128,6 +130,8 @@ def read_carmen(path: str | Path) -> Survey:
     kinds: dict[str, str] = {}
     odom_t: list[int | None] = []
     odom: list[tuple[float, float, float, float, float]] = []
+    odom_lines: list[int] = []
+    laser_odom: list[tuple[float, float, float]] = []  # FLASER/RLASER's own odometry pose, for logs without ODOM
     for line_no, line in iter_lines(p):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
@@ -144,13 +148,17 @@ def read_carmen(path: str | Path) -> Survey:
                 v = _floats(tokens[1:6], "ODOM")
                 odom_t.append(_trailing_time(tokens[7:]))
                 odom.append((v[0], v[1], v[2], v[3], v[4]))
+                odom_lines.append(line_no)
             elif kind in ("FLASER", "RLASER"):
                 n = int(tokens[1])
                 if n <= 0 or len(tokens) < 2 + n + 6:
                     raise ValueError(f"{kind} with {n} readings needs {n + 6} values, has {len(tokens) - 2}")
                 ranges = _floats(tokens[2:2 + n], kind)
+                poses = _floats(tokens[2 + n:2 + n + 6], kind)   # laser x y theta, odometry x y theta
                 t = _trailing_time(tokens[2 + n + 6:])
                 _add(lasers, kinds, kind, t, ranges, None, line_no)
+                if kind == "FLASER":
+                    laser_odom.append((poses[3], poses[4], poses[5]))
             elif kind.startswith("ROBOTLASER") or kind.startswith("RAWLASER"):
                 if kind not in LASER_KINDS:
                     raise ValueError(f"unknown laser message {kind}")
@@ -172,6 +180,14 @@ def read_carmen(path: str | Path) -> Survey:
     if not lasers and not odom:
         raise skips.read_error("no laser scans or odometry found; not a CARMEN log")
     warnings: list[str] = []
+    if not odom and "front" in lasers and len(laser_odom) == len(lasers["front"].rows) and kinds["front"] == "FLASER":
+        # No ODOM lines (MIT CSAIL): the odometry is in each FLASER line, at the scan's own time.
+        front = lasers["front"]
+        odom_t, odom_lines = list(front.stamps), list(front.lines)
+        odom = [(x, y, th, 0.0, 0.0) for x, y, th in laser_odom]
+        warnings.append(f"odometry: no ODOM lines; taken from the {len(odom)} FLASER lines' odometry fields")
+    if _clock_is_broken(lasers, odom_t, odom_lines):
+        _file_order_clock(lasers, odom_t, odom_lines, odom, params, warnings)
     horizontal = None
     rig_h = None
     for sensor, stream in sorted(lasers.items(), key=lambda kv: kv[0] != "front"):
@@ -204,6 +220,72 @@ def read_carmen(path: str | Path) -> Survey:
     provenance = {"format": "carmen", "source": str(p), "params": params, "warnings": warnings, **skips.as_dict()}
     return Survey(rig, horizontal, None, NmeaLog(np.zeros(0, np.int64), ()), GpsFixes.empty(), None, provenance,
                   pose_odometry)
+
+
+def _clock_is_broken(lasers: dict[str, _Stream], odom_t: list[int | None], odom_lines: list[int]) -> bool:
+    """Whether the log's clock cannot order its records: all zero (Freiburg campus), stuck at one
+    value (a 32-bit time printed with %g: 4.29497e+09), or running backwards (the Infinite
+    Corridor's first stamps). A few records out of order (the Intel log's 631 in 40,000) are not."""
+    if lasers:   # the scans' clock is what places them; odometry with zero times is filled as before
+        by_line = {ln: t for st in lasers.values() for ln, t in zip(st.lines, st.stamps)}
+    else:
+        by_line = dict(zip(odom_lines, odom_t))
+    t = np.array([-1 if by_line[ln] is None else by_line[ln] for ln in sorted(by_line)], dtype=np.int64)
+    if len(t) < 3:
+        return False
+    d = np.diff(t)
+    not_forward = float(np.mean(d <= 0))
+    return not_forward > 0.2 or (t <= 0).mean() > 0.5
+
+
+def _cadence_s(stamps: list[int | None], steps_m: np.ndarray, params: dict[str, str]) -> tuple[float, str]:
+    """Seconds between odometry records: from what the clock got right where it moved in small
+    steps, else from the robot's top speed (PARAM robot_max_t_vel), else CARMEN's usual 20 Hz."""
+    t = np.array([0 if v is None else v for v in stamps], dtype=np.float64) * 1e-9
+    d = np.abs(np.diff(t))
+    small = d[(d > 1e-4) & (d < 1.0)]
+    if len(small) >= 5:
+        return float(np.median(small)), f"the clock's own steps where it ran ({len(small)} of them)"
+    vmax = params.get("robot_max_t_vel")
+    try:
+        v = float(vmax) if vmax is not None else 0.0
+    except ValueError:
+        v = 0.0
+    moving = steps_m[steps_m > 1e-4]
+    if v > 0 and len(moving):
+        return float(np.percentile(moving, 95) / v), f"the 95th percentile odometry step at robot_max_t_vel {v:g} m/s"
+    return 0.05, "CARMEN's usual 20 Hz odometry (the log says nothing of its rate)"
+
+
+def _file_order_clock(lasers: dict[str, _Stream], odom_t: list[int | None], odom_lines: list[int],
+                      odom: list[tuple[float, float, float, float, float]], params: dict[str, str],
+                      warnings: list[str]) -> None:
+    """Replace every stamp by one made from file order, in place. CARMEN's logger writes records as
+    they arrive, so the file order is the time order: each odometry record is one cadence on from
+    the one before, and the scans between two odometry records share that interval evenly."""
+    if odom:
+        xy = np.array([(o[0], o[1]) for o in odom])
+        steps = np.hypot(*np.diff(xy, axis=0).T) if len(xy) > 1 else np.zeros(0)
+        dt, why = _cadence_s(odom_t, steps, params)
+        ticks = sorted(odom_lines)
+        tick_of = {ln: k for k, ln in enumerate(ticks)}
+        for k, ln in enumerate(odom_lines):
+            odom_t[k] = int(round(tick_of[ln] * dt * 1e9))
+        for st in lasers.values():
+            where = np.searchsorted(np.array(ticks), np.array(st.lines))   # odometry records before each scan
+            # scans between the same two odometry records share that interval evenly
+            first = np.searchsorted(where, where, side="left")
+            count = np.searchsorted(where, where, side="right") - first
+            share = (np.arange(len(where)) - first + 1) / (count + 1)
+            st.stamps = [int(round(max(w - 1 + f, 0.0) * dt * 1e9)) for w, f in zip(where, share)]
+        warnings.append(f"clock: the log's timestamps cannot order it (zero, constant or running backwards); "
+                        f"times rebuilt from the file's order, {dt * 1000:.1f} ms per odometry record "
+                        f"(from {why})")
+        return
+    for st in lasers.values():
+        period = float(params.get("laser_front_laser_period", 0.2) or 0.2)
+        st.stamps = [int(round(k * period * 1e9)) for k in range(len(st.stamps))]
+    warnings.append("clock: the log's timestamps cannot order it; scans spaced 0.2 s apart in file order")
 
 
 def _add(lasers: dict[str, _Stream], kinds: dict[str, str], kind: str, t: int | None, ranges: np.ndarray,

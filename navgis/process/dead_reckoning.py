@@ -59,7 +59,7 @@ def _resampled_local(t: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarra
     """Poses resampled at `rate_hz` and re-expressed in the frame of the first output pose."""
     t0 = int(t[0]) if start_ns is None else int(start_ns)
     t1 = int(t[-1]) if end_ns is None else int(end_ns)
-    out_t = np.arange(t0, t1 + 1, int(round(1e9 / rate_hz)), dtype=np.int64)
+    out_t = output_times(t, t0, t1, int(round(1e9 / rate_hz)))
     rel, tk = (out_t - t[0]).astype(np.float64), (t - t[0]).astype(np.float64)
     xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
     c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
@@ -67,6 +67,32 @@ def _resampled_local(t: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarra
     lx, ly = c * dx - s * dy, s * dx + c * dy
     dist = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(lx), np.diff(ly)))])
     return Trajectory.planar(out_t, lx, ly, yaws - yaws[0], QUALITY_HALF_M / (QUALITY_HALF_M + dist), source)
+
+
+GAP_NS = 2_000_000_000   # odometry silent this long: no poses are made up in between
+MAX_POSES = 20_000_000    # 139 h at 40 Hz: beyond it the clock, not the survey, is what is long
+
+
+def output_times(t: np.ndarray, t0: int, t1: int, step_ns: int) -> np.ndarray:
+    """The `step_ns` grid from t0 to t1 where the odometry runs, and only the two ends of a gap.
+
+    A uniform grid over the whole span allocated by the clock, not by the data: a forward jump
+    of a day made 3.5 M poses, a wrapped 32-bit stamp a 1.25 TiB array. With no gap this is
+    exactly np.arange(t0, t1 + 1, step_ns)."""
+    knots = np.concatenate([[min(t0, int(t[0]))], t[(t >= t0) & (t <= t1)], [max(t1, int(t[-1]))]]).astype(np.int64)
+    knots = np.clip(knots, t0, t1)
+    gaps = np.flatnonzero(np.diff(knots) > GAP_NS)
+    starts = np.concatenate([[knots[0]], knots[gaps + 1]])
+    ends = np.concatenate([knots[gaps], [knots[-1]]])
+    first = (starts - t0 + step_ns - 1) // step_ns   # the grid index at or after each start
+    last = (ends - t0) // step_ns
+    count = int(np.sum(np.maximum(last - first + 1, 0)))
+    if count > MAX_POSES:
+        raise InputError(f"odometry: {count:,} poses at this rate over {(t1 - t0) * 1e-9:,.0f} s of data; the "
+                         "clock is likely broken (a wrapped or jumping timestamp)")
+    parts = [t0 + step_ns * np.arange(a, b + 1, dtype=np.int64) for a, b in zip(first, last) if b >= a]
+    parts += [starts[1:], ends[:-1]]   # each gap's two ends, so the poses either side of it are kept
+    return np.unique(np.concatenate(parts))
 
 
 def from_pose_odometry(odometry: PoseOdometry, rate_hz: float = 40.0, start_ns: int | None = None,
