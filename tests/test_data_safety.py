@@ -127,3 +127,19 @@ def test_a_survey_cut_in_its_framing_keeps_what_came_before(short_survey_file, t
     bad.write_bytes(bytes(data))
     got = read_survey(bad)                # never an internal error: what could be read, and why not the rest
     assert len(got.horizontal) > 0 and got.provenance.get("read_warning")
+
+
+@pytest.mark.parametrize("prefix", [b"A,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n",
+                                    bytes(range(256)) * 2, b"\xb5b\x01\x07\x5c\x00" + bytes(90),
+                                    np.random.default_rng(3).integers(0, 256, 4096, dtype=np.uint8).tobytes()])
+def test_an_nmea_capture_that_starts_mid_sentence_or_after_noise_is_read(shared_data, tmp_path, prefix):
+    """A serial capture begins wherever the port was opened: the fixes are those of the clean log."""
+    from navgis.formats.detect import open_survey
+
+    clean = shared_data / "nmea" / "bu353-glonass.log"
+    ref = open_survey(clean)
+    dirty = tmp_path / "capture.log"
+    dirty.write_bytes(prefix + clean.read_bytes())
+    got = open_survey(dirty)
+    assert len(got.gps) == len(ref.gps) > 0
+    assert np.allclose(got.gps.lat_deg, ref.gps.lat_deg) and np.allclose(got.gps.lon_deg, ref.gps.lon_deg)

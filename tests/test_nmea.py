@@ -49,3 +49,54 @@ def test_rmc_void_gives_no_position():
     msg = pynmea2.parse(void + "*" + format(pynmea2.NMEASentence.checksum(void[1:]), "02X"))
     fixes, _ = decode(_log([str(msg)]))
     assert len(fixes) == 0
+
+
+def _cs(body: str) -> str:
+    total = 0
+    for ch in body:
+        total ^= ord(ch)
+    return f"${body}*{total:02X}"
+
+
+def _log(lines):
+    import numpy as np
+
+    from navgis.model import NmeaLog
+
+    return NmeaLog(np.arange(len(lines), dtype=np.int64) * 100_000_000, tuple(lines))
+
+
+def test_one_epoch_whatever_the_time_s_decimals_or_the_talker():
+    """saab-r4, sirfstarv, triton400: "130711" and "130711.00" in one epoch; GPGGA and GLGGA of one
+    receiver; gpsd counts one fix each."""
+    from navgis.formats.nmea import decode
+
+    lines = []
+    for k in range(5):
+        t = f"1307{10 + k:02d}"
+        lines += [_cs(f"GPGGA,{t},4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+                  _cs(f"GLGGA,{t}.00,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+                  _cs(f"GPRMC,{t}.00,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W")]
+    fixes, stats = decode(_log(lines))
+    assert len(fixes) == 5 and stats.epochs == 5
+
+
+def test_quality_one_with_no_satellites_is_not_a_fix():
+    """hemi: GGA quality 1 with 0 satellites in use is the last position held, 4 m off."""
+    from navgis.formats.nmea import decode
+
+    lines = [_cs("GPGGA,130710,4807.038,N,01131.000,E,1,00,0.9,545.4,M,46.9,M,,"),
+             _cs("GPGGA,130711,4807.038,N,01131.000,E,1,07,0.9,545.4,M,46.9,M,,")]
+    fixes, _ = decode(_log(lines))
+    assert len(fixes) == 1 and fixes.satellites[0] == 7
+
+
+def test_a_receiver_clock_that_runs_backwards_is_reported(tmp_path):
+    from navgis.formats.nmea_log import read_nmea_log
+
+    lines = [_cs(f"GPGGA,{t},4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") for t in
+             ("130710", "130711", "130705", "130706")]
+    p = tmp_path / "back.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    s = read_nmea_log(p)
+    assert any("runs backwards 1 time" in w for w in s.provenance["warnings"])

@@ -25,6 +25,33 @@ def _first_token(path: Path) -> str:
     return ""
 
 
+_NMEA = None
+
+
+def _looks_like_nmea(path: Path, head_bytes: int = 65536) -> bool:
+    """Two or more sentences with a good checksum in the first 64 KiB, wherever they start: a serial
+    capture begins mid-sentence, after a binary preamble or noise (gpsd's ublox-8, tcp-torture...)."""
+    import re
+
+    global _NMEA
+    if _NMEA is None:
+        _NMEA = re.compile(rb"[$!]([A-Z]{2}[A-Z0-9]{2,4},[\x20-\x7e]*?)\*([0-9A-Fa-f]{2})")
+    try:
+        with open_text(path, binary=True) as f:
+            head = f.read(head_bytes)
+    except (OSError, EOFError, ValueError):
+        return False
+    good = 0
+    for m in _NMEA.finditer(head):
+        total = 0
+        for b in m.group(1):
+            total ^= b
+        good += total == int(m.group(2), 16)
+        if good >= 2:
+            return True
+    return False
+
+
 def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
     """A Survey from a navgis .mcap, a ROS 1/2 bag (file or folder), a bare ROS 2 .mcap, a CARMEN or NMEA log."""
     p = Path(path)
@@ -65,7 +92,7 @@ def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
         from .carmen import read_carmen
 
         return read_carmen(p)
-    if token.startswith(("$", "!")):
+    if token.startswith(("$", "!")) or _looks_like_nmea(p):
         from .nmea_log import read_nmea_log
 
         return read_nmea_log(p)

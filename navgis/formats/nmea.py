@@ -49,26 +49,43 @@ def _float(v: str | None) -> float:
         return float("nan")
 
 
+def _time_key(field: str) -> str:
+    """One key per instant: "130711" and "130711.00" (two sentences of one epoch) are the same."""
+    try:
+        return f"{round(float(field) * 100):d}" if field.strip() else ""
+    except ValueError:
+        return field
+
+
 def _merge(epochs: list[_Epoch], stamp: int, kind: str, msg: pynmea2.NMEASentence) -> None:
     """Fold one position sentence into its epoch (sentences of one epoch share a UTC time)."""
-    key = str(getattr(msg, "data", [""])[0] if kind != "GLL" else msg.data[4])
-    # A new epoch starts when the UTC time changes, or when a sentence type comes round again
-    # (receivers without a fix print empty times, so the time alone cannot tell epochs apart).
-    if not epochs or epochs[-1].time_key != key or kind in epochs[-1].kinds:
+    key = _time_key(str(getattr(msg, "data", [""])[0] if kind != "GLL" else msg.data[4]))
+    # A new epoch starts when the UTC time changes. Receivers without a fix print empty times, so
+    # there a sentence type coming round again starts one; with a time, a second GGA of the same
+    # instant (GPGGA and GLGGA from one receiver) belongs to it.
+    if not epochs or epochs[-1].time_key != key or (key == "" and kind in epochs[-1].kinds):
         epochs.append(_Epoch(stamp, key))
     ep = epochs[-1]
+    repeated = kind in ep.kinds   # the same type again within one instant: another talker's copy
     ep.kinds.add(kind)
     try:
         lat, lon = (msg.latitude, msg.longitude) if getattr(msg, "lat", "") and getattr(msg, "lon", "") else (None, None)
     except (ValueError, TypeError):
         lat, lon = None, None
     if kind == "GGA":
+        if repeated and ep.quality in GOOD_GGA_QUALITY:
+            return  # the epoch's first GGA with a fix stands (GPGGA and GLGGA of one receiver)
         ep.quality = int(msg.gps_qual) if str(msg.gps_qual).isdigit() else 0
         ep.hdop = _float(msg.horizontal_dil)
-        ep.sats = int(msg.num_sats) if str(msg.num_sats).isdigit() else 0
+        sats_field = str(msg.num_sats).strip()
+        ep.sats = int(sats_field) if sats_field.isdigit() else 0
         ep.alt = _float(msg.altitude)
-        if ep.quality in GOOD_GGA_QUALITY and lat is not None:
+        # quality 1 with 0 satellites in use is a receiver holding its last position, not a fix
+        no_sats = sats_field.isdigit() and int(sats_field) == 0
+        if ep.quality in GOOD_GGA_QUALITY and lat is not None and not no_sats:
             ep.lat, ep.lon = lat, lon
+        elif no_sats:
+            ep.quality = 0
     elif kind in ("RMC", "GLL"):
         ok = msg.status == "A"
         ep.status_ok = ok if ep.status_ok is None else (ep.status_ok and ok)

@@ -64,6 +64,7 @@ def stamp_sentences(lines: list[str]) -> tuple[np.ndarray, list[str]]:
     last_tod = None
     day_offset = 0
     current = None
+    backwards = 0
     for line, d in zip(lines, dates):
         body = line.split("*")[0].split(",")
         kind = body[0][3:] if len(body[0]) >= 6 else ""
@@ -74,9 +75,13 @@ def stamp_sentences(lines: list[str]) -> tuple[np.ndarray, list[str]]:
         if tod is not None:
             if last_tod is not None and tod < last_tod - DAY_NS // 2:
                 day_offset += DAY_NS
+            elif last_tod is not None and tod < last_tod:
+                backwards += 1   # a receiver clock that steps back (a reset, a leap-second bug)
             last_tod = tod
             current = date + day_offset + tod
         stamps.append(current)
+    if backwards:
+        warnings.append(f"the receiver's clock runs backwards {backwards} time(s): those fixes are out of time order")
     # Sentences before the first time of day (a receiver without a fix prints empty times) take it.
     first = next((t for t in stamps if t is not None), date)
     return np.array([first if t is None else t for t in stamps], dtype=np.int64), warnings
@@ -87,6 +92,10 @@ def read_nmea_log(path: str | Path) -> Survey:
     lines: list[str] = []
     for _, line in iter_lines(p):
         s = line.strip().lstrip("\ufeff")
+        if s and not s.startswith(("#", "$", "!")):
+            # noise or a cut sentence before one (a capture that starts mid-stream): from the last start
+            start = max(s.rfind("$"), s.rfind("!"))
+            s = s[start:] if start > 0 else s
         if s and not s.startswith("#"):
             lines.append(s)
     if not lines:

@@ -17,8 +17,8 @@ from ..errors import FormatError
 MAX_LISTED = 20  # skipped lines listed by number; the rest are only counted
 
 
-def open_text(path: Path) -> IO[str]:
-    """The file as text, decompressed by its magic bytes (.gz, .bz2, .xz) rather than its name."""
+def open_text(path: Path, binary: bool = False) -> IO[str]:
+    """The file as text (or bytes), decompressed by its magic bytes (.gz, .bz2, .xz) rather than its name."""
     if not path.exists():
         raise FormatError(f"{path}: file not found")
     if path.is_dir():
@@ -33,6 +33,8 @@ def open_text(path: Path) -> IO[str]:
         raw = lzma.open(path, "rb")
     else:
         raw = open(path, "rb")
+    if binary:
+        return raw  # type: ignore[return-value]
     return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
 
 
