@@ -12,14 +12,27 @@ from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .errors import ConfigError
 from .presets import PRESET_HELP, PRESETS
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan: no key means anything with NaN or inf (a control point at NaN placed the map nowhere)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bools_for_numbers(cls, data: Any) -> Any:
+        """pydantic turns true into 1.0; `vehicle.width_m = true` is a mistake, not a metre."""
+        if isinstance(data, dict):
+            for key, value in data.items():
+                field = cls.model_fields.get(key)
+                if isinstance(value, bool) and field is not None and field.annotation in (int, float, int | None,
+                                                                                          float | None):
+                    raise ValueError(f"{key} = {str(value).lower()}: expected a number, not true/false")
+        return data
 
 
 class LocalisationConfig(_Section):
@@ -60,6 +73,13 @@ class LocalisationConfig(_Section):
 class AccumulationConfig(_Section):
     min_range_m: float = Field(0.1, ge=0, description="Inclined-laser returns nearer than this are dropped (the car itself).")
     max_range_m: float = Field(5.6, gt=0, description="Inclined-laser returns farther than this are dropped.")
+
+    @model_validator(mode="after")
+    def _a_window(self) -> "AccumulationConfig":
+        if self.min_range_m >= self.max_range_m:
+            raise ValueError(f"min_range_m ({self.min_range_m}) must be below max_range_m ({self.max_range_m}): "
+                             "otherwise every return is dropped and the map is empty")
+        return self
 
 
 class VehicleConfig(_Section):
@@ -244,24 +264,34 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
         data = merged(data, copy.deepcopy(base))
         source = base_source
     if path is not None:
-        p = Path(path)
+        from .inputs import regular_file
+
+        p = regular_file(path, "a TOML config file", 10_000_000, ConfigError)
         source = str(p)
         try:
-            data = merged(data, tomllib.loads(p.read_text(encoding="utf-8")))
+            data = merged(data, tomllib.loads(p.read_text(encoding="utf-8-sig")))   # a BOM is an editor's, not an error
         except FileNotFoundError:
             raise ConfigError(f"{p}: config file not found") from None
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"{p}: not valid TOML: {err}") from None
         except UnicodeDecodeError:
             raise ConfigError(f"{p}: not a text file; expected TOML") from None
+        except RecursionError:
+            raise ConfigError(f"{p}: tables or arrays nested too deep; expected a navgis config") from None
     for item in overrides:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, for example terrain.plane_distance_m=0.04")
+        if "\n" in raw or "\r" in raw or "\x00" in raw:
+            raise ConfigError(f"--set {key.strip()}: the value has a line break or NUL in it; give one line")
+        if len(raw) > 100_000:
+            raise ConfigError(f"--set {key.strip()}: a value of {len(raw):,} characters; expected a TOML value")
         try:
             value = tomllib.loads(f"v = {raw.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = raw.strip()  # a bare word such as `concave` is taken as a string
+        except ValueError as err:   # a 5,000-digit integer exceeds Python's conversion limit
+            raise ConfigError(f"--set {key.strip()}: {str(err)[:120]}") from None
         node = data
         parts = key.strip().split(".")
         for part in parts[:-1]:

@@ -34,13 +34,17 @@ def _config_table(config: NavgisConfig) -> dict[str, Any]:
 
 
 def load_project(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Project:
-    p = Path(path)
+    from .inputs import regular_file
+
+    p = regular_file(path, "a navgis project (TOML)", 10_000_000)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        data = tomllib.loads(p.read_text(encoding="utf-8-sig"))
     except FileNotFoundError:
         raise InputError(f"{p}: project file not found") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{p}: not a navgis project (TOML expected): {err}") from None
+        raise ConfigError(f"{p}: not a navgis project (TOML expected): {str(err)[:200]}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not a navgis project: tables or arrays nested too deep") from None
     version = data.get("schema_version")
     if version != SCHEMA_VERSION:
         raise ConfigError(f"{p}: project schema_version {version!r}; this navgis reads version {SCHEMA_VERSION}")
@@ -55,6 +59,8 @@ def load_project(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) 
     if not survey.exists():
         raise InputError(f"{p}: its survey {survey} is not there any more (moved or renamed?); "
                          f"put it back or edit 'survey' in the project")
+    if survey.resolve() == p.resolve() or survey.suffix.lower() == ".toml":
+        raise InputError(f"{p}: its survey is {survey}, a project or config file; 'survey' must name a recording")
     cfg = load_config(None, list(overrides), base=data.get("config", {}), base_source=f"{p} [config]")
     return Project(p, survey, cfg)
 

@@ -143,3 +143,48 @@ def test_an_nmea_capture_that_starts_mid_sentence_or_after_noise_is_read(shared_
     got = open_survey(dirty)
     assert len(got.gps) == len(ref.gps) > 0
     assert np.allclose(got.gps.lat_deg, ref.gps.lat_deg) and np.allclose(got.gps.lon_deg, ref.gps.lon_deg)
+
+
+@pytest.mark.parametrize("sets, says", [
+    (["vehicle.width_m=true"], "expected a number, not true/false"),
+    (["accumulation.min_range_m=6"], "must be below max_range_m"),
+    (["vehicle.width_m=1" + "0" * 5000], "digits"),
+    (['export.name="a\nb"'], "line break"),
+    (["georef.gamma_deg=nan"], "finite"),
+])
+def test_bad_configuration_is_refused_in_one_line(short_survey_file, tmp_path, sets, says):
+    args = ["export", str(short_survey_file), "-o", str(tmp_path / "x.kml")]
+    for s in sets:
+        args += ["--set", s]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 1 and says in r.output and "internal error" not in r.output
+    assert not (tmp_path / "x.kml").exists()
+
+
+def test_a_bom_in_a_toml_file_is_read(tmp_path):
+    from navgis.config import load_config
+
+    p = tmp_path / "bom.toml"
+    p.write_bytes("\ufeff[vehicle]\nwidth_m = 0.7\n".encode("utf-8"))
+    assert load_config(p).vehicle.width_m == 0.7
+
+
+@pytest.mark.parametrize("what", ["fifo", "device", "nested", "self"])
+def test_devices_fifos_and_projects_that_name_themselves_are_refused(short_survey_file, tmp_path, what):
+    args = None
+    if what == "fifo":
+        fifo = tmp_path / "s.mcap"
+        os.mkfifo(fifo)
+        args = ["info", str(fifo)]
+    elif what == "device":
+        args = ["export", "/dev/zero", "-o", str(tmp_path / "x.kml")]
+    else:
+        project = tmp_path / "p.toml"
+        target = "p.toml" if what == "self" else "deep.toml"
+        project.write_text(f'schema_version = 1\nsurvey = "{target}"\n[config]\n')
+        (tmp_path / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+        args = ["export", "--project", str(project), "-o", str(tmp_path / "x.kml")]
+    p = subprocess.run([sys.executable, "-m", "navgis", *args], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1, p.stderr
+    assert "internal error" not in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) <= 3

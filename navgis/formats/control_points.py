@@ -15,7 +15,9 @@ COLUMNS = ("name", "x_m", "y_m", "lon_deg", "lat_deg")
 
 def read_control_points(path: str | Path) -> str:
     """The points as a TOML array of inline tables, for the georef.control_points config key."""
-    p = Path(path)
+    from ..inputs import regular_file
+
+    p = regular_file(path, f"a control point CSV ({','.join(COLUMNS)})", 10_000_000)
     try:
         text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:

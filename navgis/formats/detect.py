@@ -54,9 +54,9 @@ def _looks_like_nmea(path: Path, head_bytes: int = 65536) -> bool:
 
 def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
     """A Survey from a navgis .mcap, a ROS 1/2 bag (file or folder), a bare ROS 2 .mcap, a CARMEN or NMEA log."""
-    p = Path(path)
-    if not p.exists():
-        raise FormatError(f"{p}: file not found")
+    from ..inputs import regular_file
+
+    p = regular_file(path, "a survey (.mcap, .bag, a ROS 2 bag folder, a CARMEN or NMEA log)")
     if p.is_dir():
         if (p / "metadata.yaml").exists():
             from .rosbag import read_bag
