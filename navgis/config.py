@@ -109,11 +109,13 @@ class TerrainConfig(_Section):
 
 
 class PolygonConfig(_Section):
-    cluster_cell_m: float = Field(0.2, gt=0, le=5, description="Grid cell for Euclidean clustering of obstacle points.")
+    cluster_cell_m: float = Field(0.2, ge=0.01, le=5, description="Grid cell for Euclidean clustering of obstacle points "
+                                                                  "(at least 1 cm: finer than the lasers' noise, and "
+                                                                  "1e-4 ran out of memory).")
     min_cluster_points: int = Field(8, ge=1, description="Clusters with fewer points are dropped as noise.")
     hull: Literal["convex", "concave"] = Field("convex", description="Hull of each obstacle cluster.")
     concave_ratio: float = Field(0.3, gt=0, le=1, description="shapely concave_hull ratio when hull = 'concave'.")
-    coverage_cell_m: float = Field(0.25, gt=0, le=5, description="Cell size of the laser-coverage raster.")
+    coverage_cell_m: float = Field(0.25, ge=0.01, le=5, description="Cell size of the laser-coverage raster.")
     simplify_m: float = Field(0.05, ge=0, le=5, description="Douglas-Peucker tolerance applied to exported polygons.")
 
 

@@ -88,16 +88,38 @@ def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
 
 
 def _read_layer(path: Path, layer: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A layer's geometries in lon/lat, whatever CRS it was written in (`--crs utm`), and its fields."""
     try:
         meta, _, geom, fields = pyogrio.raw.read(str(path), layer=layer)
     except (DataSourceError, DataLayerError) as err:
         raise FormatError(f"{path}: cannot read layer {layer!r} ({err}); expected a navgis GeoPackage") from None
-    return shapely.from_wkb(geom), dict(zip(meta["fields"], fields))
+    geoms = shapely.from_wkb(geom)
+    crs = meta.get("crs")
+    if crs and crs.upper() not in ("EPSG:4326", "OGC:CRS84") and len(geoms):
+        from pyproj import CRS, Transformer
+        from pyproj.exceptions import CRSError
+
+        try:
+            to_ll = Transformer.from_crs(CRS.from_user_input(crs), "EPSG:4326", always_xy=True)
+        except CRSError as err:
+            raise FormatError(f"{path}: layer {layer!r} has a CRS pyproj cannot read ({err})") from None
+        geoms = np.array([shapely.transform(g, lambda c: np.column_stack(to_ll.transform(c[:, 0], c[:, 1])))
+                          for g in geoms], dtype=object)
+    return geoms, dict(zip(meta["fields"], fields))
 
 
 def _metadata(path: Path) -> dict[str, str]:
     try:
-        return pyogrio.read_info(str(path), layer=pyogrio.list_layers(str(path))[0][0])["dataset_metadata"] or {}
+        layers = pyogrio.list_layers(str(path))
+    except DataSourceError as err:
+        raise FormatError(f"{path}: not a GeoPackage ({err})") from None
+    names = {str(n) for n in layers[:, 0]} if len(layers) else set()
+    missing = {"trajectory_poses", "obstacles", "navigable"} - names
+    if missing:
+        raise FormatError(f"{path}: no layer {', '.join(sorted(missing))}; expected a GeoPackage written by navgis "
+                          "export (it has layers obstacles, navigable, trajectory_poses...)")
+    try:
+        return pyogrio.read_info(str(path), layer="obstacles")["dataset_metadata"] or {}
     except DataSourceError as err:
         raise FormatError(f"{path}: not a GeoPackage ({err})") from None
 

@@ -8,6 +8,11 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+# The app's settings (Open recent) go to a folder of the test session's own, for this process and
+# every one it starts (the screenshot script, the CLI in subprocesses): never the user's.
+import tempfile  # noqa: E402
+
+os.environ["NAVGIS_SETTINGS_DIR"] = tempfile.mkdtemp(prefix="navgis-test-settings-")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
@@ -49,14 +54,9 @@ def short_result(short_sim):
 
 
 @pytest.fixture(autouse=True)
-def _qt_settings_in_tmp(tmp_path_factory):
-    """The app's recent-files list (QSettings) goes to a temporary folder, not the user's home."""
-    try:
-        from PySide6.QtCore import QSettings
-    except ImportError:
-        yield
-        return
-    QSettings.setPath(QSettings.Format.IniFormat, QSettings.Scope.UserScope, str(tmp_path_factory.mktemp("qsettings")))
+def _qt_settings_in_tmp(tmp_path_factory, monkeypatch):
+    """Each test's settings (Open recent) in a folder of its own, never the user's home."""
+    monkeypatch.setenv("NAVGIS_SETTINGS_DIR", str(tmp_path_factory.mktemp("qsettings")))
     yield
 
 

@@ -195,3 +195,34 @@ def test_a_clock_jump_of_a_day_does_not_make_millions_of_poses(tmp_path):
     wrapped = PoseOdometry(np.array([0, 4_294_967_296 * 10**9 // 1000 * 1000], dtype=np.int64), np.zeros(2),
                            np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
     assert len(from_pose_odometry(wrapped, 40.0)) == 2
+
+
+@pytest.mark.parametrize("suffix", [".gz", ".bz2"])
+def test_a_compressed_log_cut_short_keeps_what_came_before(shared_data, tmp_path, suffix):
+    data = (shared_data / "carmen" / "intel.clf.bz2").read_bytes()
+    text = bz2.decompress(data)[:3_000_000]
+    packed = gzip.compress(text) if suffix == ".gz" else bz2.compress(text)
+    cut = tmp_path / f"cut.clf{suffix}"
+    cut.write_bytes(packed[: len(packed) * 2 // 3])
+    s = read_carmen(cut)
+    assert len(s.horizontal) > 1000
+    assert any("compressed data damaged after line" in w for w in s.provenance["warnings"])
+    early = tmp_path / f"early.clf{suffix}"
+    early.write_bytes(packed[:10] + bytes(200) + packed[210:4000])
+    from navgis.formats.detect import open_survey
+
+    with pytest.raises(FormatError, match="damaged"):
+        open_survey(early)
+
+
+def test_a_file_without_newlines_is_refused_without_reading_it_whole(tmp_path):
+    import resource
+
+    big = tmp_path / "one-line.log"
+    with open(big, "wb") as f:
+        for _ in range(64):
+            f.write(b"x" * (1 << 20))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(FormatError, match="longer than"):
+        read_carmen(big)
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 50_000   # kB: not the 64 MB file

@@ -188,3 +188,98 @@ def test_devices_fifos_and_projects_that_name_themselves_are_refused(short_surve
     assert p.returncode == 1, p.stderr
     assert "internal error" not in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) <= 3
+
+
+def _export_cmd(survey, outs):
+    args = [sys.executable, "-m", "navgis", "export", str(survey), "--overwrite", "-q", "--preset", "thesis"]
+    for o in outs:
+        args += ["-o", str(o)]
+    return args
+
+
+def _kill_at_random_moments(survey, tmp_path, how: str, moments: int, seed: int) -> None:
+    """Kill at random moments of an export: the previous outputs are intact each time, and the next
+    run leaves no temporary file behind."""
+    import signal
+    import time
+
+    outs = [tmp_path / n for n in ("m.gpkg", "m.kmz", "m.tif", "m.laz")]
+    assert subprocess.run(_export_cmd(survey, outs), capture_output=True, timeout=300).returncode == 0
+    good = {o: o.read_bytes() for o in outs}
+    t_full = time.perf_counter()
+    subprocess.run(_export_cmd(survey, outs), capture_output=True, timeout=300)
+    t_full = time.perf_counter() - t_full
+    rng = np.random.default_rng(seed)
+    for moment in rng.uniform(0.2, 1.0, moments) * t_full:
+        p = subprocess.Popen(_export_cmd(survey, outs), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(moment)
+        p.send_signal(getattr(signal, how))
+        _, err = p.communicate(timeout=120)
+        for o in outs:   # each output is the previous one or a complete new one (the same bytes here)
+            assert o.read_bytes() == good[o], (how, moment, o)
+        if how != "SIGKILL":
+            assert b"Traceback" not in err
+            assert [f.name for f in tmp_path.iterdir() if ".part" in f.name] == []
+    assert subprocess.run(_export_cmd(survey, outs), capture_output=True, timeout=300).returncode == 0
+    assert [f.name for f in tmp_path.iterdir() if ".part" in f.name] == []
+
+
+@pytest.mark.parametrize("how, moments", [("SIGKILL", 3), ("SIGTERM", 2), ("SIGHUP", 1)])
+def test_a_killed_export_keeps_the_previous_outputs_and_leaves_nothing_after_the_next_run(short_survey_file, tmp_path,
+                                                                                        how, moments):
+    _kill_at_random_moments(short_survey_file, tmp_path, how, moments, seed=len(how))
+
+
+@pytest.mark.slow
+def test_kill_9_at_50_random_moments_of_an_export(short_survey_file, tmp_path):
+    _kill_at_random_moments(short_survey_file, tmp_path, "SIGKILL", 50, seed=50)
+
+
+def test_simulate_and_localise_map_never_overwrite_their_side_files(short_survey_file, tmp_path):
+    truth = tmp_path / "s.truth.json"
+    truth.write_text("mine")
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "s.mcap"), "--duration", "2"])
+    assert r.exit_code == 2 and "exists" in r.output and truth.read_text() == "mine"
+    assert not (tmp_path / "s.mcap").exists()
+    pgw = tmp_path / "m.pgw"
+    pgw.write_text("mine")
+    r = CliRunner().invoke(cli, ["localise", str(short_survey_file), "-o", str(tmp_path / "t.tum"),
+                                 "--map", str(tmp_path / "m.png"), "--preset", "thesis"])
+    assert r.exit_code == 2 and "m.pgw exists" in r.output and pgw.read_text() == "mine"
+    assert not (tmp_path / "t.tum").exists()
+
+
+def test_evaluate_reads_any_crs_and_refuses_third_party_geopackages(short_survey_file, tmp_path):
+    import pyogrio
+    import shapely
+
+    from navgis.evaluate import evaluate
+    from navgis.errors import FormatError
+    from navgis.sim.truth import SimTruth
+
+    truth = SimTruth.load(short_survey_file.with_name("short.truth.json"))
+    scores = {}
+    for crs in ("EPSG:4326", "utm"):
+        out = tmp_path / f"e-{crs.replace(':', '')}.gpkg"
+        r = CliRunner().invoke(cli, ["export", str(short_survey_file), "-o", str(out), "--crs", crs, "-q"])
+        assert r.exit_code == 0, r.output
+        scores[crs] = evaluate(out, truth).as_dict()
+    assert scores["utm"] == pytest.approx(scores["EPSG:4326"], abs=2e-3)
+    other = tmp_path / "other.gpkg"
+    pyogrio.raw.write(str(other), np.array([shapely.to_wkb(shapely.Point(0, 0))], dtype=object), [np.array([1])],
+                      ["a"], layer="roads", driver="GPKG", geometry_type="Point", crs="EPSG:4326")
+    with pytest.raises(FormatError, match="expected a GeoPackage written by navgis"):
+        evaluate(other, truth)
+    r = CliRunner().invoke(cli, ["evaluate", str(other), "--truth", str(short_survey_file.with_name("short.truth.json"))])
+    assert r.exit_code == 1 and "internal error" not in r.output
+
+
+def test_a_cell_size_that_would_not_fit_in_memory_is_refused():
+    from navgis.config import load_config
+    from navgis.errors import ConfigError, InputError
+    from navgis.geometry.raster import Grid
+
+    with pytest.raises(ConfigError, match="cluster_cell_m"):
+        load_config(None, ["polygons.cluster_cell_m=1e-4"])
+    with pytest.raises(InputError, match="too large to hold"):
+        Grid.covering(np.array([[0.0, 0.0], [600.0, 400.0]]), 1e-3)

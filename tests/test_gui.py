@@ -476,3 +476,13 @@ def test_control_points_after_a_hand_alignment_are_not_offset_twice_and_match_th
     qtbot.waitUntil(lambda: window.result is not None and not window.busy and window.result.config.vehicle.max_step_m == 0.2,
                     timeout=60_000)
     assert [float(window.alignment.points.item(r, 3).text()) for r in range(3)] == pytest.approx(shown, abs=1e-3)
+
+
+def test_the_test_suite_never_writes_the_user_s_settings(window, short_survey_file):
+    import os
+    from pathlib import Path
+
+    window.open_survey(short_survey_file)
+    where = Path(window._settings().fileName())
+    assert where.parent == Path(os.environ["NAVGIS_SETTINGS_DIR"]) and where.exists()
+    assert str(Path.home()) not in str(where)

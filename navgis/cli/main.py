@@ -65,6 +65,7 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: 
     from ..sim.simulate import simulate as run_sim
 
     _check_suffix(output, ".mcap")
+    _check_outputs([output, truth_path_for(output)], [], overwrite)   # the truth beside it too, before simulating
     bar = StageBar(quiet)
     survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps), bar)
     write_survey(survey, output, overwrite=overwrite)
@@ -239,7 +240,9 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
             raise click.BadParameter(f"{out}: expected a .tum or .csv file", param_hint="-o/--output")
     if map_png is not None and map_png.suffix.lower() != ".png":
         raise click.BadParameter(f"{map_png}: expected a .png file", param_hint="--map")
-    _check_outputs(list(outputs) + ([map_png] if map_png is not None else []), [survey], overwrite)
+    from ..formats.occupancy_io import side_files
+
+    _check_outputs(list(outputs) + ([map_png, *side_files(map_png)] if map_png is not None else []), [survey], overwrite)
     cfg = _config(config, tuple(overrides) + tuple(_role_overrides(roles)), preset)
     s = load_survey(survey, cfg)
     bar = StageBar(quiet)
@@ -385,7 +388,20 @@ cli.add_command(capture)
 cli.add_command(emulate)
 
 
+def _stop_cleanly(signum: int, _frame) -> None:  # noqa: ANN001 - a signal handler
+    """SIGTERM, SIGHUP: unwind like an error, so every half-written temporary file is removed and
+    the previous outputs stay as they were."""
+    import signal
+
+    click.echo(f"navgis: stopped by {signal.Signals(signum).name}; nothing was half-written", err=True)
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop_cleanly)
     try:
         cli(prog_name="navgis")
     except SystemExit as done:   # click ends every command this way

@@ -23,9 +23,10 @@ def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"{target}: folder {folder} does not exist")
+    _remove_stale_parts(folder, target)
     try:
-        # keep the real suffix last: GDAL checks a GeoPackage's extension
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".part{target.suffix}", dir=folder)
+        # keep the real suffix last: GDAL checks a GeoPackage's extension; the pid says whose it is
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.{os.getpid()}.", suffix=f".part{target.suffix}", dir=folder)
     except OSError as err:
         raise OutputError(f"{target}: cannot write in {folder}: {err.strerror}") from None
     os.close(fd)
@@ -43,6 +44,34 @@ def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
         with contextlib.suppress(OSError):
             tmp_path.unlink()
         raise
+
+
+def _remove_stale_parts(folder: Path, target: Path) -> None:
+    """Temporary files a killed run left for this target (kill -9 runs no clean-up): those whose
+    process is gone are removed, so that they never pile up beside the user's files."""
+    prefix, suffix = f".{target.stem}.", f".part{target.suffix}"
+    try:
+        names = [n for n in os.listdir(folder) if n.startswith(prefix) and n.endswith(suffix)]
+    except OSError:
+        return
+    for name in names:
+        pid_text = name[len(prefix):].split(".", 1)[0]
+        if not pid_text.isdigit() or _alive(int(pid_text)):
+            continue
+        with contextlib.suppress(OSError):
+            (folder / name).unlink()
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _check_written(tmp: Path, target: Path) -> None:

@@ -132,7 +132,8 @@ def read_carmen(path: str | Path) -> Survey:
     odom: list[tuple[float, float, float, float, float]] = []
     odom_lines: list[int] = []
     laser_odom: list[tuple[float, float, float]] = []  # FLASER/RLASER's own odometry pose, for logs without ODOM
-    for line_no, line in iter_lines(p):
+    damage: list[str] = []
+    for line_no, line in iter_lines(p, damage):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
             continue
@@ -179,7 +180,7 @@ def read_carmen(path: str | Path) -> Survey:
             skips.skip(line_no, str(err) if str(err) else "malformed")
     if not lasers and not odom:
         raise skips.read_error("no laser scans or odometry found; not a CARMEN log")
-    warnings: list[str] = []
+    warnings: list[str] = list(damage)
     if not odom and "front" in lasers and len(laser_odom) == len(lasers["front"].rows) and kinds["front"] == "FLASER":
         # No ODOM lines (MIT CSAIL): the odometry is in each FLASER line, at the scan's own time.
         front = lasers["front"]
@@ -187,7 +188,16 @@ def read_carmen(path: str | Path) -> Survey:
         odom = [(x, y, th, 0.0, 0.0) for x, y, th in laser_odom]
         warnings.append(f"odometry: no ODOM lines; taken from the {len(odom)} FLASER lines' odometry fields")
     if _clock_is_broken(lasers, odom_t, odom_lines):
-        _file_order_clock(lasers, odom_t, odom_lines, odom, params, warnings)
+        front_odom = laser_odom if "front" in lasers and len(laser_odom) == len(lasers["front"].rows) else None
+        _file_order_clock(lasers, odom_t, odom_lines, odom, params, warnings, front_odom)
+        if front_odom is not None and kinds.get("front") == "FLASER" and odom:
+            # With a made-up clock, odometry records between scans are placed only as well as the
+            # cadence guess; the FLASER lines' own odometry fields are exactly at their scans.
+            front = lasers["front"]
+            odom_t, odom_lines = list(front.stamps), list(front.lines)
+            odom = [(x, y, th, 0.0, 0.0) for x, y, th in front_odom]
+            warnings.append("odometry: with the rebuilt clock, taken from the FLASER lines' odometry fields "
+                            "(at the scans' own times) rather than the ODOM lines")
     horizontal = None
     rig_h = None
     for sensor, stream in sorted(lasers.items(), key=lambda kv: kv[0] != "front"):
@@ -259,7 +269,7 @@ def _cadence_s(stamps: list[int | None], steps_m: np.ndarray, params: dict[str, 
 
 def _file_order_clock(lasers: dict[str, _Stream], odom_t: list[int | None], odom_lines: list[int],
                       odom: list[tuple[float, float, float, float, float]], params: dict[str, str],
-                      warnings: list[str]) -> None:
+                      warnings: list[str], front_odom: list[tuple[float, float, float]] | None = None) -> None:
     """Replace every stamp by one made from file order, in place. CARMEN's logger writes records as
     they arrive, so the file order is the time order: each odometry record is one cadence on from
     the one before, and the scans between two odometry records share that interval evenly."""
@@ -277,7 +287,19 @@ def _file_order_clock(lasers: dict[str, _Stream], odom_t: list[int | None], odom
             first = np.searchsorted(where, where, side="left")
             count = np.searchsorted(where, where, side="right") - first
             share = (np.arange(len(where)) - first + 1) / (count + 1)
-            st.stamps = [int(round(max(w - 1 + f, 0.0) * dt * 1e9)) for w, f in zip(where, share)]
+            at = np.maximum(where - 1 + share, 0.0)
+            if st is lasers.get("front") and front_odom is not None:
+                # A scan whose own odometry fields are an odometry record's pose (CARMEN's corrected
+                # logs write that record right beside it) was taken at that record's time.
+                order = np.argsort(odom_lines)
+                pose = np.array([odom[k][:3] for k in order])
+                mine = np.array(front_odom)
+                for c in (where, where - 1):
+                    inside = (c >= 0) & (c < len(pose))
+                    same = np.zeros(len(where), dtype=bool)
+                    same[inside] = np.all(np.abs(pose[c[inside]] - mine[inside]) < 1e-9, axis=1)
+                    at = np.where(same, c, at)
+            st.stamps = [int(round(a * dt * 1e9)) for a in at]
         warnings.append(f"clock: the log's timestamps cannot order it (zero, constant or running backwards); "
                         f"times rebuilt from the file's order, {dt * 1000:.1f} ms per odometry record "
                         f"(from {why})")

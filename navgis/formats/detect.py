@@ -14,13 +14,25 @@ CLOUD_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".xyz", ".csv")
 
 
 def _first_token(path: Path) -> str:
+    import lzma
+    import zlib
+
     try:
         with open_text(path) as f:
-            for _, line in zip(range(200), f):
+            for _ in range(200):
+                line = f.readline(4096)
+                if not line:
+                    break
                 tokens = line.split()
                 if tokens and not tokens[0].startswith("#"):
                     return tokens[0]
-    except (OSError, EOFError, ValueError):
+    except (OSError, EOFError, zlib.error, lzma.LZMAError) as err:
+        with open(path, "rb") as raw:
+            magic = raw.read(3)
+        if magic.startswith((b"\x1f\x8b", b"BZh")):
+            raise FormatError(f"{path}: compressed, but damaged at its start ({err}); nothing in it can be read") from None
+        return ""
+    except ValueError:
         return ""
     return ""
 

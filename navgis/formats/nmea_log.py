@@ -90,7 +90,8 @@ def stamp_sentences(lines: list[str]) -> tuple[np.ndarray, list[str]]:
 def read_nmea_log(path: str | Path) -> Survey:
     p = Path(path)
     lines: list[str] = []
-    for _, line in iter_lines(p):
+    damage: list[str] = []
+    for _, line in iter_lines(p, damage):
         s = line.strip().lstrip("\ufeff")
         if s and not s.startswith(("#", "$", "!")):
             # noise or a cut sentence before one (a capture that starts mid-stream): from the last start
@@ -101,6 +102,7 @@ def read_nmea_log(path: str | Path) -> Survey:
     if not lines:
         raise FormatError(f"{p}: no NMEA sentences (empty, or only comments)")
     stamps, warnings = stamp_sentences(lines)
+    warnings = damage + warnings
     nmea = NmeaLog(stamps, tuple(lines))
     fixes, stats = decode(nmea)
     if stats.sentences == 0:

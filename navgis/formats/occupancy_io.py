@@ -20,6 +20,11 @@ from ..process.scanmatch.grid import GridLevel
 FREE, UNKNOWN, OCCUPIED = 254, 205, 0
 
 
+def side_files(png: Path) -> list[Path]:
+    """What write_occupancy_png writes beside the PNG (checked, like the PNG, before any work)."""
+    return [png.with_suffix(".pgw"), png.with_suffix(".prj"), Path(str(png) + ".aux.xml")]
+
+
 def occupancy_pixels(grid: GridLevel, free_below: float = 0.35, occupied_above: float = 0.65) -> np.ndarray:
     """Rows from north (top) to south, as images are stored."""
     px = np.full(grid.prob.shape, UNKNOWN, dtype=np.uint8)

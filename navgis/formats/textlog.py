@@ -38,15 +38,30 @@ def open_text(path: Path, binary: bool = False) -> IO[str]:
     return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
 
 
-def iter_lines(path: Path) -> Iterator[tuple[int, str]]:
-    """(line number, line) of a text log; damaged compressed data is a FormatError naming the line."""
+MAX_LINE_CHARS = 1 << 20   # no log line is a megabyte; a file without newlines is not read whole
+
+
+def iter_lines(path: Path, damage: list[str] | None = None) -> Iterator[tuple[int, str]]:
+    """(line number, line) of a text log. Damaged compressed data (a .gz or .bz2 cut short): with
+    `damage` given, the lines before it are kept and the loss is said there; else a FormatError
+    naming the line. A line longer than MAX_LINE_CHARS is a FormatError (read in bounded pieces,
+    so a 300 MB file with no newline costs no more than a megabyte)."""
     line_no = 0
     try:
         with open_text(path) as f:
-            for line_no, line in enumerate(f, 1):
+            while True:
+                line = f.readline(MAX_LINE_CHARS + 1)
+                if not line:
+                    return
+                line_no += 1
+                if len(line) > MAX_LINE_CHARS:
+                    raise FormatError(f"{path}: line {line_no} is longer than {MAX_LINE_CHARS:,} characters; "
+                                      "not a text log navgis reads")
                 yield line_no, line
     except (OSError, EOFError, zlib.error, lzma.LZMAError) as err:
-        raise FormatError(f"{path}: compressed data damaged after line {line_no}: {err}") from None
+        if damage is None or line_no == 0:
+            raise FormatError(f"{path}: compressed data damaged after line {line_no}: {err}") from None
+        damage.append(f"compressed data damaged after line {line_no} ({err}): the {line_no:,} lines before it are read")
 
 
 @dataclass

@@ -11,6 +11,9 @@ from shapely.geometry import MultiPolygon, Polygon
 from ..columns import column_max, column_min
 
 
+MAX_CELLS = 400_000_000   # 1.6 GB of int32 counts: beyond it a cell size, not the survey, is what is wrong
+
+
 @dataclass(frozen=True)
 class Grid:
     """A regular grid: cell (i, j) spans x0 + j*cell .. +cell, y0 + i*cell .. +cell."""
@@ -28,6 +31,11 @@ class Grid:
         lo = np.floor(column_min(xy) / cell) * cell - margin_cells * cell
         hi = column_max(xy)
         nx, ny = (np.floor((hi - lo) / cell).astype(int) + 1 + margin_cells)
+        if int(nx) * int(ny) > MAX_CELLS:
+            from ..errors import InputError
+
+            raise InputError(f"a grid of {int(nx):,} x {int(ny):,} cells of {cell:g} m over "
+                             f"{hi[0] - lo[0]:.0f} x {hi[1] - lo[1]:.0f} m is too large to hold; use larger cells")
         return cls(float(lo[0]), float(lo[1]), cell, int(nx), int(ny))
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -199,6 +199,13 @@ class MainWindow(QMainWindow):
     # -- recent files ----------------------------------------------------------------------
     @staticmethod
     def _settings() -> QSettings:
+        """The user's settings; NAVGIS_SETTINGS_DIR puts them elsewhere (the tests, and every process
+        they start, use their own, so the user's Open recent never lists a test's files)."""
+        import os
+
+        folder = os.environ.get("NAVGIS_SETTINGS_DIR")
+        if folder:
+            return QSettings(str(Path(folder) / "navgis.ini"), QSettings.Format.IniFormat)
         return QSettings(QSettings.Format.IniFormat, QSettings.Scope.UserScope, "navgis", "navgis")
 
     def recent(self) -> list[str]:

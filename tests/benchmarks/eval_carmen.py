@@ -133,7 +133,10 @@ def evaluate_log(name: str, data: Path = DATA) -> list[dict]:
             seconds = 0.0
         else:
             tr, seconds = localise(survey, loops)
-        xyz, rpy = tr.interpolate(scans.stamp_ns)
+        if len(tr) == len(scans) and np.array_equal(tr.stamp_ns, scans.stamp_ns):
+            xyz, rpy = tr.xyz_m, tr.rpy_rad   # a pose per scan: by index, as scans can share a stamp
+        else:
+            xyz, rpy = tr.interpolate(scans.stamp_ns)
         row = {"log": name, "method": label, "seconds": seconds, "duration_s": duration,
                "warnings": list(survey.provenance.get("warnings", []))}
         if kind == "relations":

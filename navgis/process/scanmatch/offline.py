@@ -75,6 +75,13 @@ class OfflineSettings:
     # the match is trusted; in the open scene they never are, and nothing moves.
     reanchor: bool = True
     reanchor_radius_m: float = 10.0
+    # Good odometry is never made worse: at the end the scans are laid out by the scan matching
+    # and by the odometry, and where they agree better with each other along the odometry (see
+    # consistency.py) by more than this margin, the odometry is the answer. Freiburg campus (its
+    # odometry already corrected, 5 cm): 2.4 m -> the odometry; ACES, Intel and every simulated
+    # scene keep the scan matching by a wide margin (0.84 against 0.61, 0.86 / 0.36, 0.98 / 0.68).
+    keep_better_odometry: bool = True
+    odometry_margin: float = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,9 +206,39 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         result = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes,
                            k == passes - 1, result.start_in_map)
         result.report["passes"] = k + 1
+    if prior is not None and st.keep_better_odometry:
+        result = _better_of(result, prior, mount, st)
     if progress is not None:
         progress("localise", 1.0)
     return result
+
+
+def _better_of(result: OfflineResult, prior: Trajectory, mount: LaserMount, st: OfflineSettings) -> OfflineResult:
+    """The scan matching's trajectory, or the odometry's where the scans agree better along it."""
+    from .consistency import map_consistency
+
+    fe = result.front
+    if len(fe.key_index) < 10 or len(prior) < 2:
+        return result
+    kt = fe.stamp_ns[fe.key_index]
+
+    def at_keys(tr: Trajectory) -> np.ndarray:
+        xyz, rpy = tr.interpolate(kt)
+        return np.column_stack([xyz[:, :2], rpy[:, 2]])
+
+    sensor = mount.mount[:2, 3]
+    matched, odometry = map_consistency(fe, at_keys(result.trajectory), sensor), map_consistency(fe, at_keys(prior), sensor)
+    result.report["consistency_scan_matching"] = matched
+    result.report["consistency_odometry"] = odometry
+    if not odometry > matched + st.odometry_margin:
+        return result
+    xyz, rpy = prior.interpolate(fe.stamp_ns)
+    quality = np.interp(fe.stamp_ns.astype(np.float64), prior.stamp_ns.astype(np.float64), prior.quality)
+    traj = Trajectory.planar(fe.stamp_ns, xyz[:, 0], xyz[:, 1], rpy[:, 2], quality,
+                             f"odometry (the scans agree better along it than along scan matching: "
+                             f"{odometry:.3f} against {matched:.3f})")
+    result.report["kept_odometry"] = True
+    return replace(result, trajectory=traj)
 
 
 def _level(fe: FrontEnd, st: OfflineSettings) -> bool:
