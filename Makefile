@@ -24,6 +24,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/bench_localise.py
 	$(BIN)/python tests/benchmarks/eval_scenes.py --back-end
 	$(BIN)/python tests/benchmarks/eval_intel.py
+	$(BIN)/python tests/benchmarks/eval_carmen.py
 	$(BIN)/python tests/benchmarks/bench_capture.py
 	$(BIN)/python tests/benchmarks/bench_terrain.py
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py

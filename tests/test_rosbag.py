@@ -108,7 +108,7 @@ def test_damaged_and_wrong_bags_give_clear_errors(three_bags, tmp_path, short_su
     _, paths = three_bags
     cut = tmp_path / "cut.bag"
     data = paths["ros1"].read_bytes()
-    cut.write_bytes(data[: len(data) // 2])
+    cut.write_bytes(data[:200])            # cut inside its first chunk: nothing whole to give back
     with pytest.raises(FormatError, match="cut.bag"):
         read_bag(cut)
     empty = tmp_path / "empty.bag"
@@ -171,3 +171,20 @@ def test_navsatfix_and_odometry_topics(tmp_path, short_sim):
     assert np.isnan(s.gps.hdop).all()  # NavSatFix has no HDOP; a covariance is not one
     assert s.pose_odometry.x_m[-1] == pytest.approx(1.9) and s.pose_odometry.yaw_rad[-1] == pytest.approx(0.19)
     assert s.odometry is None
+
+
+@pytest.mark.parametrize("cut", [1, 3000, "half"])
+def test_a_ros1_bag_cut_short_gives_back_its_whole_chunks(three_bags, tmp_path, cut):
+    """rosbags opens a bag by its index at the end: cut by one byte, it gave nothing back."""
+    from navgis.health import health_report
+
+    surveys, paths = three_bags
+    data = paths["ros1"].read_bytes()
+    short = tmp_path / "short.bag"
+    short.write_bytes(data[: len(data) // 2] if cut == "half" else data[:-cut])
+    whole, got = read_bag(paths["ros1"]), read_bag(short)
+    k = len(got.horizontal)
+    assert 0 < k <= len(whole.horizontal) and (cut == "half" or k == len(whole.horizontal))
+    assert np.array_equal(got.horizontal.stamp_ns, whole.horizontal.stamp_ns[:k])
+    assert np.array_equal(np.nan_to_num(got.horizontal.ranges_m), np.nan_to_num(whole.horizontal.ranges_m[:k]))
+    assert any("index is missing" in w and "rosbag reindex" in w for w in health_report(got)["warnings"])

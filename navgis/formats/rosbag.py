@@ -53,8 +53,9 @@ def _matrix(t: Any) -> np.ndarray:
     return m
 
 
-def _messages(path: Path) -> Iterator[tuple[str, str, int, Any]]:
-    """(topic, ROS 2 type name, log time ns, message) for every message the typestore can decode."""
+def _messages(path: Path, damage: list[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
+    """(topic, ROS 2 type name, log time ns, message) for every message the typestore can decode;
+    a ROS 1 bag whose index is gone (cut short) gives its whole chunks, said in `damage`."""
     from rosbags.highlevel import AnyReader
 
     if path.is_file() and path.suffix.lower() == ".mcap":
@@ -64,6 +65,16 @@ def _messages(path: Path) -> Iterator[tuple[str, str, int, Any]]:
         reader = AnyReader([path], default_typestore=rt.typestore())
         reader.open()
     except Exception as err:  # rosbags raises its own hierarchy for every kind of damage
+        from .ros1_salvage import MAGIC, salvage
+
+        if path.is_file() and damage is not None:
+            with open(path, "rb") as f:
+                ros1 = f.read(len(MAGIC)) == MAGIC
+            if ros1:
+                found = list(salvage(path, _role_type, damage))
+                if found:
+                    yield from found
+                    return
         raise FormatError(f"{path}: cannot open as a ROS bag: {err}") from None
     try:
         wanted = [c for c in reader.connections if _role_type(c.msgtype)]
@@ -103,9 +114,9 @@ def _bare_mcap(path: Path) -> Iterator[tuple[str, str, int, Any]]:
             raise FormatError(f"{path}: not a readable MCAP file ({type(err).__name__}: {err})") from None
 
 
-def _collect(path: Path) -> _Collected:
+def _collect(path: Path, damage: list[str] | None = None) -> _Collected:
     c = _Collected()
-    for topic, typename, _, msg in _messages(path):
+    for topic, typename, _, msg in _messages(path, damage):
         c.types[topic] = typename
         if typename == rt.LASER_SCAN:
             c.scans[topic].append((rt.stamp_of(msg), msg))
@@ -188,8 +199,9 @@ def read_bag(path: str | Path, config: NavgisConfig | None = None) -> Survey:
         raise FormatError(f"{p}: file not found")
     cfg = config or NavgisConfig()
     imp: ImportConfig = cfg.imports
-    c = _collect(p)
-    warnings: list[str] = []
+    damage: list[str] = []
+    c = _collect(p, damage)
+    warnings: list[str] = list(damage)
     if not c.scans:
         found = ", ".join(f"{t} ({ty})" for t, ty in sorted(c.types.items())) or "no messages navgis reads"
         raise FormatError(f"{p}: no sensor_msgs/LaserScan topic; found {found}")
