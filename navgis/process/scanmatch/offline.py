@@ -78,8 +78,9 @@ class OfflineSettings:
     # Good odometry is never made worse: at the end the scans are laid out by the scan matching
     # and by the odometry, and where they agree better with each other along the odometry (see
     # consistency.py) by more than this margin, the odometry is the answer. Freiburg campus (its
-    # odometry already corrected, 5 cm): 2.4 m -> the odometry; ACES, Intel and every simulated
-    # scene keep the scan matching by a wide margin (0.84 against 0.61, 0.86 / 0.36, 0.98 / 0.68).
+    # odometry already corrected): 2.4 m -> the odometry (0.819 against 0.795), the Infinite
+    # Corridor 3.9 m -> the odometry (0.859 / 0.832); ACES, Intel, CSAIL and the simulated scenes
+    # keep the scan matching by 0.02-0.12 (plaza 0.986 / 0.946, open 0.975 / 0.954).
     keep_better_odometry: bool = True
     odometry_margin: float = 0.01
 
@@ -226,8 +227,7 @@ def _better_of(result: OfflineResult, prior: Trajectory, mount: LaserMount, st: 
         xyz, rpy = tr.interpolate(kt)
         return np.column_stack([xyz[:, :2], rpy[:, 2]])
 
-    sensor = mount.mount[:2, 3]
-    matched, odometry = map_consistency(fe, at_keys(result.trajectory), sensor), map_consistency(fe, at_keys(prior), sensor)
+    matched, odometry = map_consistency(fe, at_keys(result.trajectory)), map_consistency(fe, at_keys(prior))
     result.report["consistency_scan_matching"] = matched
     result.report["consistency_odometry"] = odometry
     if not odometry > matched + st.odometry_margin:
