@@ -186,3 +186,18 @@ def test_kml_beyond_google_limits_is_split_into_valid_parts(tmp_path):
         assert total == 2500  # nothing dropped
     small = write_kml(LayerSet({"obstacles": feats[:10]}, Georeference(40.63, -8.65), {}), tmp_path / "s.kml", "s")
     assert small == [tmp_path / "s.kml"]
+
+
+def test_gpkg_is_version_1_2_with_the_legacy_rtree_triggers_and_layer_descriptions(exported):
+    """GDAL 3.6 / QGIS 3.22 warn on a 1.4 GeoPackage, and older validators miss its R-tree triggers."""
+    import sqlite3
+
+    con = sqlite3.connect(exported / "m.gpkg")
+    try:
+        assert con.execute("PRAGMA user_version").fetchone()[0] == 10200
+        names = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'trigger'")}
+        assert "rtree_obstacles_geom_update1" in names
+        desc = dict(con.execute("SELECT table_name, description FROM gpkg_contents"))
+    finally:
+        con.close()
+    assert desc["obstacles"].startswith("Obstacles") and all(desc[k] for k in ("navigable", "coverage", "trajectory"))

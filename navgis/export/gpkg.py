@@ -21,6 +21,22 @@ from .atomic import atomic_path
 from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
 from .qgis_styles import add_layer_styles
 
+# What QGIS shows as each layer's description (gpkg_contents.description); empty before.
+LAYER_DESCRIPTIONS = {
+    "coverage": "Ground the inclined laser observed",
+    "unknown": "Inside the surveyed outline but never observed: neither navigable nor an obstacle",
+    "navigable": "Observed ground the vehicle can drive: coverage minus obstacles, steps and steep ground",
+    "obstacles": "Obstacles: positive (poles, benches, walls) and negative (drop-offs, pits), with height and area",
+    "trajectory": "The vehicle's path as localised",
+    "trajectory_poses": "The localised poses, with time and quality",
+    "gps_fixes": "GPS fixes, with their residual against the georeferenced trajectory",
+    "control_points": "Control points and their residuals",
+}
+# GeoPackage 1.2: what GDAL >= 2.2 and QGIS >= 3.22 (GDAL 3.6, Debian 12) open without a warning,
+# and what Debian's validator accepts (GDAL 3.12 writes 1.4 by default, whose R-tree triggers
+# the older validators reject: "Req 75: rtree_coverage_geom_update1 trigger missing").
+GPKG_VERSION = "1.2"
+
 GEOMETRY_TYPES = {"coverage": "MultiPolygon", "unknown": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
                   "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point",
                   "control_points": "Point"}
@@ -73,5 +89,6 @@ def _write_layers(layer_set: LayerSet, tmp: Path, crs: str, to_crs) -> None:  # 
         pyogrio.raw.write(
             str(tmp), wkb, data, [name for name, _ in fields], layer=layer, driver="GPKG",
             geometry_type=gtype, crs=crs, dataset_metadata=layer_set.metadata if k == 0 else None,
-            layer_options={"SPATIAL_INDEX": "YES"},
+            layer_options={"SPATIAL_INDEX": "YES", "DESCRIPTION": LAYER_DESCRIPTIONS[layer]},
+            dataset_options={"VERSION": GPKG_VERSION} if k == 0 else None,
         )
