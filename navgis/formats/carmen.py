@@ -183,9 +183,7 @@ def read_carmen(path: str | Path) -> Survey:
     warnings: list[str] = list(damage)
     if not odom and "front" in lasers and len(laser_odom) == len(lasers["front"].rows) and kinds["front"] == "FLASER":
         # No ODOM lines (MIT CSAIL): the odometry is in each FLASER line, at the scan's own time.
-        front = lasers["front"]
-        odom_t, odom_lines = list(front.stamps), list(front.lines)
-        odom = [(x, y, th, 0.0, 0.0) for x, y, th in laser_odom]
+        odom_t, odom_lines, odom = _scan_odometry(lasers["front"], laser_odom)
         warnings.append(f"odometry: no ODOM lines; taken from the {len(odom)} FLASER lines' odometry fields")
     if _clock_is_broken(lasers, odom_t, odom_lines):
         front_odom = laser_odom if "front" in lasers and len(laser_odom) == len(lasers["front"].rows) else None
@@ -193,9 +191,7 @@ def read_carmen(path: str | Path) -> Survey:
         if front_odom is not None and kinds.get("front") == "FLASER" and odom:
             # With a made-up clock, odometry records between scans are placed only as well as the
             # cadence guess; the FLASER lines' own odometry fields are exactly at their scans.
-            front = lasers["front"]
-            odom_t, odom_lines = list(front.stamps), list(front.lines)
-            odom = [(x, y, th, 0.0, 0.0) for x, y, th in front_odom]
+            odom_t, odom_lines, odom = _scan_odometry(lasers["front"], front_odom)
             warnings.append("odometry: with the rebuilt clock, taken from the FLASER lines' odometry fields "
                             "(at the scans' own times) rather than the ODOM lines")
     horizontal = None
@@ -230,6 +226,12 @@ def read_carmen(path: str | Path) -> Survey:
     provenance = {"format": "carmen", "source": str(p), "params": params, "warnings": warnings, **skips.as_dict()}
     return Survey(rig, horizontal, None, NmeaLog(np.zeros(0, np.int64), ()), GpsFixes.empty(), None, provenance,
                   pose_odometry)
+
+
+def _scan_odometry(front: _Stream, poses: list[tuple[float, float, float]]
+                   ) -> tuple[list[int | None], list[int], list[tuple[float, float, float, float, float]]]:
+    """The FLASER lines' own odometry fields as the odometry stream: at the scans' times and lines."""
+    return list(front.stamps), list(front.lines), [(x, y, th, 0.0, 0.0) for x, y, th in poses]
 
 
 def _clock_is_broken(lasers: dict[str, _Stream], odom_t: list[int | None], odom_lines: list[int]) -> bool:
