@@ -91,24 +91,11 @@ class MatcherSettings:
     # 15 m window, 0.129 with 60: chaotic at that level).
     calibrate_prior: bool = True
     calibrate_m: float = 30.0
-    # Odometry as information, not only a first guess: how far the (calibrated) odometry's steps
-    # stray from the steps the laser fixed well is measured as the survey goes (a random walk: a
-    # variance per metre, over the last calibrate_m), and each match is pulled to the odometry's
-    # prediction with that information, in Gauss-Newton's units (times the map residual's
-    # variance). Where the scan constrains a direction (a wall) it still wins; where it does not
-    # (a corridor, open ground) good odometry does. Until odometry_warmup_m of such steps are in,
-    # the odometry only starts each match, as before. OFF: on the real logs it did not hold up.
-    # Infinite Corridor (odometry good to 3 cm), ATE with loop closures 3.7 -> 0.64 m; but ACES,
-    # whose wheels slip now and then, 0.054 -> 0.38 m (0.31 with the two-hypothesis test below,
-    # which in turn took the corridor to 4.9 m). A random-walk variance learned on good stretches
-    # says nothing of a slip; what is missing is a per-step test that tells a slip from a blind
-    # scan. Kept as a starting point (see the issue notes), not as a method.
-    odometry_information: bool = False
-    odometry_warmup_m: float = 5.0
-    odometry_min_sigma_m: float = 0.002     # per step: no odometry is better than this
-    odometry_min_sigma_rad: float = 0.0005
-    odometry_gate_chi2: float = 9.0          # beyond 3 sigma of the odometry: test the scan alone
-    odometry_overrule_eigen: float = 800.0   # the scan alone overrules where its weakest direction is this strong
+    # Tried and taken out: the odometry's random-walk variance, learned from the steps the laser
+    # fixed well, as a Gauss-Newton prior in every match. Infinite Corridor 3.7 -> 0.64 m, but ACES
+    # (whose wheels slip now and then) 0.054 -> 0.38 m; with a 3-sigma two-hypothesis test, ACES
+    # 0.31 and the corridor 4.9 m. What is missing is a per-step test that tells a slip from a
+    # blind scan. Good odometry is kept good at the end instead (offline.keep_better_odometry).
     confirm_updates: bool = True
     confirm_margin_m: float = 0.15
     confirm_margin_per_m: float = 0.02
@@ -154,17 +141,6 @@ def _calibration(cal: list[float]) -> tuple[float, float]:
     return scale, (cal[2] / cal[3] if cal[3] > 5.0 else 0.0)
 
 
-def _odometry_lam(noise: list[float], step_m: float, resid_var: float, s: MatcherSettings) -> np.ndarray | None:
-    """The odometry prediction's information for a step of `step_m`, in Gauss-Newton's units: the
-    inverse of its variance (a random walk's, per metre, from front_end's running sums), times the
-    map residual's variance (GN's Hessian is J'J of unit-less residuals). None before the warm-up."""
-    if noise[2] < s.odometry_warmup_m:
-        return None
-    var_xy = noise[0] / noise[2] * step_m + s.odometry_min_sigma_m ** 2
-    var_th = noise[1] / noise[2] * step_m + s.odometry_min_sigma_rad ** 2
-    return np.diag([resid_var / var_xy, resid_var / var_xy, resid_var / var_th])
-
-
 def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
     """One point per cell (the first): uniform density in space, as Cartographer's voxel filter.
 
@@ -193,20 +169,15 @@ class Mapper:
         self.updates = 0
         self._lam_floor = np.diag([1.0, 1.0, 25.0]) * settings.prior_floor   # built per scan it cost 4 % of the front end
 
-    def match(self, pts: np.ndarray, guess: np.ndarray, lam: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray, float]:
-        """Coarse to fine Gauss-Newton from `guess`; returns pose, the finest Hessian and residual.
-        `lam`: the motion prior's information (diagonal, Gauss-Newton's units), instead of the settings'."""
+    def match(self, pts: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Coarse to fine Gauss-Newton from `guess`; returns pose, the finest Hessian and residual."""
         s = self.s
         x, y, th = guess
         H = np.zeros((3, 3))
         sq = 0.0
         # The motion prior as a Gaussian factor: Lambda (xi_prior - xi) joins the normal equations.
-        if lam is None:
-            lam = self._lam_floor if s.prior_weight == 0 else (
-                np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts) + self._lam_floor)
-        else:
-            lam = np.maximum(lam, self._lam_floor)
+        lam = self._lam_floor if s.prior_weight == 0 else (
+            np.diag([1.0, 1.0, 4.0]) * s.prior_weight * len(pts) + self._lam_floor)
         for level, n_iter in zip(self.levels, s.iterations):
             x, y, th, H, sq = self.k.gauss_newton_level(level.prob, level.ox, level.oy, level.res, pts, x, y, th, n_iter, lam,
                                                  guess[0], guess[1], guess[2], s.max_angle_step_rad)
@@ -406,11 +377,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
     transients = 0
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
-    noise = [0.0, 0.0, 0.0]      # odometry's squared position and yaw misses against good matches, their length
-    resid_var = 0.05             # the map residual's variance per point at the last match
     raw = (0.0, 0.0, 0.0)
-    use_info = s.odometry_information and prior_dxy is not None
-    odometry_overruled = 0
     for i in range(n):
         if i == 0:
             gx, gy, gth = (float(v) for v in start)
@@ -455,23 +422,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         else:
             vox_i = voxels(pts, i)
             vox = np.ascontiguousarray(pts[vox_i])
-            lam = _odometry_lam(noise, math.hypot(dlx, dly), resid_var, s) if use_info else None
-            pose, H, sq = mapper.match(vox, guess, lam)
-            if lam is not None:
-                # Two hypotheses where they disagree by more than the odometry errs (3 sigma): wheels
-                # that slipped (ACES: 19 m once), or a scan that cannot tell (a corridor). The scan
-                # alone decides where it constrains every direction; else the fused match stands.
-                d = pose - guess
-                chi2 = (lam[0, 0] * (d[0] ** 2 + d[1] ** 2) + lam[2, 2] * d[2] ** 2) / resid_var
-                if chi2 > s.odometry_gate_chi2:
-                    alone, H2, sq2 = mapper.match(vox, guess)
-                    h2 = H2.ravel().tolist()
-                    a2, b2, c2 = h2[0], h2[1], h2[4]
-                    ev2 = 0.5 * (a2 + c2) - math.sqrt(0.25 * (a2 - c2) ** 2 + b2 * b2) if all(map(math.isfinite, h2)) else 0.0
-                    if ev2 > s.odometry_overrule_eigen and h2[8] > 25.0 * s.odometry_overrule_eigen:
-                        pose, H, sq = alone, H2, sq2
-                        odometry_overruled += 1
-            resid_var = max(sq / max(len(vox), 1), 1e-3)
+            pose, H, _ = mapper.match(vox, guess)
             x, y, th = pose.tolist()
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)) \
                     or math.hypot(x - gx, y - gy) > s.max_correction_m:
@@ -522,13 +473,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 cal[1] = cal[1] * decay + step_m
                 cal[2] = cal[2] * decay + (mdth - raw[2])
                 cal[3] = cal[3] * decay + dt
-            if use_info and quality[i] >= 0.5:
-                # how far the odometry's prediction (calibrated, as used) missed the matched step
-                step_m = math.hypot(dlx, dly)
-                decay = math.exp(-step_m / s.calibrate_m)
-                noise[0] = noise[0] * decay + 0.5 * ((mdx - dlx) ** 2 + (mdy - dly) ** 2)
-                noise[1] = noise[1] * decay + (mdth - dth) ** 2
-                noise[2] = noise[2] * decay + step_m
         poses[i] = (x, y, th)
         px, py, pth = x, y, th
         moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
