@@ -27,9 +27,12 @@ def test_aces_and_csail_keep_the_scan_matching_and_stay_where_they_were(shared_d
     import eval_carmen
 
     aces = {r["method"]: r for r in eval_carmen.evaluate_log("aces", shared_data / "carmen")}
-    assert aces["navgis (defaults)"]["trans_m"] <= 0.06 and aces["navgis (defaults)"]["rot_deg"] <= 0.45
+    # 0.041 +- 0.037 m with the turn search (0.053 +- 0.107 before); over three voxel sizes 0.041-0.049
+    assert aces["navgis (defaults)"]["trans_m"] <= 0.055 and aces["navgis (defaults)"]["trans_std_m"] <= 0.1
+    assert aces["navgis (defaults)"]["rot_deg"] <= 0.45
     csail = {r["method"]: r for r in eval_carmen.evaluate_log("csail", shared_data / "carmen")}
-    assert csail["navgis (defaults)"]["ate_m"] < csail["raw odometry"]["ate_m"] / 3   # 2.2 m against 8.7
+    # 0.39 m with the turn search (2.2 m before, raw odometry 8.7); over three voxel sizes 0.31-0.54
+    assert csail["navgis (defaults)"]["ate_m"] <= 0.8
 
 
 def test_near_perfect_odometry_is_never_made_worse(short_sim):

@@ -107,3 +107,29 @@ def test_odometry_scale_and_steering_bias_are_learned_and_corrected(plaza60):
     assert fe.prior_yaw_bias_rps == pytest.approx(-yaw_bias, rel=0.3)
     off = front_end(h, survey.rig.horizontal, odo, MatcherSettings(calibrate_prior=False))
     assert (off.prior_scale, off.prior_yaw_bias_rps) == (1.0, 0.0)
+
+
+def test_a_turn_the_odometry_got_wrong_by_15_degrees_is_found_by_the_turn_search(plaza60):
+    """Odometry at a fast turn can be off by 10-20 degrees (MIT CSAIL at 5 Hz): Gauss-Newton from
+    there settles in a wrong minimum; the correlative turn search, sized by the turn, finds the
+    scan's place."""
+    survey, truth = plaza60
+    scans, mount = survey.horizontal, survey.rig.horizontal
+    pos, rpy = truth.trajectory.interpolate(scans.stamp_ns)
+    mapper = Mapper(MatcherSettings(), mount.mount[:2, 3])
+    for i in range(0, 1200, 8):
+        mapper.update(scan_xy(scans, mount, i), np.array([pos[i, 0], pos[i, 1], rpy[i, 2]]))
+    rng = np.random.default_rng(1)
+    plain = searched = 0
+    trials = range(100, 1200, 23)
+    for i in trials:
+        true = np.array([pos[i, 0], pos[i, 1], rpy[i, 2]])
+        err = np.deg2rad(rng.uniform(12, 18)) * rng.choice([-1, 1])
+        guess = true + np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), err])
+        pts = scan_xy(scans, mount, i)
+        est, H, _ = mapper.match(pts, guess)
+        plain += np.hypot(*(est[:2] - true[:2])) < 0.03 and abs(est[2] - true[2]) < np.deg2rad(0.5)
+        est, _ = mapper.turn_search(pts, guess, est, H, turn=2 * abs(err))  # a turn twice the error
+        searched += np.hypot(*(est[:2] - true[:2])) < 0.03 and abs(est[2] - true[2]) < np.deg2rad(0.5)
+    assert searched / len(trials) >= 0.9
+    assert plain / len(trials) <= 0.2   # the case is hard: without the search most trials fail

@@ -2,6 +2,7 @@
 (the defaults), with and without loop closures.
 
     python tests/benchmarks/eval_carmen.py [--logs aces intel csail freiburg corridor] [--json out.json]
+                                           [--pictures DIR]
 
 - ACES: the relation error of Kümmerle et al. (2009) against aces.relations (mean absolute
   translation and rotation of each relation, with their standard deviation);
@@ -10,6 +11,8 @@
   then a stuck 32-bit value): the log is localised as it is and compared with its own poses.
 
 A corrected log's stamps need not match the raw log's, so scans are matched by their ranges.
+With --pictures, each log's map drawn from navgis's trajectory beside the one drawn from its
+reference (for ACES, which has only relations, navgis's map alone), as DIR/carmen-<log>.png.
 """
 
 from __future__ import annotations
@@ -109,7 +112,39 @@ def localise(survey, loops: bool):  # noqa: ANN001, ANN201
     return tr, time.perf_counter() - start
 
 
-def evaluate_log(name: str, data: Path = DATA) -> list[dict]:
+def picture(name: str, scans, mount, ours: np.ndarray, ref: np.ndarray | None, path: Path) -> None:  # noqa: ANN001
+    """The map drawn from navgis's poses (one per scan), beside the reference's (one per matched scan)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from navgis.process.scanmatch.matcher import Mapper, MatcherSettings, scan_xy
+
+    panels = [("navgis (defaults)", ours, np.arange(len(ours)))]
+    if ref is not None:
+        panels.insert(0, ("reference (corrected log)", ref[1], ref[0]))
+    span = float(np.ptp(ours[:, :2], axis=0).max())
+    res = 0.05 if span < 120 else 0.1 if span < 400 else 0.2   # a campus at 5 cm is a 1 GB grid
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 6), dpi=80, squeeze=False)
+    for ax, (title, poses, idx) in zip(axes[0], panels):
+        m = Mapper(MatcherSettings(resolutions_m=(res,)), mount.mount[:2, 3])
+        for p, i in zip(poses, idx):
+            m.update(scan_xy(scans, mount, int(i)), p)
+        g = m.levels[0]
+        ax.imshow(1.0 - g.prob, cmap="gray", origin="lower", vmin=0, vmax=1,
+                  extent=(g.ox, g.ox + g.prob.shape[1] * g.res, g.oy, g.oy + g.prob.shape[0] * g.res))
+        ax.plot(poses[:, 0], poses[:, 1], lw=0.5, color="tab:red")
+        ax.set_xlim(poses[:, 0].min() - 5, poses[:, 0].max() + 5)
+        ax.set_ylim(poses[:, 1].min() - 5, poses[:, 1].max() + 5)
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}: {title}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def evaluate_log(name: str, data: Path = DATA, pictures: Path | None = None) -> list[dict]:
     from navgis.formats.carmen import read_carmen
 
     log, ref, kind = LOGS[name]
@@ -149,6 +184,10 @@ def evaluate_log(name: str, data: Path = DATA) -> list[dict]:
             dyaw -= np.median(dyaw)
             row["yaw_rmse_deg"] = float(np.rad2deg(np.sqrt(np.mean(((dyaw + np.pi) % (2 * np.pi) - np.pi) ** 2))))
         rows.append(row)
+    if pictures is not None:
+        ours = np.column_stack([xyz[:, :2], rpy[:, 2]])
+        ref_map = None if kind == "relations" else (at[ok], ref_poses[ok])
+        picture(name, scans, survey.rig.horizontal, ours, ref_map, pictures / f"carmen-{name}.png")
     return rows
 
 
@@ -166,10 +205,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--logs", nargs="*", default=list(LOGS), choices=list(LOGS))
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--pictures", type=Path)
     args = ap.parse_args()
+    if args.pictures:
+        args.pictures.mkdir(parents=True, exist_ok=True)
     rows = []
     for name in args.logs:
-        for row in evaluate_log(name):
+        for row in evaluate_log(name, pictures=args.pictures):
             print(fmt(row), flush=True)
             rows.append(row)
         for w in rows[-1]["warnings"]:

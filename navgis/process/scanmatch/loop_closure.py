@@ -41,6 +41,12 @@ class LoopSettings:
     min_eigen: float = 1500.0    # smallest Hessian eigenvalue of the match (position)
     sigma_xy_m: float = 0.03
     sigma_theta_rad: float = 0.005
+    # The front end's drift can put a revisit further from the old visit than the search window;
+    # once the first closures have pulled the graph together, the keyframes the graph moved by
+    # more than half the window are searched again from its poses (the submaps drawn there too),
+    # and the graph solved with all of them. Simulated scenes: the graph moves nothing that far,
+    # and nothing changes.
+    rounds: int = 2
 
 
 def _path_length(poses: np.ndarray) -> np.ndarray:
@@ -94,18 +100,23 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
 
 
 def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings = MatcherSettings(),
-                       ls: LoopSettings = LoopSettings()) -> list[tuple[int, int, np.ndarray, float]]:
-    """(key a, key b, pose of b seen from a, hit ratio) for each accepted closure, indices into fe.key_index."""
+                       ls: LoopSettings = LoopSettings(), key_poses: np.ndarray | None = None,
+                       skip: set[tuple[int, int]] | None = None, only: np.ndarray | None = None
+                       ) -> list[tuple[int, int, np.ndarray, float]]:
+    """(key a, key b, pose of b seen from a, hit ratio) for each accepted closure, indices into fe.key_index.
+
+    `key_poses`: the keyframes' poses to search from and draw the submaps at (default: the front
+    end's); `skip`: pairs (a, b) already closed; `only`: which keyframes to try (a mask)."""
     keys = fe.key_index
     if len(keys) < 3:
         return []
-    kp = fe.poses[keys]
+    kp = fe.poses[keys] if key_poses is None else key_poses
     kt = fe.stamp_ns[keys] * 1e-9
     s_path = _path_length(kp)
     out = []
     last_try = -np.inf
     for b in range(len(keys)):
-        if s_path[b] - last_try < ls.every_m:
+        if s_path[b] - last_try < ls.every_m or (only is not None and not only[b]):
             continue
         old = np.flatnonzero(kt < kt[b] - ls.min_gap_s)
         if len(old) == 0:
@@ -115,6 +126,8 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
             continue
         last_try = s_path[b]
         a = int(old[np.argmin(d)])
+        if skip is not None and (a, b) in skip:
+            continue
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         near = near[::ls.submap_stride]
         found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,

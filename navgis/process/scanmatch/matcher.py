@@ -96,6 +96,17 @@ class MatcherSettings:
     # (whose wheels slip now and then) 0.054 -> 0.38 m; with a 3-sigma two-hypothesis test, ACES
     # 0.31 and the corridor 4.9 m. What is missing is a per-step test that tells a slip from a
     # blind scan. Good odometry is kept good at the end instead (offline.keep_better_odometry).
+    # Turns: odometry's yaw is worst there (MIT CSAIL's wheels, at 5 Hz, are off by 5-15 degrees
+    # in a second of turning), and Gauss-Newton from a guess that far off settles in the wrong
+    # minimum with a good-looking Hessian. Where the prior turns by more than turn_search_min_rad,
+    # a correlative search on the coarse grid over +-(turn_search_base_rad + turn_search_per_rad *
+    # |turn|) starts a second Gauss-Newton, and whichever lands more points on walls wins.
+    turn_search: bool = True
+    turn_search_min_rad: float = 0.03
+    turn_search_base_rad: float = 0.05
+    turn_search_per_rad: float = 0.5
+    turn_search_max_rad: float = 0.35
+    turn_search_xy_m: float = 0.2
     confirm_updates: bool = True
     confirm_margin_m: float = 0.15
     confirm_margin_per_m: float = 0.02
@@ -190,6 +201,28 @@ class Mapper:
                                          0.4, level.res / 2, math.radians(4.0), math.radians(0.5))
         pose, H, _ = self.match(pts, np.array([x, y, th]))
         return pose, H
+
+    def fit(self, pts: np.ndarray, pose: np.ndarray) -> float:
+        """Mean occupancy at the points placed at `pose`, on the finest grid (a one-pose search)."""
+        level = self.levels[-1]
+        return float(self.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, pose[0], pose[1], pose[2],
+                                               0.0, 1.0, 0.0, 1.0)[3])
+
+    def turn_search(self, pts: np.ndarray, guess: np.ndarray, pose: np.ndarray, H: np.ndarray, turn: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """`pose`, or a second Gauss-Newton from a correlative search around `guess` (see
+        MatcherSettings.turn_search) where that lands more of the scan on the map."""
+        s = self.s
+        half = min(s.turn_search_max_rad, s.turn_search_base_rad + s.turn_search_per_rad * abs(turn))
+        level = self.levels[0]
+        x, y, th, _ = self.k.correlative_search(level.prob, level.ox, level.oy, level.res, pts, guess[0], guess[1],
+                                                guess[2], s.turn_search_xy_m, level.res / 2, half, math.radians(1.0))
+        if abs(th - pose[2]) < math.radians(1.0) and math.hypot(x - pose[0], y - pose[1]) < level.res:
+            return pose, H
+        other, H2, _ = self.match(pts, np.array([x, y, th]))
+        if not np.all(np.isfinite(other)) or self.fit(pts, other) <= self.fit(pts, pose):
+            return pose, H
+        return other, H2
 
     def update(self, pts: np.ndarray, pose: np.ndarray, n_rays: int | None = None) -> None:
         """Whole rays to the first `n_rays` points (all by default); to the rest, surface cells
@@ -423,6 +456,9 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             vox_i = voxels(pts, i)
             vox = np.ascontiguousarray(pts[vox_i])
             pose, H, _ = mapper.match(vox, guess)
+            turn = (dth + math.pi) % (2 * math.pi) - math.pi if i > 0 else 0.0
+            if s.turn_search and abs(turn) > s.turn_search_min_rad and mapper.updates > 0:
+                pose, H = mapper.turn_search(vox, guess, pose, H, turn)
             x, y, th = pose.tolist()
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)) \
                     or math.hypot(x - gx, y - gy) > s.max_correction_m:

@@ -83,6 +83,12 @@ class OfflineSettings:
     # keep the scan matching by 0.02-0.12 (plaza 0.986 / 0.946, open 0.975 / 0.954).
     keep_better_odometry: bool = True
     odometry_margin: float = 0.01
+    # Tried and taken out: the scans between keyframes that fit the final map poorly (mean
+    # occupancy under their points < 0.6), searched again over +-20 degrees / 0.3 m against the map
+    # drawn from the keyframes at the graph's poses. Intel: yaw RMSE 3.72 -> 2.87 degrees, ATE
+    # 0.114 -> 0.107 m, but 8 s more; on the plaza it moved 5 of 4,168 scans, changed nothing and
+    # cost 3.4 s of a 100 s survey. A cheaper version would pick its scans by the fit the front
+    # end saw when it matched them, and search them in small submaps.
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +148,12 @@ def _gps_priors(gps: GpsInput, stamps: np.ndarray) -> GpsPriors | None:
     k = np.clip(k, 0, len(stamps) - 2)
     frac = (t - stamps[k]) / np.maximum(stamps[k + 1] - stamps[k], 1)
     return GpsPriors(k, np.clip(frac, 0.0, 1.0), gps.en_m[ok], gps.sigma_m, np.asarray(gps.lever_arm_m, float)[:2])
+
+
+def _moved(before: np.ndarray, after: np.ndarray, ls: LoopSettings) -> np.ndarray:
+    """Keyframes the graph moved from the front end's pose by more than half the closure search window."""
+    return (np.hypot(*(after[:, :2] - before[:, :2]).T) > ls.window_m / 2) \
+        | (np.abs(wrap(after[:, 2] - before[:, 2])) > math.radians(ls.window_deg) / 2)
 
 
 def _spread(fe: FrontEnd, nodes: np.ndarray, optimised: np.ndarray) -> np.ndarray:
@@ -267,18 +279,35 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         edges += _odometry_edges(prior, stamps, st)
     closures, candidates = [], 0
     final = last_pass or _level(fe, st)
-    if st.loop_closure and len(fe.key_index) >= 3 and (final or not st.closures_final_pass_only):
-        report_progress(0.85)
-        found = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops)
+    priors = _gps_priors(gps, stamps) if (gps is not None and st.use_gps) else None
+    closing = st.loop_closure and len(fe.key_index) >= 3 and (final or not st.closures_final_pass_only)
+    if not closing:
+        result = optimise(fe.poses[nodes], edges, priors)
+        poses = _spread(fe, nodes, result.poses)
+    else:
         node_of_key = np.searchsorted(nodes, fe.key_index)
         node_of_key[nodes[np.minimum(node_of_key, len(nodes) - 1)] != fe.key_index] = -1
-        closures = loop_edges(found, node_of_key, st.loops)
-        edges += closures
+        found: list = []
+        for r in range(max(st.loops.rounds, 1)):
+            report_progress(0.85 + 0.07 * r / max(st.loops.rounds, 1))
+            # the first round searches from the front end's poses, the next from the graph's,
+            # where it moved a keyframe by more than half the search window
+            only = None if r == 0 else _moved(fe.poses[fe.key_index], poses[fe.key_index], st.loops)
+            if only is not None and not only.any():
+                break
+            more = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops,
+                                      None if r == 0 else poses[fe.key_index], {(a, b) for a, b, _, _ in found}, only)
+            if not more and r > 0:
+                break
+            found += more
+            closures = loop_edges(found, node_of_key, st.loops)
+            # the closures of a later round agree with the graph's poses, not the front end's:
+            # each round is solved from the last one's answer
+            start_poses = fe.poses[nodes] if r == 0 else result.poses
+            result = optimise(start_poses, edges + closures, priors)
+            poses = _spread(fe, nodes, result.poses)
         candidates = len(found)
-    priors = _gps_priors(gps, stamps) if (gps is not None and st.use_gps) else None
     report_progress(0.92)
-    result = optimise(fe.poses[nodes], edges, priors)
-    poses = _spread(fe, nodes, result.poses)
     # The first scan's position in this pass's map: where re-matching it finds it, else where the
     # front end started. Only the pass whose trajectory is the answer moves into the first scan's
     # frame; an earlier one places the relief for the next, which starts there (see localise_offline).
