@@ -122,7 +122,42 @@ def test_gpkg_in_a_projected_crs_and_rasters_and_laz_read_back(short_result, sho
         assert np.nanmedian(np.abs(z[cls == 1])) < 0.1  # navigable ground is at ground level
     las = laspy.read(tmp_path / "m.laz")
     assert las.header.parse_crs().to_epsg() == 32629 and len(las.points) == len(short_result.cloud)
-    assert set(np.unique(las.classification)) <= {1, 2, 7} and (las.classification == 2).mean() > 0.5
+    assert set(np.unique(las.classification)) <= {0, 2, 64, 65, 66} and (las.classification == 2).mean() > 0.5
+
+
+def test_laz_is_valid_las_14_with_gps_time_wkt1_and_classes_that_mean_what_they_say(short_result, short_sim, tmp_path):
+    """Each point one return of one; GPS time as the header says (adjusted standard: GPS seconds
+    minus 1e9, leap seconds in); the CRS as WKT1; obstacles, drop-offs and people in the user
+    classes (64-66), named in a VLR, not as 'unclassified' (1) or 'low noise' (7)."""
+    import datetime
+
+    import laspy
+    from pyproj import CRS
+
+    from navgis import pipeline
+    from navgis.model import TerrainClass
+    from validators import las14_problems
+
+    survey, _ = short_sim
+    pipeline.export(short_result, survey, [tmp_path / "m.laz"])
+    assert las14_problems(tmp_path / "m.laz") == []
+    las = laspy.read(tmp_path / "m.laz")
+    assert las.header.global_encoding.gps_time_type == laspy.header.GpsTimeType.STANDARD
+    # the first point's time, back to UTC: GPS runs 18 s ahead of UTC since 2017
+    first = float(las.gps_time[0]) + 1e9 + 315_964_800 - 18
+    stamp_s = short_result.cloud.stamp_ns[0] * 1e-9
+    assert first == pytest.approx(stamp_s, abs=1e-3)
+    assert datetime.datetime.fromtimestamp(first, datetime.timezone.utc).year >= 2017
+    wkt = next(v for v in las.header.vlrs if v.record_id == 2112).string
+    assert wkt.startswith("PROJCS[") and CRS.from_wkt(wkt).to_epsg() == 32629
+    labels = short_result.labels.labels
+    expect = {int(TerrainClass.GROUND): 2, int(TerrainClass.OBSTACLE): 64, int(TerrainClass.NEGATIVE): 65}
+    for ours, asprs in expect.items():
+        if (labels == ours).any():
+            assert (np.asarray(las.classification)[labels == ours] == asprs).all()
+    assert (np.asarray(las.classification) == 64).sum() > 0 and not np.isin(las.classification, [1, 7]).any()
+    names = next(v for v in las.header.vlrs if v.user_id == "navgis").record_data.decode()
+    assert "64 obstacle" in names and "65 negative obstacle" in names
 
 
 def test_a_bad_crs_is_named(short_result, short_sim, tmp_path):

@@ -72,3 +72,46 @@ def validate_gpkg(path: Path) -> str:
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, f"validate_gpkg.py rejected {path}:\n{out.stdout}\n{out.stderr}"
     return out.stdout + out.stderr
+
+
+def las14_problems(path: Path) -> list[str]:
+    """What a LAS 1.4 R15 reader would object to, read from the file's bytes (not through the
+    library that wrote it): the header's version and global encoding, the WKT1 CRS record, and
+    each point's return numbers. LAZ is decompressed with laspy only to reach the point records."""
+    import struct
+
+    import laspy
+
+    problems = []
+    raw = Path(path).read_bytes()
+    if raw[:4] != b"LASF":
+        return ["not a LAS file"]
+    major, minor = raw[24], raw[25]
+    if (major, minor) != (1, 4):
+        problems.append(f"version {major}.{minor}, not 1.4")
+    encoding = struct.unpack_from("<H", raw, 6)[0]
+    header_size, first_point, n_vlrs = struct.unpack_from("<HII", raw, 94)
+    pdrf = raw[104] & 0x3F
+    if pdrf >= 6 and not encoding & 0x1:
+        problems.append("point format 6-10 without the adjusted standard GPS time bit (global encoding bit 0)")
+    if pdrf >= 6 and not encoding & 0x10:
+        problems.append("point format 6-10 without the WKT bit (global encoding bit 4)")
+    at, wkt = header_size, None
+    for _ in range(n_vlrs):
+        user = raw[at + 2:at + 18].rstrip(b"\0").decode("ascii", "replace")
+        record, length = struct.unpack_from("<HH", raw, at + 18)
+        body = raw[at + 54:at + 54 + length]
+        if user == "LASF_Projection" and record == 2112:
+            wkt = body.rstrip(b"\0").decode("utf-8", "replace")
+        if user == "LASF_Projection" and record in (34735, 34736, 34737) and pdrf >= 6:
+            problems.append("GeoTIFF keys in a point format 6-10 file")
+        at += 54 + length
+    if wkt is None:
+        problems.append("no OGC WKT coordinate system record (LASF_Projection 2112)")
+    elif not wkt.startswith(("PROJCS[", "GEOGCS[", "COMPD_CS[", "GEOCCS[")):
+        problems.append(f"the WKT is not OGC 01-009 WKT1: it starts {wkt[:20]!r}")
+    las = laspy.read(path)
+    rn, nr = np.asarray(las.return_number), np.asarray(las.number_of_returns)
+    if len(rn) and (rn.min() < 1 or nr.min() < 1 or (rn > nr).any()):
+        problems.append(f"return numbers outside 1..number of returns ({rn.min()}..{rn.max()} of {nr.min()}..{nr.max()})")
+    return problems

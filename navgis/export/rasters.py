@@ -2,8 +2,12 @@
 
 - GeoTIFF (rasterio): band 1 class (0 never observed, 1 navigable, 2 obstacle, 3 observed but not
   navigable), band 2 mean height of the points in each cell (m), band 3 slope of that height (deg).
-- LAZ (laspy): every point with its ASPRS class (2 ground, 1 obstacle/unclassified, 7 low
-  point for negative obstacles), GPS time, and the CRS as WKT.
+- LAZ (laspy), valid for LAS 1.4 R15: every point a single return (1 of 1), its time as adjusted
+  standard GPS time (the header says so), the CRS as an OGC 01-009 WKT1 record, and a class:
+  ASPRS 2 for ground, 0 for never classified; what navgis finds and ASPRS has no class for is in
+  the user range (64 obstacle, 65 negative obstacle (drop-off, pit), 66 transient (people who
+  moved)), named in a "navgis classes" VLR. Class 1 and 7 would say "unclassified" and "low noise",
+  which LiDAR workflows drop.
 Both in the export CRS when it is projected, otherwise in the survey's UTM zone: a raster cell
 and a LAS coordinate want metres, not degrees.
 """
@@ -22,8 +26,10 @@ from ..geometry.georef import geometry_to_lonlat
 from .atomic import atomic_path
 
 CLASS_UNKNOWN, CLASS_NAVIGABLE, CLASS_OBSTACLE, CLASS_NOT_NAVIGABLE = 0, 1, 2, 3
-ASPRS = {TerrainClass.GROUND: 2, TerrainClass.OBSTACLE: 1, TerrainClass.NEGATIVE: 7, TerrainClass.TRANSIENT: 1,
+ASPRS = {TerrainClass.GROUND: 2, TerrainClass.OBSTACLE: 64, TerrainClass.NEGATIVE: 65, TerrainClass.TRANSIENT: 66,
          TerrainClass.UNKNOWN: 0}
+LAS_CLASS_NAMES = {0: "never classified", 2: "ground", 64: "obstacle (navgis)",
+                   65: "negative obstacle: drop-off or pit (navgis)", 66: "transient: a person or thing that moved (navgis)"}
 
 
 def metric_crs(name: str, g: Georeference) -> str:
@@ -119,18 +125,31 @@ def write_laz(path: str | Path, cloud: PointCloud, labels: TerrainLabels, g: Geo
 
     crs = metric_crs(crs_name, g)
     en = _local_to(cloud.xyz_m[:, :2].astype(np.float64), g, _to(crs)) if len(cloud) else np.zeros((0, 2))
+    from pyproj.enums import WktVersion
+
+    from ..gps_time import unix_to_adjusted_gps
+
     header = laspy.LasHeader(point_format=6, version="1.4")
     header.scales = np.array([0.001, 0.001, 0.001])
     header.offsets = np.array([np.floor(en[:, 0].min()) if len(en) else 0.0,
                                np.floor(en[:, 1].min()) if len(en) else 0.0, 0.0])
-    header.add_crs(CRS.from_user_input(crs))
+    # laspy's add_crs writes WKT2; LAS 1.4 R15 asks for OGC 01-009 WKT (WKT1), which PDAL, LAStools
+    # and older GDAL read
+    header.vlrs.append(laspy.vlrs.known.WktCoordinateSystemVlr(CRS.from_user_input(crs).to_wkt(WktVersion.WKT1_GDAL)))
+    header.global_encoding.wkt = True
+    header.global_encoding.gps_time_type = laspy.header.GpsTimeType.STANDARD
+    names = "\n".join(f"{k} {v}" for k, v in sorted(LAS_CLASS_NAMES.items())).encode()
+    header.vlrs.append(laspy.VLR("navgis", 1, "navgis classes", names))
+    header.generating_software = "navgis"
     las = laspy.LasData(header)
     las.x, las.y, las.z = en[:, 0], en[:, 1], cloud.xyz_m[:, 2].astype(np.float64)
     lut = np.zeros(256, dtype=np.uint8)
     for k, v in ASPRS.items():
         lut[int(k)] = v
     las.classification = lut[labels.labels]
-    las.gps_time = cloud.stamp_ns.astype(np.float64) * 1e-9
+    las.return_number = np.ones(len(en), dtype=np.uint8)     # a 2D laser gives one return per beam
+    las.number_of_returns = np.ones(len(en), dtype=np.uint8)
+    las.gps_time = unix_to_adjusted_gps(cloud.stamp_ns.astype(np.float64) * 1e-9)
     target = Path(path)
     with atomic_path(target, overwrite) as tmp:
         las.write(str(tmp))
