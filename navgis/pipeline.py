@@ -293,6 +293,13 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
         "georef_offset_en_m": f"{g.offset_e_m:.4f},{g.offset_n_m:.4f}",
         "config": json.dumps(result.config.model_dump(mode="json"), sort_keys=True),
     }
+    t0, t1 = survey.time_span_ns()
+    if t1 >= t0 >= 946_684_800 * 10**9:   # a real clock (after 2000), not a log's relative one
+        import datetime
+
+        start = datetime.datetime.fromtimestamp(t0 * 1e-9, datetime.timezone.utc)
+        meta["survey_start_utc"] = start.strftime("%Y-%m-%d %H:%M:%S")
+        meta["survey_duration_s"] = f"{(t1 - t0) * 1e-9:.1f}"
     from .geometry.align import gps_residuals
 
     latency = result.config.georef.gps_latency_s if result.config.georef.method == "auto" else 0.0

@@ -1,5 +1,6 @@
 """Exports: KML valid against the OGC schema, GeoPackage valid for GDAL and readable by fiona."""
 
+import re
 import zipfile
 
 import fiona
@@ -32,6 +33,30 @@ def test_kml_is_valid_ogc_kml_with_styles_and_attributes(exported):
     with zipfile.ZipFile(exported / "m.kmz") as z:
         assert z.namelist() == ["doc.kml"]
         assert z.read("doc.kml") == data
+
+
+def test_kml_placemarks_have_names_and_descriptions_people_can_read(exported, short_sim):
+    """Google Earth shows a placemark's name in the list and its description in the balloon: every
+    placemark has both, obstacles say kind, height and area in words, and the Document says what
+    the map is and when the survey was made instead of a dump of keys."""
+    import datetime
+
+    from lxml import etree
+
+    doc = etree.fromstring((exported / "m.kml").read_bytes())
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    placemarks = doc.findall(".//k:Placemark", ns)
+    assert placemarks and all(p.findtext("k:name", namespaces=ns) for p in placemarks)
+    assert all(p.findtext("k:description", namespaces=ns) for p in placemarks)
+    fixes = doc.xpath("//k:Folder[k:name='GPS fixes']/k:Placemark", namespaces=ns)
+    assert fixes and fixes[0].findtext("k:name", namespaces=ns).startswith("GPS fix at ")
+    obstacles = doc.xpath("//k:Folder[k:name='Obstacles']/k:Placemark/k:description/text()", namespaces=ns)
+    assert any(re.match(r"Obstacle \(.*\): \d+\.\d\d m high, \d+\.\d\d m², from \d+ laser points", d) for d in obstacles)
+    about = doc.findtext("k:Document/k:description", namespaces=ns)
+    start = datetime.datetime.fromtimestamp(short_sim[0].time_span_ns()[0] * 1e-9, datetime.timezone.utc)
+    assert about.startswith("Navigability map made by navgis") and f"Surveyed {start:%Y-%m-%d %H:%M}" in about
+    assert "{" not in about   # the config is in the Document's ExtendedData, not in the text
+    assert doc.xpath("//k:Document/k:ExtendedData/k:Data[@name='config']", namespaces=ns)
 
 
 def test_kml_is_deterministic(short_sim, short_result, tmp_path):
@@ -174,8 +199,15 @@ def test_kml_beyond_google_limits_is_split_into_valid_parts(tmp_path):
                   for k in range(2500))
     ls = LayerSet({"obstacles": feats}, Georeference(40.63, -8.65), {})
     for suffix in (".kml", ".kmz"):
-        parts = write_kml(ls, tmp_path / f"big{suffix}", "big")
+        written = write_kml(ls, tmp_path / f"big{suffix}", "big")
+        parts, master = written[:-1], written[-1]
         assert [p.name for p in parts] == [f"big-part{k}{suffix}" for k in (1, 2, 3)]
+        # the name asked for opens the whole map: a master of NetworkLinks to the parts beside it
+        assert master == tmp_path / f"big{suffix}"
+        data = master.read_bytes() if suffix == ".kml" else zipfile.ZipFile(master).read("doc.kml")
+        assert validate_kml(data) == []
+        hrefs = re.findall(rb"<href>([^<]+)</href>", data)
+        assert [h.decode() for h in hrefs] == [p.name for p in parts] and all(p.exists() for p in parts)
         total = 0
         for p in parts:
             data = p.read_bytes() if suffix == ".kml" else zipfile.ZipFile(p).read("doc.kml")

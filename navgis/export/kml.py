@@ -87,6 +87,8 @@ def _style(parent: ET.Element, key: str, point: bool) -> None:
         _sub(icon, "color", line)
         _sub(icon, "scale", "0.6")
         _sub(_sub(icon, "Icon"), "href", ICON)
+        if key == "gps_fixes":   # hundreds of fixes: their names in the balloon, not on the map
+            _sub(_sub(st, "LabelStyle"), "scale", "0")
         return
     ls = _sub(st, "LineStyle")
     _sub(ls, "color", line)
@@ -95,10 +97,46 @@ def _style(parent: ET.Element, key: str, point: bool) -> None:
     _sub(ps, "color", fill)
 
 
+def _num(v: object, fmt: str) -> str:
+    try:
+        x = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return "?"
+    return "?" if x != x else format(x, fmt)
+
+
+def describe(layer: str, p: dict) -> str:
+    """The short text a balloon shows: what the feature is, in words, with its numbers."""
+    if layer == "obstacles":
+        if p.get("kind") == "negative":
+            return (f"Drop-off or pit: {_num(p.get('height_m'), '.2f')} m deep, {_num(p.get('area_m2'), '.2f')} m², "
+                    f"from {p.get('point_count', '?')} laser points. Not drivable.")
+        return (f"Obstacle (a pole, bench, wall or kerb): {_num(p.get('height_m'), '.2f')} m high, "
+                f"{_num(p.get('area_m2'), '.2f')} m², from {p.get('point_count', '?')} laser points.")
+    if layer in ("coverage", "navigable", "unknown"):
+        what = {"coverage": "Ground the lasers saw", "navigable": "Navigable: seen by the lasers and drivable",
+                "unknown": "Never observed: the lasers did not see it, so nothing is known"}[layer]
+        return f"{what}; {_num(p.get('area_m2'), ',.0f')} m²."
+    if layer == "trajectory":
+        return (f"The car's path, {_num(p.get('length_m'), '.1f')} m, found by {p.get('source', '?')}; "
+                f"mean pose quality {_num(p.get('mean_quality'), '.2f')} (0-1).")
+    if layer == "gps_fixes":
+        return (f"GPS fix at {_num(p.get('time_s'), '.1f')} s: quality {p.get('quality', '?')}, HDOP "
+                f"{_num(p.get('hdop'), '.1f')}, {p.get('satellites', '?')} satellites; "
+                f"{_num(p.get('residual_m'), '.2f')} m from where the map puts the antenna.")
+    if layer == "control_points":
+        return f"Control point {p.get('name', '')}: the map puts it {_num(p.get('residual_m'), '.2f')} m from here."
+    return ""
+
+
 def _placemark(folder: ET.Element, layer: str, f: Feature) -> None:
     pm = _sub(folder, "Placemark")
-    if f.name:
-        _sub(pm, "name", f.name)
+    name = f.name or (f"GPS fix at {_num(f.properties.get('time_s'), '.1f')} s" if layer == "gps_fixes" else "")
+    if name:
+        _sub(pm, "name", name)
+    text = describe(layer, f.properties)
+    if text:
+        _sub(pm, "description", text)
     key = "negative" if f.properties.get("kind") == "negative" else layer
     _style(pm, key, isinstance(f.geometry, Point))
     if f.properties:
@@ -121,7 +159,13 @@ def kml_document(layer_set: LayerSet, name: str) -> bytes:
     root = ET.Element("kml", xmlns=KML_NS)
     doc = _sub(root, "Document")
     _sub(doc, "name", name)
-    _sub(doc, "description", "; ".join(f"{k}: {v}" for k, v in sorted(layer_set.metadata.items())))
+    _sub(doc, "description", document_description(layer_set.metadata))
+    if layer_set.metadata:   # the whole record (config included), for programs rather than people
+        ed = _sub(doc, "ExtendedData")
+        for k, v in sorted(layer_set.metadata.items()):
+            d = _sub(ed, "Data")
+            d.set("name", k)
+            _sub(d, "value", str(v))
     for layer in KML_LAYERS:
         feats = layer_set.layers.get(layer, ())
         if not feats:
@@ -130,6 +174,40 @@ def kml_document(layer_set: LayerSet, name: str) -> bytes:
         _sub(folder, "name", LAYER_TITLES[layer])
         for f in feats:
             _placemark(folder, layer, f)
+    buf = io.BytesIO()
+    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
+    return buf.getvalue()
+
+
+def document_description(meta: dict[str, str]) -> str:
+    """What the map is, when the survey was made and how it was placed, in a few lines."""
+    if not meta:
+        return "Navigability map made by navgis."
+    lines = [f"Navigability map made by navgis {meta.get('navgis_version', '')}".rstrip() + "."]
+    if meta.get("survey_start_utc"):
+        lines.append(f"Surveyed {meta['survey_start_utc']} (UTC), for {meta.get('survey_duration_s', '?')} s.")
+    lines.append(f"Trajectory: {meta.get('localisation', '?')}. Terrain: {meta.get('terrain_method', '?')}.")
+    geo = f"Placed by {meta.get('georef_method', '?')} georeference"
+    if meta.get("georef_rmse_m"):
+        geo += f", GPS fit RMSE {meta['georef_rmse_m']} m"
+    if meta.get("georef_position_sigma_m"):
+        geo += f" (±{meta['georef_position_sigma_m']} m, ±{meta.get('georef_gamma_sigma_deg', '?')}° in rotation)"
+    lines.append(geo + ".")
+    lines.append("Green: navigable. Red: obstacles. Purple: drop-offs and pits. Grey: never observed.")
+    return "\n".join(lines)
+
+
+def _master(name: str, parts: list[Path]) -> bytes:
+    """A document of NetworkLinks to the parts, so the name asked for opens the whole map."""
+    ET.register_namespace("", KML_NS)
+    root = ET.Element("kml", xmlns=KML_NS)
+    doc = _sub(root, "Document")
+    _sub(doc, "name", name)
+    _sub(doc, "description", f"{name}: {len(parts)} parts, each within Google Maps' limits; this file opens them all.")
+    for k, part in enumerate(parts):
+        link = _sub(doc, "NetworkLink")
+        _sub(link, "name", f"{name} (part {k + 1} of {len(parts)})")
+        _sub(_sub(link, "Link"), "href", part.name)   # beside this file
     buf = io.BytesIO()
     ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
     return buf.getvalue()
@@ -161,7 +239,9 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
 
     Within Google Maps' limits (1,000 features, 10 MB, 3 MB zipped) it is one file. Beyond them it
     is split into NAME-part1.kml, NAME-part2.kml, and so on, each within the limits (features are
-    never dropped or simplified here), and the paths of all parts are returned.
+    never dropped or simplified here), and NAME.kml itself is a master file of NetworkLinks to
+    them, so Google Earth opens the whole map from the name asked for. Returns every path written
+    (the parts, then the master).
     """
     target = Path(path)
     kmz = target.suffix.lower() == ".kmz"
@@ -187,6 +267,8 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
             if all(fits(b, len(d)) for (_, b), d in zip(blobs, docs)) or size == 1:
                 break
             size = max(1, size // 2)
+        master = _master(name, [p for p, _ in blobs])
+        blobs.append((target, _kmz(master) if kmz else master))
     for out, _blob in blobs:
         if out.exists() and not overwrite:
             from ..errors import OutputError
