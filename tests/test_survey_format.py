@@ -61,6 +61,28 @@ def test_static_tf_carries_the_mounts(short_survey_file):
     assert set(frames) == {"horizontal", "inclined", "gps"}
 
 
+@pytest.mark.parametrize("kind", ["survey", "ros2-mcap", "ros2-sqlite3"])
+def test_tf_static_is_offered_transient_local_so_ros2_bag_play_latches_it(short_sim, tmp_path, kind):
+    """`ros2 bag play` offers each topic with the QoS the bag recorded; a volatile /tf_static never
+    reaches tf2 or rviz2, which subscribe to it transient-local."""
+    from rosbags.interfaces import QosDurability, QosReliability
+    from rosbags.rosbag2 import Reader
+
+    from navgis.formats.rosbag import write_bag
+
+    survey, _ = short_sim
+    if kind == "survey":
+        path = write_survey(survey, tmp_path / "s.mcap")
+    else:
+        path = write_bag(survey, tmp_path / "bag", kind.split("-")[1])
+    with Reader(path) as r:   # rosbags, as ros2 bag reads it: the MCAP channel's or metadata.yaml's QoS
+        qos = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
+    (tf,) = qos["/tf_static"]
+    assert tf.durability == QosDurability.TRANSIENT_LOCAL and tf.reliability == QosReliability.RELIABLE and tf.depth == 1
+    scan = qos["/navgis/horizontal/scan"]
+    assert scan and scan[0].durability == QosDurability.VOLATILE
+
+
 def test_a_file_cut_short_still_reads_its_complete_part(short_survey_file, tmp_path):
     cut = tmp_path / "cut.mcap"
     data = short_survey_file.read_bytes()

@@ -298,6 +298,7 @@ def write_bag(survey: Survey, path: str | Path, kind: str) -> Path:
     from rosbags.typesys import Stores, get_typestore
 
     from .ros_messages import survey_messages
+    from .ros_qos import offered_qos
 
     target = Path(path)
     store = rt.typestore()
@@ -323,7 +324,7 @@ def write_bag(survey: Survey, path: str | Path, kind: str) -> Path:
         conns = {}
         for topic, typename, msg, stamp in survey_messages(survey):
             if topic not in conns:
-                conns[topic] = w.add_connection(topic, typename, typestore=store)
+                conns[topic] = w.add_connection(topic, typename, typestore=store, offered_qos_profiles=offered_qos(topic))
             w.write(conns[topic], stamp, store.serialize_cdr(msg, typename))
     return target
 

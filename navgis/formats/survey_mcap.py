@@ -35,6 +35,7 @@ from ..model.rig import LaserMount
 from . import ros_messages as rm
 from . import ros_types as rt
 from .nmea import decode
+from .ros_qos import offered_qos_yaml
 
 FORMAT_VERSION = "1"
 
@@ -58,7 +59,9 @@ class SurveyWriter:
             if typename not in self._schemas:
                 text, _ = self._ts.generate_msgdef(typename, ros_version=2)
                 self._schemas[typename] = self._w.register_schema(typename, "ros2msg", text.encode())
-            self._channels[topic] = self._w.register_channel(topic, "cdr", self._schemas[typename])
+            # the QoS as rosbag2 keeps it, so that `ros2 bag play` offers /tf_static latched
+            self._channels[topic] = self._w.register_channel(topic, "cdr", self._schemas[typename],
+                                                             {"offered_qos_profiles": offered_qos_yaml(topic)})
         return self._channels[topic]
 
     def write(self, topic: str, typename: str, msg: Any, stamp_ns: int) -> None:
