@@ -47,3 +47,26 @@ def test_running_the_pipeline_loads_no_ui_module():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('PySide6','click','pyqtgraph','tqdm')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_declared_dependencies_are_the_ones_the_package_imports():
+    """A dependency nobody imports is dead weight on every install; an import nobody declares
+    works only while another package happens to pull it in (affine came with rasterio)."""
+    import tomllib
+    from importlib.metadata import packages_distributions
+
+    from packaging.requirements import Requirement
+
+    def norm(name: str) -> str:
+        return name.lower().replace("_", "-")
+
+    project = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["project"]
+    reqs = [Requirement(d) for d in project["dependencies"]]
+    declared = {norm(r.name) for r in reqs if r.marker is None or r.marker.evaluate()}   # this platform's
+    owner = {mod: {norm(d) for d in dists} for mod, dists in packages_distributions().items()}
+    imported = {name.split(".")[0] for path in PACKAGE.rglob("*.py") for name in _imports(path)}
+    imported = {top for top in imported if top and top != "navgis" and top not in sys.stdlib_module_names}
+    assert sorted(imported - set(owner)) == []          # every import is an installed package
+    used = set().union(*(owner[top] for top in imported))
+    assert sorted(used - declared) == []                # and declared
+    assert sorted(declared - used) == []                # and nothing declared goes unused
