@@ -164,7 +164,7 @@ class ExportConfig(_Section):
     crs: str = Field("EPSG:4326", description="CRS of GeoPackage layers, rasters and LAZ: EPSG:4326, 'utm' (the survey's "
                                               "UTM zone), or any CRS pyproj knows, e.g. EPSG:3763 (Portugal's PT-TM06). "
                                               "KML and GeoJSON are always WGS84, as their specifications require.")
-    raster_cell_m: float = Field(0.1, ge=0.01, le=10, description="Cell size of GeoTIFF exports (class, height, slope).")
+    raster_cell_m: float = Field(0.1, ge=0.01, le=10, description="Cell size of GeoTIFF exports (NAME.tif the classes, NAME-height.tif the height and slope).")
 
 
 class ImportConfig(_Section):

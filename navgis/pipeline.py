@@ -356,7 +356,7 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         elif suffix == ".tif":
             from .export.rasters import write_geotiff
 
-            written.append(write_geotiff(out, result.layers, result.cloud, result.georef, result.config.export.crs,
+            written.extend(write_geotiff(out, result.layers, result.cloud, result.georef, result.config.export.crs,
                                          result.config.export.raster_cell_m, ls.metadata, overwrite))
         elif suffix == ".laz":
             from .export.rasters import write_laz

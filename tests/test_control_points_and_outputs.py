@@ -109,15 +109,16 @@ def test_gpkg_in_a_projected_crs_and_rasters_and_laz_read_back(short_result, sho
         lon, lat = np.array(next(iter(wgs)).geometry["coordinates"]).T
     e2, n2 = Transformer.from_crs(4326, 32629, always_xy=True).transform(lon, lat)
     assert np.abs(e - e2).max() < 0.02 and np.abs(n - n2).max() < 0.02  # the same line, 7-decimal rounding aside
-    with rasterio.open(tmp_path / "m.tif") as r:
-        assert r.crs.to_epsg() == 32629 and r.res == (0.1, 0.1) and r.count == 3
-        cls, z = r.read(1), r.read(2)
+    with rasterio.open(tmp_path / "m.tif") as r, rasterio.open(tmp_path / "m-height.tif") as h:
+        assert r.crs.to_epsg() == 32629 and r.res == (0.1, 0.1) and r.count == 1
+        assert h.crs == r.crs and h.transform == r.transform and h.count == 2
+        cls, z = r.read(1), h.read(1)
         # halfway along, the car stands on ground the inclined laser saw a moment before: navigable
         mid = short_result.trajectory.xyz_m[len(short_result.trajectory) // 2:][:1, :2]
         lon0, lat0 = local_to_lonlat(mid, short_result.georef)[0]
         e0, n0 = Transformer.from_crs(4326, 32629, always_xy=True).transform(lon0, lat0)
         row, col = r.index(e0, n0)
-        assert set(np.unique(cls)) <= {0, 1, 2, 3} and (cls == 2).sum() > 50 and (cls == 1).sum() > 1000
+        assert set(np.unique(cls)) <= {0, 1, 2, 3, 4} and (cls == 2).sum() > 50 and (cls == 1).sum() > 1000
         assert (cls[max(0, row - 3):row + 4, max(0, col - 3):col + 4] == 1).any()
         assert np.nanmedian(np.abs(z[cls == 1])) < 0.1  # navigable ground is at ground level
     las = laspy.read(tmp_path / "m.laz")

@@ -36,6 +36,15 @@ def test_save_project_never_overwrites_the_survey_or_an_existing_file(short_surv
     assert "schema_version" in existing.read_text()
 
 
+def test_what_a_geotiff_writes_beside_it_is_checked_before_any_work(short_survey_file, tmp_path):
+    """m.tif comes with m-height.tif, m.qml and m.tif.aux.xml: none is replaced without --overwrite."""
+    mine = tmp_path / "m-height.tif"
+    mine.write_bytes(b"someone else's raster")
+    r = CliRunner().invoke(cli, ["export", str(short_survey_file), "-o", str(tmp_path / "m.tif")])
+    assert r.exit_code == 2 and "m-height.tif exists; add --overwrite" in r.output
+    assert mine.read_bytes() == b"someone else's raster" and not (tmp_path / "m.tif").exists()
+
+
 def test_localise_refuses_to_write_over_its_survey(short_survey_file, tmp_path):
     survey = tmp_path / "s.csv"
     survey.write_bytes(b"not really")

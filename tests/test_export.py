@@ -59,6 +59,42 @@ def test_kml_placemarks_have_names_and_descriptions_people_can_read(exported, sh
     assert doc.xpath("//k:Document/k:ExtendedData/k:Data[@name='config']", namespaces=ns)
 
 
+def test_geotiff_opens_as_classes_with_a_colour_table_names_and_float_heights(short_sim, short_result, tmp_path):
+    """A GIS reader sees a classified raster: one UInt8 band with a colour table (never observed
+    is nodata, so transparent), category names GDAL reads from the .aux.xml, a QGIS paletted style with labels;
+    the heights as floats with NaN nodata in their own file; overviews when it is large."""
+    import rasterio
+    from lxml import etree
+
+    from navgis.config import load_config
+    from navgis.export.rasters import RASTER_CLASSES
+
+    survey, _ = short_sim
+    fine = pipeline.Result(**{**short_result.__dict__, "config": load_config(None, ["export.raster_cell_m=0.01"])})
+    written = pipeline.export(fine, survey, [tmp_path / "m.tif"])
+    assert [p.name for p in written] == ["m.tif", "m-height.tif", "m.qml", "m.tif.aux.xml"]
+    with rasterio.open(tmp_path / "m.tif") as r:
+        assert r.count == 1 and r.dtypes == ("uint8",) and r.crs.is_projected
+        cmap = r.colormap(1)
+        assert r.nodata == 0 and cmap[1] == (60, 200, 60, 255) and cmap[2] == (220, 30, 30, 255)
+        assert "0 never observed" in r.descriptions[0] and "4 drop-off or pit" in r.descriptions[0]
+        assert r.tags(1)["navgis_classes"].startswith("0 never observed; 1 navigable")  # GDAL read the .aux.xml
+        assert max(r.width, r.height) > 1024 and r.overviews(1)[:2] == [2, 4]
+        cls = r.read(1)
+        assert set(np.unique(cls)) <= set(RASTER_CLASSES) and (cls == 1).sum() > 0 and (cls == 2).sum() > 0
+    pam = etree.parse(str(tmp_path / "m.tif.aux.xml"))
+    assert pam.xpath("//PAMRasterBand[@band='1']/CategoryNames/Category/text()") == [v[0] for v in RASTER_CLASSES.values()]
+    style = etree.parse(str(tmp_path / "m.qml"))
+    (renderer,) = style.xpath("//rasterrenderer")
+    assert renderer.get("type") == "paletted" and renderer.get("band") == "1"
+    labels = {int(e.get("value")): e.get("label") for e in style.xpath("//paletteEntry")}
+    assert labels == {k: v[0] for k, v in RASTER_CLASSES.items()}
+    with rasterio.open(tmp_path / "m-height.tif") as h:
+        assert h.count == 2 and h.dtypes == ("float32", "float32") and np.isnan(h.nodata)
+        z = h.read(1)
+        assert np.isnan(z[cls == 0]).mean() > 0.9 and np.nanmedian(np.abs(z[cls == 1])) < 0.1
+
+
 def test_kml_is_deterministic(short_sim, short_result, tmp_path):
     survey, _ = short_sim
     a, b = tmp_path / "a.kmz", tmp_path / "b.kmz"

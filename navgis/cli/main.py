@@ -103,7 +103,8 @@ def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None 
 @click.option("--offset", default=None, metavar="E,N", help="Extra east,north shift in metres.")
 @click.option("--control-points", "control_csv", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="CSV of control points: name,x_m,y_m,lon_deg,lat_deg (local point, where it belongs).")
-@click.option("--crs", default=None, metavar="CRS", help="CRS of .gpkg/.tif/.laz outputs: EPSG:4326 (default), utm, EPSG:3763...")
+@click.option("--crs", default=None, metavar="CRS", help="CRS of the .gpkg (EPSG:4326 by default), utm, or any EPSG code such as EPSG:3763; .tif and "
+                   ".laz need metres, so they are in the survey's UTM zone unless this is a projected CRS.")
 @click.option("--save-project", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also save the survey and the configuration in force as a project file.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
@@ -145,7 +146,11 @@ def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | N
         if survey is None:
             raise click.UsageError("give a SURVEY or a --project")
         cfg = _config(config, tuple(extra), preset)
-    _check_outputs(list(outputs) + ([save_project] if save_project is not None else []), [survey, project], overwrite)
+    from ..export.rasters import geotiff_side_files
+
+    beside = [f for o in outputs if o.suffix.lower() == ".tif" for f in geotiff_side_files(o)]
+    _check_outputs(list(outputs) + beside + ([save_project] if save_project is not None else []), [survey, project],
+                   overwrite)
     if save_project is not None and save_project.suffix.lower() != ".toml":
         raise click.BadParameter(f"{save_project}: a project is a .toml file", param_hint="--save-project")
     bar = StageBar(quiet)

@@ -1,7 +1,12 @@
 """Rasters and point clouds for users who go on in QGIS, PDAL or CloudCompare.
 
-- GeoTIFF (rasterio): band 1 class (0 never observed, 1 navigable, 2 obstacle, 3 observed but not
-  navigable), band 2 mean height of the points in each cell (m), band 3 slope of that height (deg).
+- GeoTIFF (rasterio), as GIS readers expect a classified raster: NAME.tif is one UInt8 band of
+  classes (0 never observed, 1 navigable, 2 obstacle, 3 observed but not navigable, 4 drop-off or
+  pit) with a colour table (never observed is nodata, so transparent), so QGIS opens it as classes and not as a
+  false-colour RGB; NAME.qml beside it is the QGIS style with the class names (QGIS loads it with
+  the raster), and NAME.tif.aux.xml gives GDAL the category names. The heights are floats, so
+  they go in their own NAME-height.tif: band 1 the mean height of the points in each cell (m),
+  band 2 its slope (degrees), NaN where nothing was seen. Both get overviews when large.
 - LAZ (laspy), valid for LAS 1.4 R15: every point a single return (1 of 1), its time as adjusted
   standard GPS time (the header says so), the CRS as an OGC 01-009 WKT1 record, and a class:
   ASPRS 2 for ground, 0 for never classified; what navgis finds and ASPRS has no class for is in
@@ -25,7 +30,16 @@ from ..model import Georeference, MapLayers, PointCloud, TerrainClass, TerrainLa
 from ..geometry.georef import geometry_to_lonlat
 from .atomic import atomic_path
 
-CLASS_UNKNOWN, CLASS_NAVIGABLE, CLASS_OBSTACLE, CLASS_NOT_NAVIGABLE = 0, 1, 2, 3
+CLASS_UNKNOWN, CLASS_NAVIGABLE, CLASS_OBSTACLE, CLASS_NOT_NAVIGABLE, CLASS_NEGATIVE = 0, 1, 2, 3, 4
+# value: (name, r, g, b, alpha); the colours of the GeoPackage's and KML's layers
+RASTER_CLASSES = {
+    CLASS_UNKNOWN: ("never observed", 0, 0, 0, 0),
+    CLASS_NAVIGABLE: ("navigable", 60, 200, 60, 255),
+    CLASS_OBSTACLE: ("obstacle", 220, 30, 30, 255),
+    CLASS_NOT_NAVIGABLE: ("observed, not navigable", 160, 160, 160, 255),
+    CLASS_NEGATIVE: ("drop-off or pit", 140, 0, 140, 255),
+}
+OVERVIEW_FROM_PX = 1024   # rasters bigger than this on a side get overviews (2, 4, 8, ...)
 ASPRS = {TerrainClass.GROUND: 2, TerrainClass.OBSTACLE: 64, TerrainClass.NEGATIVE: 65, TerrainClass.TRANSIENT: 66,
          TerrainClass.UNKNOWN: 0}
 LAS_CLASS_NAMES = {0: "never classified", 2: "ground", 64: "obstacle (navgis)",
@@ -47,7 +61,7 @@ def _local_to(xy: np.ndarray, g: Georeference, t: Transformer) -> np.ndarray:
 
 
 def write_geotiff(path: str | Path, layers: MapLayers, cloud: PointCloud, g: Georeference, crs_name: str,
-                  cell_m: float = 0.1, tags: dict[str, str] | None = None, overwrite: bool = True) -> Path:
+                  cell_m: float = 0.1, tags: dict[str, str] | None = None, overwrite: bool = True) -> list[Path]:
     import rasterio
     from rasterio.features import rasterize
     from affine import Affine
@@ -69,7 +83,7 @@ def write_geotiff(path: str | Path, layers: MapLayers, cloud: PointCloud, g: Geo
     width, height = int(np.ceil((x1 - x0) / cell_m)) + 2, int(np.ceil((y1 - y0) / cell_m)) + 2
     transform = Affine(cell_m, 0.0, float(x0), 0.0, -cell_m, float(y0 + height * cell_m))
     shapes = [(coverage, CLASS_NOT_NAVIGABLE), (proj(layers.navigable), CLASS_NAVIGABLE)]
-    shapes += [(proj(o.polygon), CLASS_OBSTACLE) for o in layers.obstacles]
+    shapes += [(proj(o.polygon), CLASS_NEGATIVE if o.kind == "negative" else CLASS_OBSTACLE) for o in layers.obstacles]
     classes = rasterize([(s, v) for s, v in shapes if not s.is_empty], out_shape=(height, width), transform=transform,
                         fill=CLASS_UNKNOWN, dtype="uint8")
     z = np.full((height, width), np.nan, dtype=np.float32)
@@ -87,18 +101,66 @@ def write_geotiff(path: str | Path, layers: MapLayers, cloud: PointCloud, g: Geo
         gy, gx = np.gradient(z.astype(np.float64), cell_m)
         slope = np.rad2deg(np.arctan(np.hypot(gx, gy))).astype(np.float32)
     target = Path(path)
+    height_tif, qml, aux = geotiff_side_files(target)
+    profile = dict(driver="GTiff", width=width, height=height, crs=crs, transform=transform, compress="deflate",
+                   tiled=True)
     with atomic_path(target, overwrite) as tmp:
-        with rasterio.open(tmp, "w", driver="GTiff", width=width, height=height, count=3, dtype="float32", crs=crs,
-                           transform=transform, nodata=np.nan, compress="deflate", tiled=True) as dst:
-            dst.write(classes.astype(np.float32), 1)
-            dst.write(z, 2)
-            dst.write(slope, 3)
-            for band, text in ((1, "class: 0 never observed, 1 navigable, 2 obstacle, 3 observed, not navigable"),
-                               (2, "mean point height (m)"), (3, "slope of the height (degrees)")):
-                dst.set_band_description(band, text)
+        # TIFF colour tables hold no alpha, so "never observed" is also the band's nodata: GDAL
+        # readers then draw it transparent, as QGIS does with the .qml
+        with rasterio.open(tmp, "w", count=1, dtype="uint8", nodata=CLASS_UNKNOWN, **profile) as dst:
+            dst.write(classes, 1)
+            dst.write_colormap(1, {k: v[1:] for k, v in RASTER_CLASSES.items()})
+            dst.set_band_description(1, "class: " + ", ".join(f"{k} {v[0]}" for k, v in RASTER_CLASSES.items()))
             dst.update_tags(**(tags or {}))
-        _verify_raster(tmp, target, (3, height, width))
-    return target
+            _overviews(dst, width, height, "nearest")
+        _verify_raster(tmp, target, (1, height, width))
+    with atomic_path(height_tif, overwrite) as tmp:
+        with rasterio.open(tmp, "w", count=2, dtype="float32", nodata=np.nan, **profile) as dst:
+            dst.write(z, 1)
+            dst.write(slope, 2)
+            dst.set_band_description(1, "mean point height (m)")
+            dst.set_band_description(2, "slope of the height (degrees)")
+            dst.update_tags(**(tags or {}))
+            _overviews(dst, width, height, "average")
+        _verify_raster(tmp, height_tif, (2, height, width))
+    with atomic_path(qml, overwrite) as tmp:
+        tmp.write_text(_class_style())
+    with atomic_path(aux, overwrite) as tmp:
+        tmp.write_text(_category_names())
+    return [target, height_tif, qml, aux]
+
+
+def geotiff_side_files(tif: Path) -> list[Path]:
+    """What write_geotiff writes beside NAME.tif (checked, like it, before any work)."""
+    return [tif.with_name(tif.stem + "-height.tif"), tif.with_suffix(".qml"), Path(str(tif) + ".aux.xml")]
+
+
+def _overviews(dst, width: int, height: int, how: str) -> None:  # noqa: ANN001
+    from rasterio.enums import Resampling
+
+    factors = [f for f in (2, 4, 8, 16, 32) if max(width, height) / f >= 256]
+    if max(width, height) > OVERVIEW_FROM_PX and factors:
+        dst.build_overviews(factors, Resampling[how])
+
+
+def _class_style() -> str:
+    """A QGIS paletted style with each class's name: QGIS applies NAME.qml when it opens NAME.tif."""
+    entries = "".join(f'<paletteEntry value="{k}" color="#{r:02x}{g:02x}{b:02x}" alpha="{a}" label="{name}"/>'
+                      for k, (name, r, g, b, a) in RASTER_CLASSES.items())
+    return ("<!DOCTYPE qgis PUBLIC 'http://mrcc.com/qgis.dtd' 'SYSTEM'>\n"
+            '<qgis version="3.22.0" styleCategories="Symbology">\n<pipe>\n'
+            '<rasterrenderer type="paletted" band="1" opacity="1" alphaBand="-1" nodataColor="">'
+            f"<rasterTransparency/><colorPalette>{entries}</colorPalette></rasterrenderer>\n"
+            '<brightnesscontrast brightness="0" contrast="0" gamma="1"/>\n'
+            '<rasterresampler maxOversampling="2"/>\n</pipe>\n<blendMode>0</blendMode>\n</qgis>\n')
+
+
+def _category_names() -> str:
+    """GDAL's side file (PAM) with the class band's category names, one per value from 0."""
+    names = "".join(f"<Category>{RASTER_CLASSES[k][0]}</Category>" for k in range(max(RASTER_CLASSES) + 1))
+    listed = "; ".join(f"{k} {v[0]}" for k, v in RASTER_CLASSES.items())
+    return (f'<PAMDataset>\n  <PAMRasterBand band="1">\n    <CategoryNames>{names}</CategoryNames>\n'
+            f'    <Metadata><MDI key="navgis_classes">{listed}</MDI></Metadata>\n  </PAMRasterBand>\n</PAMDataset>\n')
 
 
 def _verify_raster(tmp: Path, target: Path, shape: tuple[int, int, int]) -> None:
