@@ -85,3 +85,35 @@ def test_localise_map_without_gps_stays_in_the_local_frame(short_survey_file, tm
     assert "local frame" in r.output and not png.with_suffix(".prj").exists()
     a, d, b, e, c, f = (float(v) for v in png.with_suffix(".pgw").read_text().split())
     assert a == 0.05 and e == -0.05 and d == b == 0.0
+
+
+def test_localise_map_is_cropped_to_what_was_seen_and_loads_in_ros_map_server(short_survey_file, short_sim, tmp_path):
+    """map_server reads NAME.yaml: the image, the cell size, the lower-left corner in the map frame
+    (the survey's local frame) and the thresholds that make 254 free, 205 unknown and 0 occupied."""
+    from PIL import Image
+    from ruamel.yaml import YAML
+
+    from navgis.formats.occupancy_io import MARGIN_CELLS
+
+    _, truth = short_sim
+    png = tmp_path / "map.png"
+    r = CliRunner().invoke(cli, ["localise", str(short_survey_file), "-o", str(tmp_path / "t.tum"), "--map", str(png),
+                                 "--set", "georef.method=manual"])
+    assert r.exit_code == 0, r.output
+    img = np.asarray(Image.open(png))
+    seen = np.argwhere(img != 205)
+    (top, left), (bottom, right) = seen.min(axis=0), seen.max(axis=0)
+    assert top == left == MARGIN_CELLS and bottom == img.shape[0] - 1 - MARGIN_CELLS and right == img.shape[1] - 1 - MARGIN_CELLS
+    meta = YAML(typ="safe").load(png.with_suffix(".yaml").read_text())
+    assert meta["image"] == "map.png" and meta["mode"] == "trinary" and meta["negate"] == 0
+    occ = (255 - img.astype(float)) / 255   # map_server's reading of each pixel
+    assert ((occ > meta["occupied_thresh"]) == (img == 0)).all() and ((occ < meta["free_thresh"]) == (img == 254)).all()
+    res, (ox, oy, _) = meta["resolution"], meta["origin"]
+
+    def cell(xy):   # as map_server places a point: columns from the left, rows from the bottom
+        col, row_up = int((xy[0] - ox) / res), int((xy[1] - oy) / res)
+        return img.shape[0] - 1 - row_up, col
+
+    tt = truth.trajectory
+    row, col = cell(tt.xyz_m[len(tt) // 2, :2])  # on the drive (the truth starts at the local origin, heading x)
+    assert img[row, col] == 254

@@ -224,7 +224,8 @@ def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
               help="Trajectory file: .tum (timestamp x y z qx qy qz qw, for evo) or .csv. Repeatable.")
 @click.option("--map", "map_png", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the horizontal laser's occupancy grid along the trajectory: a PNG with a world file "
-                   "(.pgw, and .prj when the survey has GPS to place it).")
+                   "(.pgw), a ROS map_server YAML (.yaml), and, when the survey has GPS to place it, its CRS for GDAL and "
+                   "QGIS (.png.aux.xml) and for ESRI readers (.prj). Cropped to what the laser saw.")
 @click.option("--map-cell", type=click.FloatRange(min=0.01, max=1.0), default=0.05, show_default=True,
               help="Occupancy grid cell (m).")
 @click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
@@ -273,10 +274,11 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
             georef = None
             if not quiet:
                 click.echo(f"the map stays in the survey's local frame: {e}", err=True)
-        write_occupancy_png(grid, map_png, georef, overwrite=True)
+        _, (width, height) = write_occupancy_png(grid, map_png, georef, overwrite=True)
         if not quiet:
             where = f"placed by {georef.method.split(':')[0]}" if georef is not None else "local frame"
-            click.echo(f"wrote {map_png} ({grid.prob.shape[1]} x {grid.prob.shape[0]} cells of {map_cell} m, {where})")
+            click.echo(f"wrote {map_png} ({width} x {height} cells of {map_cell} m, {where}) and "
+                       f"{map_png.with_suffix('.yaml').name} for ROS map_server")
 
 
 @cli.command()

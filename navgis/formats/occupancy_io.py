@@ -1,8 +1,11 @@
-"""Occupancy grids out: a greyscale PNG with a world file (.pgw) and, when placed on the Earth, a .prj.
+"""Occupancy grids out: a greyscale PNG cropped to what the laser saw, and what places it.
 
 ROS map_server's convention for the grey levels (free 254, unknown 205, occupied 0), so the image
-reads like any robot map; the world file carries the affine transform (with the survey's rotation
-gamma when georeferenced), which QGIS and GDAL read beside the image.
+reads like any robot map, and NAME.yaml beside it is the map_server / nav2 map file that loads it
+(in the survey's local frame, the map frame of its trajectory). For GIS readers, the world file
+(NAME.pgw) carries the affine transform (with the survey's rotation gamma when georeferenced),
+which GDAL, and so QGIS, reads beside a PNG; GDAL takes the CRS of a PNG only from NAME.png.aux.xml,
+and the .prj is for ESRI readers (ArcGIS), which GDAL does not read for a PNG.
 """
 
 from __future__ import annotations
@@ -20,9 +23,21 @@ from ..process.scanmatch.grid import GridLevel
 FREE, UNKNOWN, OCCUPIED = 254, 205, 0
 
 
+MARGIN_CELLS = 4   # unknown cells kept around what was seen
+
+
 def side_files(png: Path) -> list[Path]:
     """What write_occupancy_png writes beside the PNG (checked, like the PNG, before any work)."""
-    return [png.with_suffix(".pgw"), png.with_suffix(".prj"), Path(str(png) + ".aux.xml")]
+    return [png.with_suffix(".pgw"), png.with_suffix(".prj"), Path(str(png) + ".aux.xml"), png.with_suffix(".yaml")]
+
+
+def seen_window(px: np.ndarray, margin: int = MARGIN_CELLS) -> tuple[int, int, int, int]:
+    """(row0, row1, col0, col1), end exclusive, of the image's cells that are not unknown, plus a margin."""
+    rows, cols = np.flatnonzero((px != UNKNOWN).any(axis=1)), np.flatnonzero((px != UNKNOWN).any(axis=0))
+    if len(rows) == 0:
+        return 0, px.shape[0], 0, px.shape[1]
+    return (max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, px.shape[0]),
+            max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, px.shape[1]))
 
 
 def occupancy_pixels(grid: GridLevel, free_below: float = 0.35, occupied_above: float = 0.65) -> np.ndarray:
@@ -33,12 +48,13 @@ def occupancy_pixels(grid: GridLevel, free_below: float = 0.35, occupied_above: 
     return px[::-1]
 
 
-def world_file(grid: GridLevel, georef: Georeference | None) -> str:
-    """Six lines: A D B E C F, mapping (column, row) of pixel centres to x, y (local, or projected)."""
+def world_file(grid: GridLevel, georef: Georeference | None, row0: int = 0, col0: int = 0) -> str:
+    """Six lines: A D B E C F, mapping (column, row) of pixel centres to x, y (local, or projected);
+    `row0`, `col0`: where the written image starts in occupancy_pixels' rows and columns."""
     ny, _ = grid.prob.shape
     r = grid.res
-    x0 = grid.ox + 0.5 * r               # centre of the top-left pixel, local frame
-    y0 = grid.oy + (ny - 0.5) * r
+    x0 = grid.ox + (col0 + 0.5) * r      # centre of the top-left pixel, local frame
+    y0 = grid.oy + (ny - row0 - 0.5) * r
     if georef is None:
         a, d, b, e, c, f = r, 0.0, 0.0, -r, x0, y0
     else:
@@ -52,21 +68,35 @@ def world_file(grid: GridLevel, georef: Georeference | None) -> str:
 
 
 def write_occupancy_png(grid: GridLevel, path: str | Path, georef: Georeference | None = None,
-                        overwrite: bool = True) -> Path:
+                        overwrite: bool = True) -> tuple[Path, tuple[int, int]]:
+    """The PNG and its side files; returns the PNG's path and its (width, height) in pixels."""
     from PIL import Image
     from pyproj import CRS
 
     path = Path(path)
+    px = occupancy_pixels(grid)
+    r0, r1, c0, c1 = seen_window(px)
     buf = io.BytesIO()
-    Image.fromarray(occupancy_pixels(grid), mode="L").save(buf, format="PNG", optimize=True)
+    Image.fromarray(np.ascontiguousarray(px[r0:r1, c0:c1]), mode="L").save(buf, format="PNG", optimize=True)
     out = atomic_write_bytes(path, buf.getvalue(), overwrite)
-    atomic_write_text(path.with_suffix(".pgw"), world_file(grid, georef), overwrite=True)
+    atomic_write_text(path.with_suffix(".pgw"), world_file(grid, georef, r0, c0), overwrite=True)
+    ny = grid.prob.shape[0]
+    atomic_write_text(path.with_suffix(".yaml"), map_yaml(path.name, grid.res, grid.ox + c0 * grid.res,
+                                                          grid.oy + (ny - r1) * grid.res), overwrite=True)
     if georef is not None:
         wkt = CRS.from_user_input(georef.projected_crs).to_wkt()
-        atomic_write_text(path.with_suffix(".prj"), wkt, overwrite=True)  # QGIS, ArcGIS
+        atomic_write_text(path.with_suffix(".prj"), wkt, overwrite=True)  # ESRI readers
         # GDAL (rasterio) takes the CRS of a world-filed PNG from its auxiliary file.
         from xml.sax.saxutils import escape
 
         atomic_write_text(Path(str(path) + ".aux.xml"), f"<PAMDataset><SRS>{escape(wkt)}</SRS></PAMDataset>\n",
                           overwrite=True)
-    return out
+    return out, (c1 - c0, r1 - r0)
+
+
+def map_yaml(image: str, resolution_m: float, origin_x_m: float, origin_y_m: float) -> str:
+    """ROS map_server's map file: `origin` is the lower-left pixel's corner in the map frame.
+    With negate 0 a pixel p is occupied with probability (255 - p) / 255: free 254 is 0.004 (free),
+    unknown 205 is 0.196 (just above free_thresh: unknown, in trinary mode), occupied 0 is 1."""
+    return (f"image: {image}\nmode: trinary\nresolution: {resolution_m:g}\n"
+            f"origin: [{origin_x_m:.6f}, {origin_y_m:.6f}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")
