@@ -164,6 +164,8 @@ class ExportConfig(_Section):
     crs: str = Field("EPSG:4326", description="CRS of GeoPackage layers, rasters and LAZ: EPSG:4326, 'utm' (the survey's "
                                               "UTM zone), or any CRS pyproj knows, e.g. EPSG:3763 (Portugal's PT-TM06). "
                                               "KML and GeoJSON are always WGS84, as their specifications require.")
+    licence: str = Field("", max_length=200, description="Licence of the exported map (e.g. 'CC-BY-4.0'), written "
+                                                          "into each GeoPackage layer's metadata, which QGIS shows.")
     raster_cell_m: float = Field(0.1, ge=0.01, le=10, description="Cell size of GeoTIFF exports (NAME.tif the classes, NAME-height.tif the height and slope).")
 
 

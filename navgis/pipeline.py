@@ -350,7 +350,8 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         if suffix in (".kml", ".kmz"):
             written.extend(write_kml(ls, out, result.config.export.name, overwrite))
         elif suffix == ".gpkg":
-            written.append(write_gpkg(ls, out, overwrite, crs, survey_stamp(survey)))
+            written.append(write_gpkg(ls, out, overwrite, crs, survey_stamp(survey), result.config.export.name,
+                                      result.config.export.licence))
         elif suffix == ".geojson":
             written.append(write_geojson(ls, out, result.config.export.name, overwrite))
         elif suffix == ".tif":

@@ -95,6 +95,40 @@ def test_geotiff_opens_as_classes_with_a_colour_table_names_and_float_heights(sh
         assert np.isnan(z[cls == 0]).mean() > 0.9 and np.nanmedian(np.abs(z[cls == 1])) < 0.1
 
 
+def test_gpkg_layers_carry_qgis_metadata_with_title_abstract_survey_date_and_licence(short_sim, short_result, tmp_path):
+    """QGIS's Metadata tab reads one 'http://mrcc.com/qgis.dtd' record per layer from gpkg_metadata
+    (GDAL's own key/value XML left it blank)."""
+    import datetime
+    import sqlite3
+
+    from lxml import etree
+
+    from navgis.config import load_config
+
+    survey, _ = short_sim
+    cfg = load_config(None, ["export.licence=CC-BY-4.0", "export.name=Campus north"])
+    pipeline.export(pipeline.Result(**{**short_result.__dict__, "config": cfg}), survey, [tmp_path / "m.gpkg"])
+    validate_gpkg(tmp_path / "m.gpkg")
+    con = sqlite3.connect(tmp_path / "m.gpkg")
+    try:
+        rows = con.execute("SELECT r.table_name, m.metadata FROM gpkg_metadata m JOIN gpkg_metadata_reference r "
+                           "ON r.md_file_id = m.id WHERE m.md_standard_uri = 'http://mrcc.com/qgis.dtd' "
+                           "AND r.reference_scope = 'table'").fetchall()
+        layers = {r[0] for r in con.execute("SELECT table_name FROM gpkg_contents WHERE data_type = 'features'")}
+    finally:
+        con.close()
+    assert {t for t, _ in rows} == layers
+    xml = {t: etree.fromstring(m.split("\n", 1)[1].encode()) for t, m in rows}
+    ob = xml["obstacles"]
+    assert ob.findtext("title") == "Campus north: Obstacles" and "drop-offs" in ob.findtext("abstract")
+    assert ob.findtext("licenses/license") == "CC-BY-4.0"
+    start = datetime.datetime.fromtimestamp(survey.time_span_ns()[0] * 1e-9, datetime.timezone.utc)
+    assert ob.find("dates/date[@type='Created']").get("value").startswith(f"{start:%Y-%m-%dT%H:%M}")
+    assert any("Georeferenced by" in h.text for h in ob.findall("history"))
+    with fiona.open(tmp_path / "m.gpkg", layer="obstacles") as src:   # GDAL still reads it as before
+        assert len(src) == len(short_result.layers.obstacles)
+
+
 def test_kml_is_deterministic(short_sim, short_result, tmp_path):
     survey, _ = short_sim
     a, b = tmp_path / "a.kmz", tmp_path / "b.kmz"

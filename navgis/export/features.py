@@ -19,6 +19,9 @@ from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 # Layer order is drawing order in Google Earth: areas first, then lines and points on top.
 LAYER_ORDER = ("coverage", "unknown", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes", "control_points")
+LAYER_TITLES = {"coverage": "Laser coverage", "unknown": "Unknown (never observed)", "navigable": "Navigable",
+                "obstacles": "Obstacles", "trajectory": "Trajectory", "trajectory_poses": "Trajectory poses",
+                "gps_fixes": "GPS fixes", "control_points": "Control points"}
 # Attribute schema of each layer, so an empty layer is still written with its columns.
 LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "coverage": (("area_m2", float),),

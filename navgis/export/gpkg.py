@@ -18,7 +18,8 @@ import shapely
 
 from ..errors import OutputError
 from .atomic import atomic_path
-from .features import LAYER_FIELDS, LAYER_ORDER, LayerSet
+from .features import LAYER_FIELDS, LAYER_ORDER, LAYER_TITLES, LayerSet
+from .qgis_metadata import add_layer_metadata
 from .qgis_styles import add_layer_styles
 
 # What QGIS shows as each layer's description (gpkg_contents.description); empty before.
@@ -46,12 +47,13 @@ FIXED_STAMP = "2000-01-01T00:00:00.000Z"
 
 
 def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, crs: str = "EPSG:4326",
-               stamp: str | None = None) -> Path:
+               stamp: str | None = None, name: str = "navgis survey", licence: str = "") -> Path:
     """`crs`: EPSG:4326, or a projected CRS (the features are reprojected from lon/lat with pyproj).
 
     `stamp` (ISO 8601, UTC) goes into every `last_change`: the survey's time, so that the same
     inputs give the same bytes (the app's and the CLI's exports are compared byte for byte);
-    GDAL would write the clock's time otherwise."""
+    GDAL would write the clock's time otherwise. `name` and `licence` go into each layer's QGIS
+    metadata (title, licence), with the survey's date and how the map was made and placed."""
     stamp = stamp or FIXED_STAMP
     target = Path(path)
     to_crs = None
@@ -65,6 +67,8 @@ def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, cr
         try:
             _write_layers(layer_set, tmp, crs, to_crs)
             add_layer_styles(tmp, list(LAYER_ORDER), stamp)
+            add_layer_metadata(tmp, {layer: (f"{name}: {LAYER_TITLES[layer]}", LAYER_DESCRIPTIONS[layer])
+                                     for layer in LAYER_ORDER}, layer_set.metadata, stamp, licence)
         except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, sqlite3.Error) as err:
             # GDAL's message may carry kilobytes of SQL: its first line is what the user needs
             first = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__

@@ -18,7 +18,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from .atomic import atomic_path
-from .features import LAYER_ORDER, Feature, LayerSet
+from .features import LAYER_ORDER, LAYER_TITLES, Feature, LayerSet
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 
@@ -33,10 +33,8 @@ STYLES: dict[str, tuple[str, str, float]] = {
     "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
     "control_points": ("ffff00ff", "ffff00ff", 1.2),
 }
-LAYER_TITLES = {"coverage": "Laser coverage", "unknown": "Unknown (never observed)", "navigable": "Navigable", "obstacles": "Obstacles",
-                "trajectory": "Trajectory", "gps_fixes": "GPS fixes",
-                "control_points": "Control points"}
-KML_LAYERS = tuple(name for name in LAYER_ORDER if name in LAYER_TITLES)
+# every layer but the poses (a point every half second would bury the map in Google Earth)
+KML_LAYERS = tuple(name for name in LAYER_ORDER if name != "trajectory_poses")
 ICON = "http://maps.google.com/mapfiles/kml/shapes/placemark_circle.png"
 
 
