@@ -55,3 +55,19 @@ def test_values_equal_sees_nan_and_dtype():
     a = np.array([1.0, np.nan])
     assert values_equal(a, a.copy())
     assert not values_equal(a, a.astype(np.float32))
+
+
+def test_hand_written_rotations_equal_scipys():
+    """rotation.py writes out what scipy's Rotation computes (it costs 0.43 s of import): the
+    matrices, the inverse and the quaternions are the same, over random attitudes."""
+    from scipy.spatial.transform import Rotation
+
+    from navgis.model.rotation import matrix_rpy, rpy_matrices, rpy_quaternions
+
+    rpy = np.random.default_rng(7).uniform([-3.1, -1.5, -3.1], [3.1, 1.5, 3.1], (500, 3))
+    ref = Rotation.from_euler("xyz", rpy)
+    assert np.abs(rpy_matrices(*rpy.T) - ref.as_matrix()).max() < 1e-12
+    q, r = rpy_quaternions(rpy), ref.as_quat()
+    same = np.minimum(np.abs(q - r).max(axis=1), np.abs(q + r).max(axis=1))   # q and -q: one rotation
+    assert same.max() < 1e-12 and np.allclose(np.linalg.norm(q, axis=1), 1.0)
+    assert np.abs(np.array([matrix_rpy(m) for m in ref.as_matrix()]) - rpy).max() < 1e-9

@@ -1,7 +1,9 @@
 """GeoJSON (RFC 7946): every layer in one FeatureCollection, each feature tagged with its layer.
 
 WGS84 lon/lat, counter-clockwise outer rings (the RFC's right-hand rule), the same rounded
-coordinates as the KML and the GeoPackage.
+coordinates as the KML and the GeoPackage. Written with json, not pyogrio's GeoJSON driver
+(RFC7946=YES): that driver writes one layer per file, and this is every layer in one collection;
+it would also round the coordinates again with its own precision.
 """
 
 from __future__ import annotations

@@ -48,6 +48,9 @@ def occupancy_pixels(grid: GridLevel, free_below: float = 0.35, occupied_above: 
     return px[::-1]
 
 
+# The world file is written here, not by GDAL's PNG driver (WORLDFILE=YES): GDAL names its side
+# files after the file it writes, which is the atomic temporary name, so each would have to be
+# found and renamed by hand; the six numbers are the grid's affine transform, with gamma.
 def world_file(grid: GridLevel, georef: Georeference | None, row0: int = 0, col0: int = 0) -> str:
     """Six lines: A D B E C F, mapping (column, row) of pixel centres to x, y (local, or projected);
     `row0`, `col0`: where the written image starts in occupancy_pixels' rows and columns."""
