@@ -87,6 +87,11 @@ class VehicleConfig(_Section):
     max_slope_deg: float = Field(15.0, gt=0, lt=90, description="Steepest slope the vehicle can drive.")
     width_m: float = Field(0.5, gt=0, le=10, description="Vehicle width; obstacles are grown by half of it.")
     clearance_m: float = Field(0.1, ge=0, le=2, description="Ground clearance of the vehicle body.")
+    height_m: float = Field(1.2, gt=0, le=10, description="Height of the vehicle (grid terrain): returns higher than this "
+                                                         "above the local ground (a tree canopy, a covered walkway's "
+                                                         "roof, a building on pilotis) are overhead, not obstacles, as "
+                                                         "the vehicle passes under them; the ground beneath must still "
+                                                         "have been seen for it to be navigable.")
 
 
 class TerrainConfig(_Section):

@@ -116,7 +116,7 @@ def terrain(cloud: PointCloud, config: NavgisConfig) -> TerrainLabels:
     if t.method == "grid":
         from .process.terrain_grid import label_grid
 
-        return label_grid(cloud, v.max_step_m, v.max_slope_deg)
+        return label_grid(cloud, v.max_step_m, v.max_slope_deg, vehicle_height_m=v.height_m)
     return label_ransac(cloud, v.max_step_m, t.plane_distance_m, t.plane_iterations, t.seed)
 
 

@@ -123,7 +123,7 @@ def test_gpkg_in_a_projected_crs_and_rasters_and_laz_read_back(short_result, sho
         assert np.nanmedian(np.abs(z[cls == 1])) < 0.1  # navigable ground is at ground level
     las = laspy.read(tmp_path / "m.laz")
     assert las.header.parse_crs().to_epsg() == 32629 and len(las.points) == len(short_result.cloud)
-    assert set(np.unique(las.classification)) <= {0, 2, 64, 65, 66} and (las.classification == 2).mean() > 0.5
+    assert set(np.unique(las.classification)) <= {0, 2, 64, 65, 66, 67} and (las.classification == 2).mean() > 0.5
 
 
 def test_laz_is_valid_las_14_with_gps_time_wkt1_and_classes_that_mean_what_they_say(short_result, short_sim, tmp_path):

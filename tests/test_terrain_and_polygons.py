@@ -209,3 +209,71 @@ def test_grid_terrain_takes_nans_and_empty_clouds_and_transients_take_no_rays():
     assert len(label_grid(PointCloud.empty(), 0.15, 15.0).labels) == 0
     all_nan = PointCloud(np.full((4, 3), np.nan), np.arange(4), np.zeros(4, np.int32), np.zeros((4, 3)))
     assert (label_grid(all_nan, 0.15, 15.0).labels == TerrainClass.UNKNOWN).all()
+
+
+@pytest.fixture(scope="module")
+def canopy_cloud():
+    """Ground seen everywhere, under a tree canopy at 2.5 m, a covered walkway's roof at 2.6 m on
+    two posts, and a barrier arm at 1 m across the way."""
+    rng = np.random.default_rng(3)
+    ground = np.column_stack([rng.uniform(0, 24, 60000), rng.uniform(0, 10, 60000), rng.normal(0, 0.01, 60000)])
+    canopy = np.column_stack([rng.uniform(4, 8, 4000), rng.uniform(3, 7, 4000), rng.uniform(2.4, 2.9, 4000)])
+    roof = np.column_stack([rng.uniform(11, 15, 3000), rng.uniform(4, 6, 3000), rng.normal(2.6, 0.01, 3000)])
+    posts = np.column_stack([rng.choice([11.05, 14.95], 600), rng.normal(4.05, 0.02, 600), rng.uniform(0, 2.6, 600)])
+    arm = np.column_stack([rng.normal(19, 0.02, 800), rng.uniform(2, 8, 800), rng.normal(1.0, 0.01, 800)])
+    return _cloud(np.concatenate([ground, canopy, roof, posts, arm]))
+
+
+@pytest.mark.parametrize("height, passes", [(1.2, True), (3.0, False)])
+def test_a_vehicle_passes_under_a_canopy_and_a_roof_lower_than_it_is_tall_but_not_a_barrier_arm(canopy_cloud, height,
+                                                                                                 passes):
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    cfg = load_config(None, [f"vehicle.height_m={height}"])
+    labels = pipeline.terrain(canopy_cloud, cfg)
+    layers = build_layers(canopy_cloud, labels, cfg.polygons)
+    under_canopy, under_roof = shapely.box(4.6, 3.6, 7.4, 6.4), shapely.box(11.6, 4.3, 14.4, 5.7)
+    arm = shapely.box(18.9, 3.0, 19.1, 7.0)
+    for place in (under_canopy, under_roof):
+        share = layers.navigable.intersection(place).area / place.area
+        assert (share > 0.95) if passes else (share < 0.05)
+    assert layers.navigable.intersection(arm).area / arm.area < 0.05     # 1 m: lower than either vehicle
+    posts = [o for o in layers.obstacles if o.polygon.distance(shapely.Point(11.05, 4.05)) < 0.2]
+    assert posts, "the walkway's posts stay obstacles"
+    overhead = labels.labels == TerrainClass.OVERHEAD
+    assert overhead.sum() > (6000 if passes else -1) and (passes or not overhead.any())
+
+
+def test_overhead_returns_do_not_make_unseen_ground_navigable():
+    """A canopy seen over ground the lasers never reached says nothing of that ground. (A canopy
+    wider than the ground filter's largest window, 2.4 m, over unseen ground is taken for raised
+    ground: a known limit, in the terrain issue's notes.)"""
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    rng = np.random.default_rng(4)
+    ground = np.column_stack([rng.uniform(0, 20, 40000), rng.uniform(0, 10, 40000), rng.normal(0, 0.01, 40000)])
+    ground = ground[~((ground[:, 0] > 13) & (ground[:, 0] < 15) & (ground[:, 1] > 2) & (ground[:, 1] < 8))]
+    canopy = np.column_stack([rng.uniform(13, 15, 3000), rng.uniform(2, 8, 3000), rng.uniform(2.4, 2.8, 3000)])
+    cloud = _cloud(np.concatenate([ground, canopy]))
+    cfg = load_config(None, [])
+    labels = pipeline.terrain(cloud, cfg)
+    assert (labels.labels[-3000:] == TerrainClass.OVERHEAD).mean() > 0.95
+    layers = build_layers(cloud, labels, cfg.polygons)
+    gap = shapely.box(13.3, 2.5, 14.7, 7.5)
+    assert layers.coverage.intersection(gap).area / gap.area < 0.05
+    assert layers.navigable.intersection(gap).area / gap.area < 0.05
+
+
+def test_a_walls_height_counts_its_returns_above_the_vehicle(canopy_cloud):
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    rng = np.random.default_rng(5)
+    wall = np.column_stack([rng.uniform(1, 3, 3000), rng.normal(9.0, 0.02, 3000), rng.uniform(0, 3.0, 3000)])
+    cloud = _cloud(np.concatenate([canopy_cloud.xyz_m, wall]))
+    cfg = load_config(None, ["vehicle.height_m=1.2"])
+    layers = build_layers(cloud, pipeline.terrain(cloud, cfg), cfg.polygons)
+    (w,) = [o for o in layers.obstacles if o.polygon.intersects(shapely.Point(2.0, 9.0))]
+    assert w.height_m > 2.8

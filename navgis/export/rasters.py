@@ -11,7 +11,7 @@
   standard GPS time (the header says so), the CRS as an OGC 01-009 WKT1 record, and a class:
   ASPRS 2 for ground, 0 for never classified; what navgis finds and ASPRS has no class for is in
   the user range (64 obstacle, 65 negative obstacle (drop-off, pit), 66 transient (people who
-  moved)), named in a "navgis classes" VLR. Class 1 and 7 would say "unclassified" and "low noise",
+  moved), 67 overhead (above the vehicle's height)), named in a "navgis classes" VLR. Class 1 and 7 would say "unclassified" and "low noise",
   which LiDAR workflows drop.
 Both in the export CRS when it is projected, otherwise in the survey's UTM zone: a raster cell
 and a LAS coordinate want metres, not degrees.
@@ -41,9 +41,10 @@ RASTER_CLASSES = {
 }
 OVERVIEW_FROM_PX = 1024   # rasters bigger than this on a side get overviews (2, 4, 8, ...)
 ASPRS = {TerrainClass.GROUND: 2, TerrainClass.OBSTACLE: 64, TerrainClass.NEGATIVE: 65, TerrainClass.TRANSIENT: 66,
-         TerrainClass.UNKNOWN: 0}
+         TerrainClass.OVERHEAD: 67, TerrainClass.UNKNOWN: 0}
 LAS_CLASS_NAMES = {0: "never classified", 2: "ground", 64: "obstacle (navgis)",
-                   65: "negative obstacle: drop-off or pit (navgis)", 66: "transient: a person or thing that moved (navgis)"}
+                   65: "negative obstacle: drop-off or pit (navgis)", 66: "transient: a person or thing that moved (navgis)",
+                   67: "overhead: above the vehicle, which passes under it (navgis)"}
 
 
 def metric_crs(name: str, g: Georeference) -> str:

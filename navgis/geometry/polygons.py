@@ -54,6 +54,11 @@ def cluster_points(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
 
 def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> tuple[Obstacle, ...]:
     out: list[Obstacle] = []
+    # A wall's returns above the vehicle's height are overhead, but the wall is as high as its top:
+    # an obstacle's height counts the overhead returns over its footprint too.
+    over = labels.labels == TerrainClass.OVERHEAD
+    over_xy = cloud.xyz_m[over, :2].astype(np.float64)
+    over_h = labels.height_above_ground_m[over] if labels.height_above_ground_m is not None else np.zeros(len(over_xy))
     for cls, kind in ((TerrainClass.OBSTACLE, "positive"), (TerrainClass.NEGATIVE, "negative")):
         sel = labels.labels == cls
         xy = cloud.xyz_m[sel, :2].astype(np.float64)
@@ -78,6 +83,9 @@ def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConf
             for part in as_multipolygon(poly).geoms:
                 hk = h[idx]
                 height = float(np.nanmax(hk)) if kind == "positive" else float(-np.nanmin(hk))
+                if kind == "positive" and len(over_xy):
+                    above = over_h[shapely.contains_xy(part, over_xy[:, 0], over_xy[:, 1])]
+                    height = max(height, float(np.nanmax(above))) if len(above) else height
                 out.append(Obstacle(shapely.orient_polygons(part), kind, round(height, 3), int(len(idx))))
     return tuple(out)
 
@@ -93,9 +101,12 @@ def coverage_cell(xy: np.ndarray, cell_m: float) -> float:
     return float(max(cell_m, np.sqrt(1.5 / density)))
 
 
-def coverage_polygon(cloud: PointCloud, cell_m: float) -> MultiPolygon:
-    """Cells where the laser returned at least one point."""
+def coverage_polygon(cloud: PointCloud, cell_m: float, labels: TerrainLabels | None = None) -> MultiPolygon:
+    """Cells where the laser returned at least one point; not counting overhead returns (a canopy
+    seen from below says nothing of the ground under it)."""
     xy = cloud.xyz_m[:, :2].astype(np.float64)
+    if labels is not None and len(labels.labels) == len(xy):
+        xy = xy[labels.labels != TerrainClass.OVERHEAD]
     xy = xy[np.all(np.isfinite(xy), axis=1)]
     grid = Grid.covering(xy, coverage_cell(xy, cell_m))
     return mask_to_polygon(grid.count(xy) > 0, grid)
@@ -107,7 +118,7 @@ def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig,
     by `grow_m` (half the vehicle's width) and only the parts reachable from the path `reach_from`
     (N, 2): ground the vehicle cannot get to, a sunken court, the far side of a wall, is not navigable."""
     obstacles = obstacle_polygons(cloud, labels, cfg)
-    coverage = coverage_polygon(cloud, cfg.coverage_cell_m)
+    coverage = coverage_polygon(cloud, cfg.coverage_cell_m, labels)
     blocked = shapely.union_all([o.polygon for o in obstacles]) if obstacles else None
     if blocked is not None and grow_m > 0:
         blocked = blocked.buffer(grow_m, quad_segs=4)

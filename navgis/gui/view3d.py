@@ -22,6 +22,7 @@ COLOURS = {  # RGBA per class, as the 2D map and the exports
     TerrainClass.OBSTACLE: (220, 30, 30, 230),
     TerrainClass.NEGATIVE: (140, 0, 140, 230),
     TerrainClass.TRANSIENT: (240, 190, 0, 200),
+    TerrainClass.OVERHEAD: (90, 160, 230, 160),
 }
 
 

@@ -42,6 +42,7 @@ class TerrainClass(IntEnum):
     OBSTACLE = 2
     NEGATIVE = 3
     TRANSIENT = 4
+    OVERHEAD = 5   # above the vehicle's height over the ground (a canopy, a roof): it passes under
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,7 +5,9 @@ surface (SMRF-style, progressive windows), which keeps planes and ramps intact a
 anything narrower than the window. A point more than `max_step_m` above the ground is a
 positive obstacle. A cell whose ground lies more than `max_step_m` below the closing of the
 ground (a pit floor, a step down, a drop-off) is negative. A cell whose ground is steeper than
-`max_slope_deg` is an obstacle too.
+`max_slope_deg` is an obstacle too. A return higher above the ground than the vehicle is tall is
+overhead (a canopy, a roof over a walkway): the vehicle passes under it, and only what is below
+that height stops it (a barrier arm at 1 m does).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from . import morphology
 
 # numba freezes module-level ints at compile time: the classes as plain ints, one source of truth
 _GROUND, _OBSTACLE, _NEGATIVE = int(TerrainClass.GROUND), int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE)
+_OVERHEAD = int(TerrainClass.OVERHEAD)
 CELL_M = 0.2
 WINDOWS_M = (0.6, 1.2, 2.4)
 SLOPE_ALLOWANCE = 0.15  # SMRF's default slope: how far non-planar ground may rise within a window
@@ -106,7 +109,7 @@ def _cell_classes(ground, closing, observed, max_step, tan_slope, cell):  # prag
 
 
 @njit(cache=True, nogil=True)
-def _classify(xyz, cells, ground, below, code, max_step):  # pragma: no cover - numba
+def _classify(xyz, cells, ground, below, code, max_step, vehicle_height):  # pragma: no cover - numba
     n = xyz.shape[0]
     labels = np.zeros(n, dtype=np.uint8)           # UNKNOWN (0) where not finite
     height = np.full(n, np.float32(np.nan))
@@ -116,7 +119,10 @@ def _classify(xyz, cells, ground, below, code, max_step):  # pragma: no cover - 
             continue
         h = xyz[k, 2] - ground[c]
         kind = code[c]
-        if h > max_step or kind == 1:
+        if h > vehicle_height and h > max_step:
+            labels[k] = _OVERHEAD
+            height[k] = h
+        elif h > max_step or kind == 1:
             labels[k] = _OBSTACLE
             height[k] = h
         elif kind == 2:
@@ -129,9 +135,10 @@ def _classify(xyz, cells, ground, below, code, max_step):  # pragma: no cover - 
 
 
 def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_m: float = CELL_M,
-               windows_m: tuple[float, ...] = WINDOWS_M) -> TerrainLabels:
+               windows_m: tuple[float, ...] = WINDOWS_M, vehicle_height_m: float = np.inf) -> TerrainLabels:
     """`cell_m`/`windows_m`: 0.2 m and up to 2.4 m for a car's laser; an airborne survey (roofs of
-    20 m) wants about 1 m cells and windows up to the largest building."""
+    20 m) wants about 1 m cells and windows up to the largest building. `vehicle_height_m`: returns
+    higher above the ground are overhead (inf: none is)."""
     if len(cloud) == 0:
         return TerrainLabels(np.zeros(0, np.uint8), "grid", np.zeros(0, np.float32))
     cells, zmin = _bin_lowest(cloud.xyz_m, float(cell_m), 1)
@@ -152,5 +159,5 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     code = _cell_classes(ground, closing, observed, float(max_step_m), float(np.tan(np.deg2rad(max_slope_deg))),
                          float(cell_m))
     labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), (ground - closing).ravel(),
-                               code.ravel(), float(max_step_m))
+                               code.ravel(), float(max_step_m), float(vehicle_height_m))
     return TerrainLabels(labels, "grid", height)
