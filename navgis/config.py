@@ -83,10 +83,18 @@ class AccumulationConfig(_Section):
 
 
 class VehicleConfig(_Section):
+    @model_validator(mode="before")
+    @classmethod
+    def _retired_keys(cls, data: Any) -> Any:
+        """`clearance_m` was read by nothing (the body's clearance between the wheels is not modelled:
+        a step the wheels climb, max_step_m, is what stops the vehicle); files that still carry it load."""
+        if isinstance(data, dict) and "clearance_m" in data:
+            data = {k: v for k, v in data.items() if k != "clearance_m"}
+        return data
+
     max_step_m: float = Field(0.15, gt=0, le=2, description="Highest step the vehicle can climb; higher (or deeper) is an obstacle.")
     max_slope_deg: float = Field(15.0, gt=0, lt=90, description="Steepest slope the vehicle can drive.")
     width_m: float = Field(0.5, gt=0, le=10, description="Vehicle width; obstacles are grown by half of it.")
-    clearance_m: float = Field(0.1, ge=0, le=2, description="Ground clearance of the vehicle body.")
     height_m: float = Field(1.2, gt=0, le=10, description="Height of the vehicle (grid terrain): returns higher than this "
                                                          "above the local ground (a tree canopy, a covered walkway's "
                                                          "roof, a building on pilotis) are overhead, not obstacles, as "

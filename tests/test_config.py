@@ -52,3 +52,13 @@ def test_dump_reads_back_to_the_same_config(tmp_path):
     p = tmp_path / "dump.toml"
     p.write_text(text)
     assert load_config(p) == c
+
+
+def test_the_retired_clearance_key_is_gone_but_old_files_still_load(tmp_path):
+    """vehicle.clearance_m did nothing; it is no longer a key, and a project that has it loads."""
+    from navgis.config import NavgisConfig, load_config
+
+    assert "clearance_m" not in NavgisConfig().vehicle.model_dump()
+    old = tmp_path / "old.toml"
+    old.write_text("[vehicle]\nclearance_m = 0.1\nmax_step_m = 0.12\n")
+    assert load_config(old).vehicle.max_step_m == 0.12
