@@ -136,7 +136,10 @@ def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Las
     5 cm cell keeps stopping beams stays, whatever the coarse scale says.
     """
     lab = labels.labels
-    obstacle = np.flatnonzero(lab == TerrainClass.OBSTACLE)
+    # Overhead returns (above the vehicle) are weighed with the obstacles, as the top of a cell's
+    # band, but only obstacle points are relabelled: a person's head counts towards seeing them
+    # walk away (without it the open scene kept 0.33 m2 more of people), a canopy stays overhead.
+    obstacle = np.flatnonzero((lab == TerrainClass.OBSTACLE) | (lab == TerrainClass.OVERHEAD))
     usable = [(s, m, k) for s, m, k in lasers if s is not None and m is not None and len(s)]
     if len(obstacle) == 0 or labels.height_above_ground_m is None or not usable or len(trajectory) < 2:
         return labels
@@ -149,6 +152,7 @@ def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Las
         fp, fh, finv = _evidence(p[moved], ground[moved], max_step_m, FINE_CELL_M, sources)
         static = ((fh >= 2) & (fp <= ratio * fh))[finv]
         moved[np.flatnonzero(moved)[static]] = False
+    moved &= lab[obstacle] == TerrainClass.OBSTACLE
     if not moved.any():
         return labels
     out = lab.copy()
