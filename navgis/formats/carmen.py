@@ -49,6 +49,8 @@ def _seconds_ns(text: str) -> int:
         raise ValueError(f"timestamp {text!r} is not a number") from None
     if not value.is_finite():
         raise ValueError(f"timestamp {text!r} is not a number")
+    if abs(value) > 9e9:   # past the year 2255, or a damaged digit: no int64 of nanoseconds holds it
+        raise ValueError(f"timestamp {text!r} is out of range (expected seconds, e.g. 1134865053.892)")
     return int((value * 1_000_000_000).to_integral_value(ROUND_HALF_EVEN))
 
 
@@ -69,16 +71,27 @@ def _floats(tokens: list[str], what: str) -> np.ndarray:
         raise ValueError(f"{what}: a value is not a number") from None
 
 
+def _num(params: dict[str, str], key: str, default: float, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """A numeric PARAM, or `default` where the log has none or a value that is no finite number in [lo, hi]
+    (a damaged line must not stop the log from being read)."""
+    try:
+        v = float(params[key])
+    except (KeyError, ValueError):
+        return default
+    return v if math.isfinite(v) and lo <= v <= hi else default
+
+
 def _spec_for(kind: str, n: int, geometry: tuple[float, float, float, float] | None, params: dict[str, str]) -> LaserSpec:
     if geometry is not None:
         start, fov, res, max_range = geometry
         inc = res if res > 0 else fov / max(n - 1, 1)
     else:
         side = "front" if kind in ("FLASER",) else "rear"
-        fov = math.radians(float(params.get(f"robot_{side}_laser_fov", params.get("laser_front_laser_fov", 180.0))))
+        fov = math.radians(_num(params, f"robot_{side}_laser_fov", _num(params, "laser_front_laser_fov", 180.0, 1, 360), 1, 360))
         inc = fov / n if n % 2 == 0 else fov / max(n - 1, 1)  # 180 readings: 1 degree each; 181: both ends included
         start = -fov / 2
-        max_range = float(params.get(f"laser_{side}_laser_max_range", params.get("robot_front_laser_max", SICK_MAX_RANGE_M)))
+        max_range = _num(params, f"laser_{side}_laser_max_range",
+                         _num(params, "robot_front_laser_max", SICK_MAX_RANGE_M, 0.1, 1000), 0.1, 1000)
     return LaserSpec(model=f"CARMEN {kind}", angle_min_rad=float(start), angle_increment_rad=float(inc), beam_count=n,
                      range_min_m=0.0, range_max_m=float(max_range), scan_period_s=0.0, time_increment_s=0.0,
                      range_sigma_m=0.01)
@@ -206,12 +219,13 @@ def read_carmen(path: str | Path) -> Survey:
             stream.stamps = [stream.stamps[k] for k in keep]
         spec = _spec_for(kinds[sensor], len(stream.rows[0]), stream.geometry, params)
         ns, order = _to_ns(stream.stamps, f"{sensor} laser", warnings)
-        ranges = np.stack(stream.rows)[order].astype(np.float32)
+        with np.errstate(over="ignore"):   # a damaged range past float32 is inf: beyond max range, no return
+            ranges = np.stack(stream.rows)[order].astype(np.float32)
         ranges[ranges >= spec.range_max_m - 1e-6] = np.inf
         ranges[ranges <= 0] = np.nan
         if horizontal is None:
             horizontal = LaserScans("horizontal", spec, ns[order], ranges)
-            offset = float(params.get(f"robot_{sensor}laser_offset", 0.0))
+            offset = _num(params, f"robot_{sensor}laser_offset", 0.0, -10, 10)
             yaw = math.pi if sensor == "rear" else 0.0
             rig_h = LaserMount("horizontal", spec, mount_matrix((offset, 0.0, 0.0), (0.0, 0.0, yaw)))
         else:
@@ -258,11 +272,7 @@ def _cadence_s(stamps: list[int | None], steps_m: np.ndarray, params: dict[str, 
     small = d[(d > 1e-4) & (d < 1.0)]
     if len(small) >= 5:
         return float(np.median(small)), f"the clock's own steps where it ran ({len(small)} of them)"
-    vmax = params.get("robot_max_t_vel")
-    try:
-        v = float(vmax) if vmax is not None else 0.0
-    except ValueError:
-        v = 0.0
+    v = _num(params, "robot_max_t_vel", 0.0, 0.0, 100.0)
     moving = steps_m[steps_m > 1e-4]
     if v > 0 and len(moving):
         return float(np.percentile(moving, 95) / v), f"the 95th percentile odometry step at robot_max_t_vel {v:g} m/s"
@@ -307,7 +317,7 @@ def _file_order_clock(lasers: dict[str, _Stream], odom_t: list[int | None], odom
                         f"(from {why})")
         return
     for st in lasers.values():
-        period = float(params.get("laser_front_laser_period", 0.2) or 0.2)
+        period = _num(params, "laser_front_laser_period", 0.2, 1e-3, 10.0)
         st.stamps = [int(round(k * period * 1e9)) for k in range(len(st.stamps))]
     warnings.append("clock: the log's timestamps cannot order it; scans spaced 0.2 s apart in file order")
 

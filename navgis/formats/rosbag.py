@@ -9,6 +9,8 @@ laser and says how to give its mount.
 
 from __future__ import annotations
 
+import struct
+
 from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -101,7 +103,8 @@ def _bare_mcap(path: Path) -> Iterator[tuple[str, str, int, Any]]:
     channels: dict[int, tuple[str, str]] = {}
     with open(path, "rb") as f:
         try:
-            for rec in StreamReader(f).records:
+            # record_size_limit: a damaged length field must not make the reader allocate gigabytes
+            for rec in StreamReader(f, record_size_limit=max(path.stat().st_size, 1)).records:
                 if isinstance(rec, Schema):
                     schemas[rec.id] = rec.name
                 elif isinstance(rec, Channel):
@@ -109,9 +112,14 @@ def _bare_mcap(path: Path) -> Iterator[tuple[str, str, int, Any]]:
                 elif isinstance(rec, Message):
                     topic, typename = channels.get(rec.channel_id, ("", ""))
                     if _role_type(typename):
-                        yield topic, typename, rec.log_time, store.deserialize_cdr(rec.data, typename)
-        except McapError as err:
-            raise FormatError(f"{path}: not a readable MCAP file ({type(err).__name__}: {err})") from None
+                        try:
+                            msg = store.deserialize_cdr(rec.data, typename)
+                        except Exception as err:  # rosbags raises assorted errors on a bad payload
+                            raise FormatError(f"{path}: message on {topic} at t={rec.log_time} ns does not decode "
+                                              f"as {typename}: {str(err)[:120]}") from None
+                        yield topic, typename, rec.log_time, msg
+        except (McapError, ValueError, KeyError, EOFError, OverflowError, IndexError, struct.error) as err:  # damage
+            raise FormatError(f"{path}: not a readable MCAP file ({type(err).__name__}: {str(err)[:160]})") from None
 
 
 def _collect(path: Path, damage: list[str] | None = None) -> _Collected:

@@ -127,7 +127,7 @@ def _records(path: Path, damage: list[str]) -> Iterator[Any]:
     from mcap.records import Chunk
     from mcap.stream_reader import breakup_chunk
 
-    bad = (McapError, zstandard.ZstdError, ValueError, KeyError, struct.error, EndOfFile)
+    bad = (McapError, zstandard.ZstdError, ValueError, KeyError, OverflowError, IndexError, struct.error, EndOfFile)
     yielded = 0
     with open(path, "rb") as f:
         # record_size_limit: a damaged length field must not make the reader allocate gigabytes
@@ -253,7 +253,10 @@ def read_survey(path: str | Path) -> Survey:
                 nmea_t.append(rt.stamp_of(msg))
                 nmea_s.append(msg.sentence)
             elif typename == rt.STRING and topic == rm.TOPIC_EVENTS:
-                events.append(json.loads(msg.data))
+                try:
+                    events.append(json.loads(msg.data))
+                except ValueError:
+                    damage.append(f"a capture event at t={rec.log_time} ns is not JSON: left out")
             elif typename == rt.ACKERMANN:
                 odo.append((rt.stamp_of(msg), msg.drive.speed, msg.drive.steering_angle))
             elif typename == rt.ODOMETRY:
@@ -263,10 +266,14 @@ def read_survey(path: str | Path) -> Survey:
                               msg.twist.twist.linear.x, msg.twist.twist.angular.z))
     if "navgis.rig" not in meta:
         raise FormatError(f"{p}: no navgis.rig metadata; not a navgis survey (import other recordings with the importers)")
-    rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
-    provenance = json.loads(meta.get("navgis.provenance", {}).get("json", "{}"))
-    if "navgis.capture" in meta:
-        provenance = {**provenance, "capture": json.loads(meta["navgis.capture"]["json"])}
+    try:
+        rig = Rig.from_dict(json.loads(meta["navgis.rig"]["json"]))
+        provenance = json.loads(meta.get("navgis.provenance", {}).get("json", "{}"))
+        if "navgis.capture" in meta:
+            provenance = {**provenance, "capture": json.loads(meta["navgis.capture"]["json"])}
+    except (ValueError, KeyError, TypeError, AttributeError) as err:   # JSONDecodeError is a ValueError
+        raise FormatError(f"{p}: the survey's rig or provenance metadata is damaged ({type(err).__name__}: "
+                          f"{str(err)[:120]}); the rig cannot be known, so the survey cannot be placed") from None
     if events:
         provenance = {**provenance, "capture_events": events}
     if damage:
