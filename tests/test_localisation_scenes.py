@@ -35,8 +35,11 @@ def test_every_scene_within_five_centimetres(scene, laps):
 def test_intel_log_against_its_corrected_trajectory(shared_data):
     """Real data (CARMEN, raw odometry): the Intel Research Lab's 45 minutes, 1-degree scans.
 
-    Measured: odometry alone 24 m, scan matching without loop closure 0.28 m, with them 0.12 m
-    (after an SE(2) alignment, as the SLAM benchmarks score it). The bounds leave room for the
+    Measured: odometry alone 24 m, scan matching with loop closures 0.12-0.13 m (after an SE(2)
+    alignment, as the SLAM benchmarks score it). Without loop closures 0.28 m before the turn
+    search (matcher.py), 0.82-0.90 m with it: the front end alone drifts a few degrees more over
+    500 m here, while the turn search took MIT CSAIL from 2.2 to 0.39 m and ACES from 0.053 to
+    0.041 m with the defaults (see the localisation issue's notes). The bounds leave room for the
     chaos of one changed float, not for a map that tears."""
     import sys
     from pathlib import Path
@@ -47,5 +50,5 @@ def test_intel_log_against_its_corrected_trajectory(shared_data):
     rows, at, ref, *_ = evaluate(shared_data / "carmen")
     ate = {name: se2_ate(p[at, :2], ref[:, :2]) for name, p, _, _ in rows}
     odometry, no_loops, loops = ate.values()
-    assert loops <= 0.2 and no_loops <= 0.6, ate
+    assert loops <= 0.2 and no_loops <= 1.0, ate
     assert loops < no_loops < odometry / 5, ate
