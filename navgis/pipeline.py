@@ -294,10 +294,8 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
         "config": json.dumps(result.config.model_dump(mode="json"), sort_keys=True),
     }
     t0, t1 = survey.time_span_ns()
-    if t1 >= t0 >= 946_684_800 * 10**9:   # a real clock (after 2000), not a log's relative one
-        import datetime
-
-        start = datetime.datetime.fromtimestamp(t0 * 1e-9, datetime.timezone.utc)
+    start = _calendar(t0)
+    if start is not None and t1 >= t0:
         meta["survey_start_utc"] = start.strftime("%Y-%m-%d %H:%M:%S")
         meta["survey_duration_s"] = f"{(t1 - t0) * 1e-9:.1f}"
     from .geometry.align import gps_residuals
@@ -317,14 +315,20 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
                            control_residuals_m=control_point_residuals(list(points), g))
 
 
-def survey_stamp(survey: Survey) -> str | None:
-    """When the survey ended, as ISO 8601 UTC; None for a clock that is not a calendar (a log from t = 0)."""
+def _calendar(t_ns: int):  # noqa: ANN202 - a datetime, imported here
+    """A stamp as a UTC datetime (to the millisecond); None for a clock that is not a calendar
+    (before 2000: a log's relative clock, from t = 0)."""
     from datetime import datetime, timezone
 
-    _, t1 = survey.time_span_ns()
-    if t1 < 946_684_800 * 10**9:  # before 2000: a relative clock, not a date
+    if t_ns < 946_684_800 * 10**9:
         return None
-    return datetime.fromtimestamp(t1 // 10**6 / 1e3, timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+    return datetime.fromtimestamp(t_ns // 10**6 / 1e3, timezone.utc)
+
+
+def survey_stamp(survey: Survey) -> str | None:
+    """When the survey ended, as ISO 8601 UTC; None for a clock that is not a calendar (a log from t = 0)."""
+    end = _calendar(survey.time_span_ns()[1])
+    return None if end is None else end.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
 
 
 def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,

@@ -241,8 +241,11 @@ def test_a_vehicle_passes_under_a_canopy_and_a_roof_lower_than_it_is_tall_but_no
     assert layers.navigable.intersection(arm).area / arm.area < 0.05     # 1 m: lower than either vehicle
     posts = [o for o in layers.obstacles if o.polygon.distance(shapely.Point(11.05, 4.05)) < 0.2]
     assert posts, "the walkway's posts stay obstacles"
-    overhead = labels.labels == TerrainClass.OVERHEAD
-    assert overhead.sum() > (6000 if passes else -1) and (passes or not overhead.any())
+    overhead = int(np.count_nonzero(labels.labels == TerrainClass.OVERHEAD))
+    if passes:
+        assert overhead > 6000   # the canopy's and the roof's returns
+    else:
+        assert overhead == 0     # nothing here is higher than a 3 m vehicle
 
 
 def test_overhead_returns_do_not_make_unseen_ground_navigable():

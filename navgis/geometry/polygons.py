@@ -56,9 +56,13 @@ def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConf
     out: list[Obstacle] = []
     # A wall's returns above the vehicle's height are overhead, but the wall is as high as its top:
     # an obstacle's height counts the overhead returns over its footprint too.
-    over = labels.labels == TerrainClass.OVERHEAD
+    # Sorted by x, so each obstacle tests only the overhead returns within its own x extent (an
+    # airborne cloud's canopy is millions of returns, a campus thousands of obstacles).
+    over = np.flatnonzero(labels.labels == TerrainClass.OVERHEAD)
     over_xy = cloud.xyz_m[over, :2].astype(np.float64)
     over_h = labels.height_above_ground_m[over] if labels.height_above_ground_m is not None else np.zeros(len(over_xy))
+    by_x = np.argsort(over_xy[:, 0], kind="stable")
+    over_xy, over_h = over_xy[by_x], over_h[by_x]
     for cls, kind in ((TerrainClass.OBSTACLE, "positive"), (TerrainClass.NEGATIVE, "negative")):
         sel = labels.labels == cls
         xy = cloud.xyz_m[sel, :2].astype(np.float64)
@@ -84,7 +88,11 @@ def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConf
                 hk = h[idx]
                 height = float(np.nanmax(hk)) if kind == "positive" else float(-np.nanmin(hk))
                 if kind == "positive" and len(over_xy):
-                    above = over_h[shapely.contains_xy(part, over_xy[:, 0], over_xy[:, 1])]
+                    x0, _, x1, _ = part.bounds
+                    lo = np.searchsorted(over_xy[:, 0], x0, side="left")
+                    hi = np.searchsorted(over_xy[:, 0], x1, side="right")
+                    near = over_xy[lo:hi]
+                    above = over_h[lo:hi][shapely.contains_xy(part, near[:, 0], near[:, 1])]
                     height = max(height, float(np.nanmax(above))) if len(above) else height
                 out.append(Obstacle(shapely.orient_polygons(part), kind, round(height, 3), int(len(idx))))
     return tuple(out)

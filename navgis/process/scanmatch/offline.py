@@ -288,8 +288,9 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         node_of_key = np.searchsorted(nodes, fe.key_index)
         node_of_key[nodes[np.minimum(node_of_key, len(nodes) - 1)] != fe.key_index] = -1
         found: list = []
-        for r in range(max(st.loops.rounds, 1)):
-            report_progress(0.85 + 0.07 * r / max(st.loops.rounds, 1))
+        rounds = max(st.loops.rounds, 1)
+        for r in range(rounds):
+            report_progress(0.85 + 0.07 * r / rounds)
             # the first round searches from the front end's poses, the next from the graph's,
             # where it moved a keyframe by more than half the search window
             only = None if r == 0 else _moved(fe.poses[fe.key_index], poses[fe.key_index], st.loops)
