@@ -18,6 +18,7 @@ test: install
 
 bench: install
 	QT_QPA_PLATFORM=offscreen $(BIN)/python -m pytest -m slow -q
+	$(BIN)/python tests/fuzzing.py --total 100000
 	$(BIN)/python tests/benchmarks/bench_pipeline.py
 	$(BIN)/python tests/benchmarks/bench_import.py
 	cd tests/benchmarks && ../../$(BIN)/python bench_export.py

@@ -1,75 +1,118 @@
-"""Damaged recordings: byte-level mutations of every recording format navgis reads (a flipped
-byte, a cut, bytes inserted or removed, as a bad block or a copy cut short leaves them) give a
-navgis error that names the file, or a survey; never a traceback. Seeded, so a failure repeats.
-The three defects this first found: a bare MCAP with a damaged string (UnicodeDecodeError), a
-survey whose rig JSON was damaged (JSONDecodeError), and a CARMEN PARAM or timestamp that is no
-number or no int64 of nanoseconds (ValueError, OverflowError)."""
+"""Damaged input: byte-level mutations of a real file of every format navgis reads (recordings, point
+clouds, configs, projects, control points), each read in a process of its own (tests/fuzzing.py).
+Every one must give a result or a navgis error that names the file: no internal error, no hang, no
+crash, and a peak memory below 2x the input's size + 200 MB. Seeded, so a failure repeats; the
+first inputs of each container are cuts at its chunk boundaries.
+
+Defects this found: a bare MCAP with a damaged string (UnicodeDecodeError), a survey whose rig JSON
+was damaged (JSONDecodeError), a CARMEN PARAM or timestamp that is no number or no int64 of
+nanoseconds (ValueError, OverflowError). The long campaign (100,000 inputs) is `make bench`."""
 
 from __future__ import annotations
 
-import bz2
-import random
+import json
+import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from navgis.errors import NavgisError
-from navgis.formats.detect import open_survey
+sys.path.insert(0, str(Path(__file__).parent))
+import fuzzing  # noqa: E402
 
-
-def mutate(data: bytes, rng: random.Random) -> bytes:
-    b = bytearray(data)
-    for _ in range(rng.choice([1, 2, 5, 20])):
-        i = rng.randrange(len(b)) if b else 0
-        op = rng.random()
-        if op < 0.5 and b:
-            b[i] = rng.randrange(256)
-        elif op < 0.7:
-            del b[i:i + rng.randrange(1, 64)]
-        elif op < 0.85:
-            b[i:i] = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 16)))
-        else:
-            del b[i:]
-    return bytes(b)
+NAMES = ["survey.mcap", "ros1.bag", "bare.mcap", "ros2.db3", "log.clf", "gps.nmea", "cloud-ascii.pcd",
+         "cloud-binary.pcd", "cloud.ply", "cloud.las", "cloud.laz", "cloud.xyz", "config.toml", "project.toml",
+         "points.csv"]
 
 
 @pytest.fixture(scope="module")
-def seeds(tmp_path_factory, shared_data) -> dict[str, bytes]:
-    from navgis.formats.rosbag import write_bag
-    from navgis.formats.survey_mcap import write_survey
-    from navgis.sim.simulate import SimOptions, simulate
-
+def seeds_dir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("fuzz-seeds")
-    s, _ = simulate(SimOptions(scene="plaza", seed=1, duration_s=2.0))
-    out = {"survey.mcap": write_survey(s, d / "s.mcap").read_bytes(),
-           "ros1.bag": write_bag(s, d / "b1.bag", "ros1").read_bytes(),
-           "bare.mcap": next(write_bag(s, d / "b2", "mcap").glob("*.mcap")).read_bytes()}
-    out["log.clf"] = b"".join(bz2.open(shared_data / "carmen" / "intel.clf.bz2").readlines()[:300])
-    out["gps.nmea"] = sorted((shared_data).rglob("*.log"))[0].read_bytes()[:20000]
-    return out
+    fuzzing.make_seeds(d)
+    return d
 
 
-def _fuzz(seeds: dict[str, bytes], name: str, n: int, seed: int, tmp_path: Path) -> None:
-    rng = random.Random(seed)
-    target = tmp_path / f"m_{name}"
-    for k in range(n):
-        target.write_bytes(mutate(seeds[name], rng))
-        try:
-            open_survey(target)
-        except NavgisError as err:
-            assert str(target) in str(err) or target.name in str(err), f"mutation {k}: {err}"
-        except Exception as err:  # noqa: BLE001 - what the test is for
-            raise AssertionError(f"{name}, seed {seed}, mutation {k}: {type(err).__name__}: {err}") from None
+def _check(seeds_dir: Path, name: str, n: int, seed: int) -> None:
+    if not any(seeds_dir.rglob(name)):
+        pytest.skip(f"{name}: its seed comes from the shared data folder, which is absent")
+    res = fuzzing.campaign(seeds_dir, name, n, seed)
+    assert sum(res["counts"].values()) == n
+    assert not res["failures"], "\n".join(res["failures"])
 
 
-@pytest.mark.parametrize("name, n", [("survey.mcap", 150), ("log.clf", 150), ("ros1.bag", 40), ("bare.mcap", 60),
-                                     ("gps.nmea", 60)])
-def test_mutated_recordings_give_a_navgis_error_or_a_survey(seeds, name, n, tmp_path):
-    _fuzz(seeds, name, n, 0, tmp_path)
+def test_the_seeds_read_whole(seeds_dir):
+    """The campaign means something only if the unmutated files are read."""
+    read = fuzzing.readers()
+    for name in NAMES:
+        found = list(seeds_dir.rglob(name))
+        if found:
+            assert fuzzing.run_one(read[name], found[0], 60.0)[0] == "ok", name
+
+
+def test_the_isolation_sees_what_it_must():
+    """A hang, a crash and a 300 MB allocation are each seen as such."""
+    import numpy as np
+
+    def big(_):
+        return np.ones(300 * 2**20 // 8).sum()
+
+    def hang(_):
+        import time
+        time.sleep(30)
+
+    def crash(_):
+        import os
+        os.kill(os.getpid(), 11)
+
+    p = Path("unused")
+    assert fuzzing.run_one(big, p, 30.0)[1] > 290 * 2**20
+    assert fuzzing.run_one(hang, p, 0.5)[0] == "hang"
+    assert fuzzing.run_one(crash, p, 30.0)[0] == "crash: signal 11"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_mutated_inputs_give_a_navgis_error_or_a_result(seeds_dir, name):
+    _check(seeds_dir, name, 40, 0)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["survey.mcap", "log.clf", "ros1.bag", "bare.mcap", "gps.nmea"])
-def test_many_more_mutated_recordings(seeds, name, tmp_path):
+@pytest.mark.parametrize("name", NAMES)
+def test_many_more_mutated_inputs(seeds_dir, name):
     for seed in range(1, 6):
-        _fuzz(seeds, name, 400, seed, tmp_path)
+        _check(seeds_dir, name, 140, seed)
+
+
+_SECTIONS = ["localisation", "terrain", "vehicle", "georef", "export", "polygons", "accumulation", "rig", "imports", "x"]
+_KEYS = ["method", "width_m", "max_step_m", "height_m", "cell_m", "min_range_m", "max_range_m", "gamma_deg",
+         "control_points", "crs", "xyz_m", "scan_matching", "unknown_key"]
+_values = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
+                       lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=3),
+                       max_leaves=8)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.sampled_from(_SECTIONS), st.dictionaries(st.sampled_from(_KEYS), _values, max_size=4),
+                       max_size=4))
+def test_any_config_structure_gives_a_config_or_a_config_error(table):
+    """Structure, not bytes: any nesting and any types of value under real and made-up keys."""
+    from navgis.config import config_from_dict
+    from navgis.errors import ConfigError
+
+    try:
+        config_from_dict(json.loads(json.dumps(table, allow_nan=True)), "fuzzed")
+    except ConfigError as err:
+        assert "fuzzed" in str(err) and len(str(err).splitlines()) <= 4
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(["vehicle.width_m", "terrain.method", "georef.control_points", "export.crs", "a.b.c", "vehicle"]),
+       st.text(max_size=60))
+def test_any_set_value_gives_a_config_or_a_config_error(key, raw):
+    from navgis.config import load_config
+    from navgis.errors import ConfigError
+
+    try:
+        load_config(None, [f"{key}={raw}"])
+    except ConfigError as err:
+        assert (key.split(".")[0] in str(err) or "--set" in str(err)) and len(str(err).splitlines()) <= 4

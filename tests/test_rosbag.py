@@ -188,3 +188,57 @@ def test_a_ros1_bag_cut_short_gives_back_its_whole_chunks(three_bags, tmp_path, 
     assert np.array_equal(got.horizontal.stamp_ns, whole.horizontal.stamp_ns[:k])
     assert np.array_equal(np.nan_to_num(got.horizontal.ranges_m), np.nan_to_num(whole.horizontal.ranges_m[:k]))
     assert any("index is missing" in w and "rosbag reindex" in w for w in health_report(got)["warnings"])
+
+
+def _ros2_copy(paths, tmp_path, name):
+    bag = tmp_path / name
+    shutil.copytree(paths["sqlite3"], bag)
+    return bag, next(bag.glob("*.db3"))
+
+
+@pytest.mark.parametrize("damage", ["cut 1 page", "cut half", "zeroed pages"])
+def test_a_damaged_ros2_sqlite_bag_gives_back_its_readable_rows(three_bags, tmp_path, damage):
+    """SQLite refused these whole ("database disk image is malformed"): now every readable row is read,
+    in order, identical to the intact bag's, and `navgis info` says what was salvaged."""
+    from navgis.health import health_report
+
+    _, paths = three_bags
+    bag, db3 = _ros2_copy(paths, tmp_path, "damaged")
+    data = bytearray(db3.read_bytes())
+    n = len(data)
+    if damage == "cut 1 page":
+        data = data[:-4096]
+    elif damage == "cut half":
+        data = data[: n // 2]
+    else:
+        data[n // 2: n // 2 + 3 * 4096] = bytes(3 * 4096)
+    db3.write_bytes(bytes(data))
+    with pytest.raises(Exception, match="malformed"):  # what rosbags (SQLite) says of it
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([bag]) as r:
+            list(r.messages())
+    whole, got = read_bag(paths["sqlite3"]), read_bag(bag)
+    k = len(got.horizontal)
+    lost = {"cut 1 page": 3, "cut half": len(whole.horizontal) // 2 + 10, "zeroed pages": 10}[damage]
+    assert len(whole.horizontal) - lost <= k < len(whole.horizontal)
+    kept = np.isin(whole.horizontal.stamp_ns, got.horizontal.stamp_ns)
+    assert kept.sum() == k  # every scan read back is one of the bag's, whole
+    assert np.array_equal(np.nan_to_num(got.horizontal.ranges_m), np.nan_to_num(whole.horizontal.ranges_m[kept]))
+    said = [w for w in health_report(got)["warnings"] if "is damaged: salvaged" in w]
+    assert len(said) == 1 and "UTC" in said[0]
+    assert ("cut short" in said[0]) == (damage != "zeroed pages")
+
+
+def test_a_ros2_bag_folder_without_metadata_is_read_from_its_db3(three_bags, tmp_path):
+    """A recorder killed before it closed writes no metadata.yaml: the .db3 holds everything."""
+    _, paths = three_bags
+    bag, _ = _ros2_copy(paths, tmp_path, "unclosed")
+    (bag / "metadata.yaml").unlink()
+    got, whole = open_survey(bag), read_bag(paths["sqlite3"])
+    assert values_equal(got.horizontal, whole.horizontal) and values_equal(got.gps, whole.gps)
+    assert any("no metadata.yaml" in w and "ros2 bag reindex" in w for w in got.provenance["warnings"])
+    empty = tmp_path / "empty-folder"
+    empty.mkdir()
+    with pytest.raises(FormatError, match="without metadata.yaml or a .db3"):
+        open_survey(empty)

@@ -70,11 +70,11 @@ def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
 
     p = regular_file(path, "a survey (.mcap, .bag, a ROS 2 bag folder, a CARMEN or NMEA log)")
     if p.is_dir():
-        if (p / "metadata.yaml").exists():
+        if (p / "metadata.yaml").exists() or any(p.glob("*.db3")):
             from .rosbag import read_bag
 
             return read_bag(p, config)
-        raise FormatError(f"{p}: a folder without metadata.yaml; expected a ROS 2 bag folder or a survey file")
+        raise FormatError(f"{p}: a folder without metadata.yaml or a .db3 file; expected a ROS 2 bag folder or a survey file")
     if p.suffix.lower() in CLOUD_SUFFIXES:
         raise FormatError(f"{p}: a point cloud, not a survey; it has no trajectory or GPS to process")
     with open(p, "rb") as f:

@@ -6,6 +6,7 @@ A cloud read this way skips localisation and accumulation. There is no sensor or
 
 from __future__ import annotations
 
+import struct
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,22 +52,18 @@ def read_cloud(path: str | Path) -> ImportedCloud:
     classes = None
     unit_m = 1.0
     if suffix in (".las", ".laz"):
-        import laspy
-
-        try:
-            las = laspy.read(p)
-        except (laspy.errors.LaspyException, OSError, ValueError) as err:
-            raise FormatError(f"{p}: not a readable LAS/LAZ file: {err}") from None
-        xyz = np.column_stack([las.x, las.y, las.z])
-        parsed = las.header.parse_crs()
-        crs = parsed.to_wkt() if parsed is not None else None
-        if parsed is not None and parsed.axis_info:
-            unit_m = float(parsed.axis_info[0].unit_conversion_factor)
-        classes = np.asarray(las.classification, dtype=np.uint8)
+        xyz, crs, unit_m, classes = _read_las(p)
     elif suffix in (".pcd", ".ply"):
         import open3d as o3d
 
-        pc = o3d.io.read_point_cloud(str(p))
+        problem = _pcd_ply_header_problem(p, suffix)
+        if problem:
+            raise FormatError(f"{p}: not a readable {suffix[1:].upper()} file: {problem}")
+        try:
+            with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+                pc = o3d.io.read_point_cloud(str(p))
+        except MemoryError:
+            raise FormatError(f"{p}: its header asks for more points than memory holds: damaged?") from None
         xyz = np.asarray(pc.points)
         if len(xyz) == 0:
             raise FormatError(f"{p}: no points (not a {suffix[1:].upper()} file, or an empty one)")
@@ -86,6 +83,143 @@ def read_cloud(path: str | Path) -> ImportedCloud:
     if classes is not None:
         classes = classes[finite]
     return ImportedCloud(cloud, crs, classes, offset, p.name, unit_m)
+
+
+# A LAZ file holds its points in a tenth to a twentieth of their size; a header that claims 200x its file
+# is damaged, and believing it makes the decompressor allocate (and abort on) what is not there.
+LAZ_MAX_RATIO = 200
+
+
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+              "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _pcd_ply_header_problem(p: Path, suffix: str) -> str | None:
+    """A point count the file cannot hold, read by hand from the text header before open3d allocates it
+    (open3d sizes its arrays by the header and dies of std::bad_alloc on a damaged count)."""
+    size = p.stat().st_size
+    with open(p, "rb") as f:
+        head = f.read(4096).split(b"\n")
+    words = [line.split() for line in head[:-1]]
+    points = row = 0
+    binary = compressed = False
+    if suffix == ".pcd":
+        fields = {w[0].upper(): w[1:] for w in words if w and not w[0].startswith(b"#")}
+        try:
+            points = int(fields.get(b"POINTS", [b"0"])[0])
+            row = sum(int(a) * int(b) for a, b in zip(fields.get(b"SIZE", []), fields.get(b"COUNT", [])))
+        except ValueError:
+            return "its header's POINTS, SIZE or COUNT is not a number"
+        data = fields.get(b"DATA", [b"ascii"])[0].lower()
+        binary, compressed = data.startswith(b"binary"), data == b"binary_compressed"
+    else:
+        binary = any(w[:2] == [b"format", b"binary_little_endian"] or w[:2] == [b"format", b"binary_big_endian"]
+                     for w in words)
+        in_vertex = False
+        for w in words:
+            if w[:1] == [b"element"] and len(w) >= 3:
+                in_vertex = w[1] == b"vertex"
+                if in_vertex:
+                    try:
+                        points = int(w[2])
+                    except ValueError:
+                        return "its vertex count is not a number"
+            elif w[:1] == [b"property"] and in_vertex and len(w) >= 3:
+                row += _PLY_SIZES.get(w[1].decode("ascii", "replace"), 1)
+    if points < 0:
+        return f"a negative point count ({points})"
+    # at least 2 bytes a point in text ("0\n"); binary rows exactly; LZF compresses no better than ~1/200
+    need = points * max(row, 1) / (200 if compressed else 1) if binary else points * 2
+    if need > size:
+        return f"its header says {points:,} points, which a {size:,}-byte file cannot hold"
+    return None
+
+
+def _las_header_problem(p: Path) -> str | None:
+    """What is wrong with a LAS/LAZ header's counts, read by hand before laspy does: laspy loops over the
+    record counts it reads (a damaged count of 2^32 VLRs spins for hours on an empty stream)."""
+    size = p.stat().st_size
+    with open(p, "rb") as f:
+        head = f.read(247)
+    if len(head) < 227 or head[:4] != b"LASF":
+        return "no LAS header (it starts with neither LASF nor 227 header bytes)"
+    (points_at,) = struct.unpack_from("<I", head, 96)
+    (n_vlr,) = struct.unpack_from("<I", head, 100)
+    if not 227 <= points_at <= size:
+        return f"its point data offset {points_at:,} is outside the {size:,}-byte file"
+    if n_vlr * 54 > points_at:  # a VLR header is 54 bytes, and they all come before the points
+        return f"its header says {n_vlr:,} VLRs, which cannot fit before its points at byte {points_at:,}"
+    if head[24:26] >= b"\x01\x04" and len(head) == 247:
+        first_evlr, n_evlr = struct.unpack_from("<QI", head, 235)
+        if n_evlr and (first_evlr > size or n_evlr * 60 > size - first_evlr):
+            return f"its header says {n_evlr:,} extended VLRs from byte {first_evlr:,} of a {size:,}-byte file"
+    return None
+
+
+def _laz_chunk_table_problem(p: Path, points_at: int) -> str | None:
+    """What is wrong with a LAZ file's chunk table, read by hand before the decompressor does.
+
+    LASzip puts an int64 offset of its chunk table at the start of the point data (or, as -1, in the file's
+    last 8 bytes); there the table starts with a uint32 version and a uint32 chunk count. The Rust
+    decompressor allocates that many entries before it reads one, and aborts the whole process (no Python
+    exception) when a damaged count asks for gigabytes: so the count is checked against the file first."""
+    size = p.stat().st_size
+    with open(p, "rb") as f:
+        f.seek(points_at)
+        raw = f.read(8)
+        if len(raw) < 8:
+            return "its point data is missing"
+        (at,) = struct.unpack("<q", raw)
+        if at == -1:
+            f.seek(max(size - 8, 0))
+            (at,) = struct.unpack("<q", f.read(8).rjust(8, b"\0"))
+        if not points_at + 8 <= at <= size - 8:
+            return f"its chunk table offset {at:,} is outside the file"
+        f.seek(at)
+        _, chunks = struct.unpack("<II", f.read(8))
+    if chunks > size - points_at:
+        return f"its chunk table says {chunks:,} chunks in a {size:,}-byte file"
+    return None
+
+
+def _read_las(p: Path) -> tuple[np.ndarray, str | None, float, np.ndarray]:
+    import laspy
+    from pyproj.exceptions import CRSError
+
+    problem = _las_header_problem(p)
+    if problem:
+        raise FormatError(f"{p}: not a readable LAS/LAZ file: {problem}")
+    try:
+        with laspy.open(p) as reader:
+            h = reader.header
+            need, have = h.point_count * h.point_format.size, p.stat().st_size - h.offset_to_point_data
+            if h.are_points_compressed and need > LAZ_MAX_RATIO * max(have, 1):
+                raise FormatError(f"{p}: its header says {h.point_count:,} points, more than {have:,} bytes of LAZ can "
+                                  "hold: the header is damaged")
+            problem = _laz_chunk_table_problem(p, h.offset_to_point_data) if h.are_points_compressed else None
+            if problem:
+                raise FormatError(f"{p}: a damaged LAZ file: {problem}")
+            if not h.are_points_compressed and need > have:
+                raise FormatError(f"{p}: its header says {h.point_count:,} points ({need:,} bytes) but the file holds "
+                                  f"{max(have, 0):,} bytes of points: cut short or damaged")
+            # in pieces, so that no single allocation is sized by a damaged count
+            parts = [(np.column_stack([c.x, c.y, c.z]), np.asarray(c.classification, dtype=np.uint8))
+                     for c in reader.chunk_iterator(1_000_000)]
+            try:
+                parsed = h.parse_crs()
+            except CRSError as err:
+                raise FormatError(f"{p}: its CRS record is damaged ({str(err)[:80]})") from None
+    except FormatError:
+        raise
+    except Exception as err:  # noqa: BLE001 - laspy and its LAZ backend (lazrs) raise assorted errors on damage
+        raise FormatError(f"{p}: not a readable LAS/LAZ file: {type(err).__name__}: {str(err)[:160]}") from None
+    if not parts:
+        raise FormatError(f"{p}: no points")
+    xyz = np.concatenate([a for a, _ in parts])
+    classes = np.concatenate([c for _, c in parts])
+    crs = parsed.to_wkt() if parsed is not None else None
+    unit_m = float(parsed.axis_info[0].unit_conversion_factor) if parsed is not None and parsed.axis_info else 1.0
+    return xyz, crs, unit_m, classes
 
 
 def cloud_georeference(c: ImportedCloud) -> Georeference | None:

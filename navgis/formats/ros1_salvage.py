@@ -79,7 +79,7 @@ def salvage(path: Path, wanted, damage: list[str]) -> Iterator[tuple[str, str, i
         chunks += 1
         for f, payload, _ in _records(raw, len(raw)):
             op = f.get("op", b"\x00")[:1]
-            if op == bytes([OP_CONN]):
+            if op == bytes([OP_CONN]) and len(f.get("conn", b"")) == 4:
                 cid = struct.unpack("<I", f["conn"])[0]
                 info = _fields(payload)
                 typename = _ros2_name(info.get("type", b"").decode("ascii", "replace"))
@@ -90,7 +90,7 @@ def salvage(path: Path, wanted, damage: list[str]) -> Iterator[tuple[str, str, i
                                                           typename))
                     except Exception:  # noqa: BLE001 - a definition rosbags cannot parse: its messages are skipped
                         pass
-            elif op == bytes([OP_MSG]) and "conn" in f and "time" in f:
+            elif op == bytes([OP_MSG]) and len(f.get("conn", b"")) == 4 and len(f.get("time", b"")) == 8:
                 topic, typename = conns.get(struct.unpack("<I", f["conn"])[0], ("", ""))
                 if not wanted(typename) or typename not in store.types:
                     continue

@@ -57,36 +57,66 @@ def _matrix(t: Any) -> np.ndarray:
 
 def _messages(path: Path, damage: list[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
     """(topic, ROS 2 type name, log time ns, message) for every message the typestore can decode;
-    a ROS 1 bag whose index is gone (cut short) gives its whole chunks, said in `damage`."""
+    a damaged bag (a ROS 1 bag whose index is gone, a ROS 2 sqlite3 bag cut short or with bad pages)
+    gives what can still be read, said in `damage`."""
     from rosbags.highlevel import AnyReader
 
     if path.is_file() and path.suffix.lower() == ".mcap":
         yield from _bare_mcap(path)
         return
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        # a ROS 2 recorder killed before it closed leaves its .db3 without metadata.yaml
+        db3 = sorted(path.glob("*.db3"))
+        if not db3:
+            raise FormatError(f"{path}: a folder without metadata.yaml or a .db3 file; expected a ROS 2 bag folder")
+        if damage is not None:
+            damage.append(f"the bag folder has no metadata.yaml (a recording that was not closed?): read {db3[0].name} "
+                          "directly; `ros2 bag reindex` writes the file")
+        path = db3[0]
     try:
         reader = AnyReader([path], default_typestore=rt.typestore())
         reader.open()
     except Exception as err:  # rosbags raises its own hierarchy for every kind of damage
-        from .ros1_salvage import MAGIC, salvage
-
-        if path.is_file() and damage is not None:
-            with open(path, "rb") as f:
-                ros1 = f.read(len(MAGIC)) == MAGIC
-            if ros1:
-                found = list(salvage(path, _role_type, damage))
-                if found:
-                    yield from found
-                    return
+        found = list(_salvaged(path, damage, set()))
+        if found:
+            yield from found
+            return
         raise FormatError(f"{path}: cannot open as a ROS bag: {err}") from None
+    seen: set[tuple[str, int]] = set()
     try:
         wanted = [c for c in reader.connections if _role_type(c.msgtype)]
         try:
             for conn, stamp, raw in reader.messages(connections=wanted):
+                seen.add((conn.topic, int(stamp)))
                 yield conn.topic, conn.msgtype, int(stamp), reader.deserialize(raw, conn.msgtype)
         except Exception as err:
-            raise FormatError(f"{path}: the bag is damaged after some messages ({type(err).__name__}: {err})") from None
+            rest = list(_salvaged(path, damage, seen))
+            if not rest and not seen:
+                raise FormatError(f"{path}: the bag is damaged after some messages ({type(err).__name__}: {err})") from None
+            yield from rest
     finally:
         reader.close()
+
+
+def _salvaged(path: Path, damage: list[str] | None, seen: set[tuple[str, int]]) -> Iterator[tuple[str, str, int, Any]]:
+    """What a damaged bag still holds, leaving out the messages already read (`seen`)."""
+    from . import ros1_salvage, ros2_salvage
+
+    if damage is None:
+        return
+    db3 = ros2_salvage.db3_of(path)
+    if db3 is not None:
+        found = ros2_salvage.salvage(path, _role_type, rt.typestore(), damage)
+    elif path.is_file():
+        with open(path, "rb") as f:
+            if f.read(len(ros1_salvage.MAGIC)) != ros1_salvage.MAGIC:
+                return
+        found = ros1_salvage.salvage(path, _role_type, damage)
+    else:
+        return
+    for item in found:
+        if (item[0], item[2]) not in seen:
+            yield item
 
 
 def _role_type(msgtype: str) -> bool:
