@@ -42,7 +42,7 @@ def test_open_process_and_export_equals_cli(window, qtbot, short_survey_file, tm
     assert window.open_survey(short_survey_file)
     with qtbot.waitSignal(window.progress.valueChanged, timeout=10_000):
         window.process()
-    qtbot.waitUntil(lambda: window.result is not None, timeout=60_000)
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
     assert window.progress.value() == 100
     items = window.map_view.items
     assert {"coverage", "navigable", "obstacles", "trajectory", "gps"} <= set(items)
@@ -118,7 +118,7 @@ def test_a_project_saved_by_the_app_exports_in_the_cli_exactly_as_in_the_app(win
     window.parameters.editors["georef.gamma_deg"].setValue(-7.25)
     project = window.save_project(tmp_path / "plaza.navgis.toml")
     window.process()
-    qtbot.waitUntil(lambda: window.result is not None, timeout=60_000)
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
     window.export([tmp_path / "gui.kml"])
     r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
     assert r.exit_code == 0, r.output
@@ -136,12 +136,27 @@ def test_a_project_saved_by_the_app_exports_in_the_cli_exactly_as_in_the_app(win
     assert "is not there any more" in other.status.text() and other.project_path == project
 
 
-def test_the_ui_thread_is_never_blocked_for_more_than_100_ms_while_processing(window, qtbot, short_survey_file):
+@pytest.fixture(scope="module")
+def survey_100s(tmp_path_factory):
+    from navgis.formats.survey_mcap import write_survey
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, _ = simulate(SimOptions(scene="plaza", seed=0, duration_s=100.0))
+    return write_survey(survey, tmp_path_factory.mktemp("survey100") / "plaza100.mcap")
+
+
+def test_the_ui_thread_never_pauses_100_ms_while_processing_and_drawing_a_100_s_survey(window, qtbot, survey_100s):
+    """It paused 3.4 s when the result was drawn: the result read off the pipe on the UI thread (0.24 s),
+    the cloud as 460k pyqtgraph scatter points with a brush each (2.7 s). Now a thread reads it, the
+    worker makes the cloud's picture, and the 3D view is drawn when its tab is shown."""
     import time
 
     from PySide6.QtCore import QTimer
 
-    window.open_survey(short_survey_file)
+    window.resize(1400, 800)
+    window.show()
+    qtbot.waitExposed(window)
+    window.open_survey(survey_100s)
     gaps, last = [], [time.perf_counter()]
 
     def tick():
@@ -155,10 +170,16 @@ def test_the_ui_thread_is_never_blocked_for_more_than_100_ms_while_processing(wi
     timer.start()
     window.process()
     last[0] = time.perf_counter()
-    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=120_000)
+    qtbot.wait(300)  # the paint of the new map, and what follows it
     timer.stop()
-    # The draw of the finished map happens on the UI thread by nature; it is the one allowed pause.
-    assert len(gaps) > 50 and sorted(gaps)[-2] < 0.1, f"longest pauses {sorted(gaps)[-3:]}"
+    assert len(window.result.cloud) > 300_000 and "cloud" in window.map_view.items
+    assert len(gaps) > 100 and max(gaps) < 0.1, f"longest pauses {sorted(gaps)[-3:]}"
+    # the 3D view, drawn when first shown, and an orbit step: each within the same bound
+    t = time.perf_counter()
+    window.views.setCurrentWidget(window.view3d)
+    window.view3d.set_view(30.0, 40.0)
+    assert (time.perf_counter() - t) / 2 < 0.1
 
 
 def test_the_alignment_tool_moves_the_map_with_undo_and_the_cli_exports_the_same(window, qtbot, short_survey_file, tmp_path):
@@ -339,11 +360,20 @@ def test_3d_view_shows_the_classified_cloud_and_orbits(shown_processed):
     w = shown_processed
     v = w.view3d
     w.views.setCurrentWidget(v)
-    pts = v.points.data
-    assert len(pts) == min(len(w.result.cloud), 200_000)
-    red = sum(1 for b in pts["brush"] if b.color().red() == 220)
-    assert len(w.result.cloud) <= 200_000  # all kept: one red point per obstacle point
-    assert red == w.result.labels.count(TerrainClass.OBSTACLE) > 0
+    im = v.image  # the cloud splatted into one picture, far points first
+    assert im is not None and np.array_equal(v.points.image, im.rgba)
+    colours = {tuple(c) for c in im.rgba.reshape(-1, 4)[im.rgba.reshape(-1, 4)[:, 3] > 0]}
+    from navgis.gui.palette import CLASS_COLOURS
+
+    shown = {int(c) for c in np.unique(w.result.labels.labels)}
+    assert colours == {CLASS_COLOURS[c] for c in shown}  # every class present is drawn, nothing else
+    assert w.result.labels.count(TerrainClass.OBSTACLE) > 0
+    # every obstacle point's pixel is red, or covered by a nearer point
+    sx = v.projected(v._xyz)
+    ij = np.floor((sx - [im.x0, im.y0]) / im.cell).astype(int)
+    red = np.all(im.rgba[ij[:, 1], ij[:, 0]] == CLASS_COLOURS[int(TerrainClass.OBSTACLE)], axis=1)
+    obstacle = np.all(v._colours == CLASS_COLOURS[int(TerrainClass.OBSTACLE)], axis=1)
+    assert red[obstacle].mean() > 0.5 and red[~obstacle].mean() < 0.2
     # from straight above, the screen shows x and y; from the side (elevation 0, looking north), x and z
     v.set_view(-90.0, 89.0)
     top = v.projected(np.array([[1.0, 2.0, 3.0]]))[0]
@@ -378,7 +408,17 @@ def test_map_shows_the_cloud_by_class_and_gps_residuals_that_follow_the_alignmen
     window.process()
     qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
     view = window.map_view
-    assert len(view.items["cloud"].data) > 1000 and "cloud" in view.toggles
+    from navgis.gui.palette import CLASS_COLOURS
+    from navgis.model import TerrainClass
+
+    im = view.cloud_image  # the cloud from above at 5 cm, obstacles over the ground
+    assert np.array_equal(view.items["cloud"].image, im.rgba) and im.cell == pytest.approx(0.05) and "cloud" in view.toggles
+    painted = im.rgba[..., 3] > 0
+    assert painted.sum() > 1000
+    cloud, labels = window.result.cloud, window.result.labels.labels
+    ij = np.floor((cloud.xyz_m[:, :2] - [im.x0, im.y0]) / im.cell).astype(int)
+    at_obstacles = im.rgba[ij[labels == TerrainClass.OBSTACLE, 1], ij[labels == TerrainClass.OBSTACLE, 0]]
+    assert np.all(at_obstacles == CLASS_COLOURS[int(TerrainClass.OBSTACLE)], axis=1).mean() > 0.95
     expected = gps_residuals(window.result.trajectory, window.survey.gps, window.survey.rig.gps_antenna_m,
                              window.result.georef)
     np.testing.assert_allclose(view.gps_residuals_m, expected[np.isfinite(expected)], atol=1e-6)

@@ -18,7 +18,7 @@ def processed(qtbot, short_survey_file):
     qtbot.addWidget(w)
     assert w.open_survey(short_survey_file)
     w.process()
-    qtbot.waitUntil(lambda: w.result is not None, timeout=60_000)
+    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
     return w
 
 

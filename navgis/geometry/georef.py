@@ -22,6 +22,15 @@ def _to_wgs84(projected_crs: str) -> Transformer:
         raise InputError(f"projected CRS {projected_crs!r} is not valid: {err}") from None
 
 
+@lru_cache(maxsize=16)
+def from_wgs84(crs: str) -> Transformer:
+    """lon, lat -> `crs` (cached: making a transformer costs ~40 ms, applying one microseconds)."""
+    try:
+        return Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    except CRSError as err:
+        raise InputError(f"CRS {crs!r} is not valid: {err}") from None
+
+
 def resolve_crs(name: str, g: Georeference) -> str:
     """An output CRS as an authority code: 'utm' becomes the UTM zone (WGS84) at the survey's origin."""
     from pyproj import CRS

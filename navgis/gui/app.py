@@ -74,6 +74,8 @@ class MainWindow(QMainWindow):
         self.views = QTabWidget()
         self.views.addTab(self.map_view, "Map")
         self.views.addTab(self.view3d, "3D")
+        self._3d_drawn = False
+        self.views.currentChanged.connect(lambda _: self._draw_3d_if_shown())
         box = QVBoxLayout()
         box.addWidget(self.views, 1)
         box.addLayout(row)
@@ -357,7 +359,8 @@ class MainWindow(QMainWindow):
 
     @property
     def busy(self) -> bool:
-        return self._run is not None
+        """Processing, or the second half of drawing its result still to come."""
+        return self._run is not None or getattr(self.map_view, "pending_points", False)
 
     # -- slots ---------------------------------------------------------------------------
     def _on_progress(self, stage: str, fraction: float) -> None:
@@ -395,11 +398,12 @@ class MainWindow(QMainWindow):
             self.process_button.setEnabled(True)
             self.cancel_button.setEnabled(False)
 
-    def _on_finished(self, survey, result) -> None:
+    def _on_finished(self, survey, result, prepared=None) -> None:  # noqa: ANN001
         self.survey, self.result = survey, result
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef, result.cloud,
-                                  result.labels, survey.rig.gps_antenna_m)
-        self.view3d.set_cloud(result.cloud, result.labels, result.trajectory)
+                                  result.labels, survey.rig.gps_antenna_m, prepared, defer_points=True)
+        self._3d_drawn = False
+        self._draw_3d_if_shown()
         self.alignment.set_georef(result.georef)
         self._show_control_points()
         self.progress.setValue(100)
@@ -408,6 +412,13 @@ class MainWindow(QMainWindow):
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
                             f"{result.layers.navigable.area:.0f} m² navigable")
         self.export_button.setEnabled(True)
+
+    def _draw_3d_if_shown(self) -> None:
+        """The 3D view is drawn when its tab is first shown, not with every result: it is the
+        second most costly draw, and most results are looked at on the map."""
+        if self.result is not None and not self._3d_drawn and self.views.currentWidget() is self.view3d:
+            self._3d_drawn = True
+            self.view3d.set_cloud(self.result.cloud, self.result.labels, self.result.trajectory)
 
     def _on_failed(self, message: str) -> None:
         self.progress.setValue(0)

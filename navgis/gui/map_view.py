@@ -9,7 +9,10 @@ from PySide6.QtCore import Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
 from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QVBoxLayout, QWidget
 
-from ..model import Georeference, GpsFixes, MapLayers, Trajectory
+from ..model import Georeference, GpsFixes, MapLayers, TerrainClass, Trajectory
+from .palette import CLASS_COLOURS as MAP_COLOURS
+
+MAP_ON_TOP = (int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE))
 
 STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
     "coverage": ((200, 200, 200, 90), (150, 150, 150, 255)),
@@ -90,10 +93,15 @@ class MapView(QWidget):
         self.set_visible("basemap", self.toggles["basemap"].isChecked())
 
     def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
-                    cloud=None, labels=None, lever_arm_m: np.ndarray | None = None) -> None:  # noqa: ANN001
+                    cloud=None, labels=None, lever_arm_m: np.ndarray | None = None,  # noqa: ANN001
+                    prepared: dict | None = None, defer_points: bool = False) -> None:
+        """`prepared` (worker.prepare_drawing, made off the UI thread) holds the cloud's picture and the
+        fixes in the map's CRS; without it they are made here."""
+        prepared = prepared if prepared and prepared.get("projected_crs") == g.projected_crs else {}
         self.plot.clear()
         self.items.clear()
         self._residual_lines = None
+        self._base: dict[object, QTransform] = {}  # an item's own placement in the local frame, before the georeference
         if getattr(self, "basemap", None) is not None:
             self.set_basemap(self.basemap, g.projected_crs)
         for name, geoms in (("coverage", [layers.coverage]), ("unknown", [layers.unknown]), ("navigable", [layers.navigable]),
@@ -109,34 +117,60 @@ class MapView(QWidget):
             self.items[name] = item
         self.items["obstacles"] = _Group([self.items["obstacles"], self.items.pop("negative")])
         self._survey_items = [self.items[n] for n in ("coverage", "unknown", "navigable")] + self.items["obstacles"].members
-        if cloud is not None and labels is not None and len(cloud):
-            # the cloud from above, by class (one point in k: the polygons carry the detail)
-            from .view3d import COLOURS
+        self._extent = layers.coverage.bounds if not layers.coverage.is_empty else (-1.0, -1.0, 1.0, 1.0)
+        self.handles.clear()  # plot.clear() removed them
+        self.set_georef(g)
+        self.plot.autoRange()
+        self._generation = getattr(self, "_generation", 0) + 1
+        args = (self._generation, trajectory, gps, cloud, labels, lever_arm_m, prepared)
+        if defer_points:
+            # the points in the next turn of the event loop: the window paints the polygons in between,
+            # and neither half keeps the UI thread 100 ms
+            self.pending_points = True
+            from PySide6.QtCore import QTimer
 
-            k = max(1, len(cloud) // 60_000)
-            xy = cloud.xyz_m[::k, :2]
-            table = {int(c): pg.mkBrush(*v) for c, v in COLOURS.items()}
-            item = pg.ScatterPlotItem(xy[:, 0], xy[:, 1], size=2, pen=None,
-                                      brush=[table.get(int(c), table[0]) for c in labels.labels[::k]])
+            QTimer.singleShot(30, lambda: self._show_points(*args))
+        else:
+            self._show_points(*args)
+
+    def _show_points(self, generation: int, trajectory: Trajectory, gps: GpsFixes, cloud, labels,  # noqa: ANN001
+                     lever_arm_m: np.ndarray | None, prepared: dict) -> None:
+        """The cloud's picture, the track and the GPS fixes with their residuals, placed where the
+        survey is now (an alignment edit may have come between the two halves)."""
+        if generation != self._generation:  # a newer result was drawn meanwhile, with its own points
+            return
+        self.pending_points = False
+        g = self.georef
+        cloud_image = prepared.get("cloud_image")
+        if cloud is not None and labels is not None and len(cloud):
+            # the cloud from above, by class, obstacles drawn over the ground they stand on
+
+            if cloud_image is None:
+                from .point_image import map_cloud_image
+
+                cloud_image = map_cloud_image(cloud.xyz_m, labels.labels, MAP_COLOURS, MAP_ON_TOP)
+            im = cloud_image
+            item = pg.ImageItem(im.rgba, axisOrder="row-major", levels=(0, 255))
+            self._base[item] = QTransform(im.cell, 0, 0, im.cell, im.x0, im.y0)
             item.setZValue(-50)
             self.plot.addItem(item)
             self.items["cloud"] = item
+            self.cloud_image = im
             self._survey_items.append(item)
         if len(trajectory):
             xy = trajectory.xyz_m[:, :2]
             # the track coloured by quality: red where the pose is poorly constrained, blue where good
-            q = np.clip(trajectory.quality, 0, 1)
-            brushes = [pg.mkBrush(int(255 * (1 - v)), 60, int(255 * v), 220) for v in q[::4]]
+            # in ten steps of quality: pyqtgraph renders a symbol per distinct brush (1,000 of them took 0.1 s)
+            q = np.round(np.clip(np.nan_to_num(trajectory.quality[::4]), 0, 1) * 10).astype(np.int64)
+            table = [pg.mkBrush(int(25.5 * (10 - v)), 60, int(25.5 * v), 220) for v in range(11)]
+            brushes = [table[v] for v in q]
             self.items["trajectory"] = pg.ScatterPlotItem(xy[::4, 0], xy[::4, 1], size=3, pen=None, brush=brushes)
             self.plot.addItem(self.items["trajectory"])
             self._survey_items.append(self.items["trajectory"])
-        self._extent = layers.coverage.bounds if not layers.coverage.is_empty else (-1.0, -1.0, 1.0, 1.0)
-        self.handles.clear()  # plot.clear() removed them
-        self.set_georef(g)
         if len(gps):
-            from pyproj import Transformer
+            from ..geometry.georef import from_wgs84
 
-            e, n = Transformer.from_crs("EPSG:4326", g.projected_crs, always_xy=True).transform(gps.lon_deg, gps.lat_deg)
+            e, n = prepared.get("gps_en") or from_wgs84(g.projected_crs).transform(gps.lon_deg, gps.lat_deg)
             fixes = pg.ScatterPlotItem(e, n, size=6, pen=pg.mkPen(60, 60, 60), brush=pg.mkBrush(240, 190, 0))
             self.plot.addItem(fixes)
             members = [fixes]
@@ -156,17 +190,17 @@ class MapView(QWidget):
                     members.append(self._residual_lines)
                     self._draw_residuals(g)
             self.items["gps"] = _Group(members)
+        self.set_georef(g)
         for name, box in self.toggles.items():
             self.set_visible(name, box.isChecked())
-        self.plot.autoRange()
-
 
     def set_georef(self, g: Georeference, preview: bool = False) -> None:
         """Place the survey's layers by `g`: only their transform changes, so a preview is instant."""
         c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
         t = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)  # (x, y) -> (c x - s y + e, s x + c y + n)
+        base = getattr(self, "_base", {})
         for item in getattr(self, "_survey_items", []):
-            item.setTransform(t)
+            item.setTransform(base[item] * t if item in base else t)  # Qt: a * b applies a, then b
         if not preview:
             self.georef = g
             self._place_handles(g)

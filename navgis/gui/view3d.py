@@ -2,8 +2,9 @@
 
 Drawn by projecting the points with the view's rotation onto a pyqtgraph plot rather than with
 OpenGL (pyqtgraph.opengl, open3d's viewer): the app runs on machines and in CI sessions with no
-GPU or GL context (Qt's offscreen platform has none), and 200k points projected with numpy redraw
-in a few milliseconds. Drag with the left button to orbit, wheel to zoom.
+GPU or GL context (Qt's offscreen platform has none). 200k points projected with numpy and
+splatted into one image (point_image.py) redraw in tens of milliseconds. Drag with the left button
+to orbit, wheel to zoom.
 """
 
 from __future__ import annotations
@@ -11,21 +12,14 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
+from PySide6.QtGui import QTransform
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from ..model import PointCloud, TerrainClass, TerrainLabels, Trajectory
+from ..model import PointCloud, TerrainLabels, Trajectory
+from .palette import CLASS_COLOURS as COLOURS
+from .point_image import PointImage, colour_table, splat
 
 MAX_POINTS = 200_000
-COLOURS = {  # RGBA per class, as the 2D map and the exports
-    TerrainClass.UNKNOWN: (150, 150, 150, 160),
-    TerrainClass.GROUND: (60, 180, 60, 200),
-    TerrainClass.OBSTACLE: (220, 30, 30, 230),
-    TerrainClass.NEGATIVE: (140, 0, 140, 230),
-    TerrainClass.TRANSIENT: (240, 190, 0, 200),
-    TerrainClass.OVERHEAD: (90, 160, 230, 160),
-}
-
-
 def view_matrix(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     """Rows: screen right, screen up, towards the viewer, for a camera at this azimuth and elevation."""
     a, e = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
@@ -44,13 +38,14 @@ class View3D(QWidget):
         self.plot.hideAxis("left")
         self.plot.setMouseEnabled(x=False, y=False)
         self.azimuth, self.elevation = -60.0, 35.0
-        self.points = pg.ScatterPlotItem(size=2, pen=None)
+        self.points = pg.ImageItem(axisOrder="row-major")
+        self.image: PointImage | None = None
         self.track = pg.PlotDataItem(pen=pg.mkPen(80, 160, 255, width=2))
         self.plot.addItem(self.points)
         self.plot.addItem(self.track)
         self._xyz = np.zeros((0, 3))
         self._track = np.zeros((0, 3))
-        self._brushes: list = []
+        self._colours = np.zeros((0, 4), np.uint8)
         self._drag = None
         self.plot.viewport().installEventFilter(self)
         lay = QVBoxLayout(self)
@@ -61,11 +56,12 @@ class View3D(QWidget):
         n = len(cloud)
         keep = np.arange(n) if n <= MAX_POINTS else np.linspace(0, n - 1, MAX_POINTS).astype(np.int64)
         xyz = cloud.xyz_m[keep].astype(np.float64)
-        centre = np.nanmedian(xyz, axis=0) if len(xyz) else np.zeros(3)
+        # the median of one point in 50 is as good a centre, at a tenth of nanmedian's 50 ms
+        sample = xyz[::50][np.all(np.isfinite(xyz[::50]), axis=1)]
+        centre = np.median(sample, axis=0) if len(sample) else np.zeros(3)
         self._xyz = xyz - centre
         self._track = trajectory.xyz_m - centre if len(trajectory) else np.zeros((0, 3))
-        table = {int(k): pg.mkBrush(*v) for k, v in COLOURS.items()}
-        self._brushes = [table.get(int(c), table[0]) for c in labels.labels[keep]]
+        self._colours = colour_table(COLOURS, labels.labels[keep])
         self.redraw()
         self.plot.autoRange()
 
@@ -82,7 +78,9 @@ class View3D(QWidget):
             sx = self.projected(self._xyz)
             m = view_matrix(self.azimuth, self.elevation)
             order = np.argsort(self._xyz @ m[2])  # far first, so that near points are drawn over them
-            self.points.setData(sx[order, 0], sx[order, 1], brush=[self._brushes[k] for k in order])
+            self.image = im = splat(sx, self._colours, order)
+            self.points.setImage(im.rgba, autoLevels=False, levels=(0, 255))
+            self.points.setTransform(QTransform(im.cell, 0, 0, im.cell, im.x0, im.y0))
         if len(self._track):
             st = self.projected(self._track)
             self.track.setData(st[:, 0], st[:, 1])

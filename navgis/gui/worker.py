@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import queue
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -44,33 +45,94 @@ def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any, previous: Any
     except Exception as err:  # a bug must not kill the app: show it
         post(("failed", f"internal error: {type(err).__name__}: {err}"))
         return
-    post(("finished", survey, result))
+    post_large(out, ("finished", survey, result, prepare_drawing(survey, result)))
+
+
+def post_large(out: Any, msg: tuple[Any, ...]) -> None:
+    """Post a message of tens of MB in pieces, each quick to read back.
+
+    Unpickled whole, a 100 s survey's result (60 MB) keeps the window's reader thread in one C call,
+    holding the GIL, for 40-80 ms: the UI thread stood still meanwhile. Pickled with protocol 5, its
+    arrays travel as separate buffers (one short copy each) and the final loads only wraps them."""
+    import pickle
+
+    buffers: list[pickle.PickleBuffer] = []
+    data = pickle.dumps(msg, protocol=5, buffer_callback=buffers.append)
+    for b in buffers:
+        out.put(("_buffer", bytearray(b.raw())))  # bytearray: the arrays come back writable
+    out.put(("_pickled", data))
+
+
+def prepare_drawing(survey: Any, result: Any) -> dict[str, Any]:
+    """What the map draws that takes numpy or pyproj time, made here so that the UI thread only shows it:
+    the cloud's picture from above, the GPS fixes in the map's CRS."""
+    from ..geometry.georef import from_wgs84
+    from ..model import TerrainClass
+    from .palette import CLASS_COLOURS
+    from .point_image import map_cloud_image
+
+    out: dict[str, Any] = {"projected_crs": result.georef.projected_crs}
+    if len(result.cloud):
+        out["cloud_image"] = map_cloud_image(result.cloud.xyz_m, result.labels.labels, CLASS_COLOURS,
+                                             (int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE)))
+    if len(survey.gps):
+        out["gps_en"] = from_wgs84(result.georef.projected_crs).transform(survey.gps.lon_deg, survey.gps.lat_deg)
+    return out
 
 
 class _Messages:
-    """The queue's reading end, with the `get_nowait`/`empty` the window uses."""
+    """The queue's reading end, with the `get_nowait`/`empty` the window uses.
+
+    A thread of ours (no Qt in it) takes the messages off the process queue: reading a 100 s
+    survey's result (about 60 MB through a pipe) took 0.24 s, which on the UI thread froze it."""
 
     def __init__(self, q: Any, proc: Any) -> None:
         self._q, self._proc = q, proc
-        self._held: list[tuple[Any, ...]] = []
+        self._local: queue.Queue = queue.Queue()
+        self._done = threading.Event()   # set once the process has ended and all it posted is in _local
+        self._reader = threading.Thread(target=self._read, name="navgis-results", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        buffers: list[bytearray] = []
+
+        def take(msg: tuple[Any, ...]) -> None:
+            if msg[0] == "_buffer":
+                buffers.append(msg[1])
+            elif msg[0] == "_pickled":
+                import pickle
+
+                self._local.put(pickle.loads(msg[1], buffers=buffers))
+                buffers.clear()
+            else:
+                self._local.put(msg)
+
+        try:
+            while True:
+                try:
+                    take(self._q.get(timeout=0.1))
+                except queue.Empty:
+                    if self._proc.exitcode is not None:   # ended: take what it posted just before
+                        try:
+                            take(self._q.get(timeout=0.2))
+                        except queue.Empty:
+                            return
+                except (EOFError, OSError):
+                    return
+        finally:
+            self._done.set()
 
     def get_nowait(self) -> tuple[Any, ...]:
-        if self._held:
-            return self._held.pop(0)
-        return self._q.get_nowait()
+        return self._local.get_nowait()
 
     def empty(self) -> bool:
-        if self._held:
-            return False
-        try:
-            self._held.append(self._q.get(timeout=0.05 if not self._proc.is_alive() else 0.0))
-        except queue.Empty:
-            return True
-        return False
+        """True once the process has ended and every message it posted has been handed out."""
+        return self._done.is_set() and self._local.empty()
 
 
 class PipelineRun:
-    """One processing run. Messages: ("progress", stage, fraction), ("finished", survey, result), ("failed", text)."""
+    """One processing run. Messages: ("progress", stage, fraction), ("finished", survey, result, prepare_drawing(...)),
+    ("cancelled",), ("failed", text)."""
 
     def __init__(self, survey_path: Path, config: NavgisConfig, previous: Any = None, from_stage: str = "localise") -> None:
         """`previous` (a Result of the same survey) is reused up to `from_stage` (pipeline.rerun)."""
