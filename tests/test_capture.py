@@ -309,3 +309,18 @@ def test_emulate_then_capture_from_the_command_line(tmp_path):
     s = read_survey(out)
     assert 60 <= len(s.horizontal) <= 90 and 15 <= len(s.inclined) <= 23 and len(s.nmea) >= 4
     assert emu.returncode == 0 and not any((devices / n).exists() for n in ("horizontal", "inclined", "gps"))
+
+
+def test_the_gps_rate_shown_is_of_fixes_not_of_sentences(short_sim):
+    """A 1 Hz receiver sending GGA and RMC each second was shown as "gps 2.0 Hz"."""
+    from navgis.capture.recorder import epoch_of
+
+    survey, _ = short_sim
+    sentences = list(survey.nmea.sentences)
+    epochs = [epoch_of(x) for x in sentences]
+    new = [e is not None and e != prev for prev, e in zip([None] + epochs[:-1], epochs)]
+    gga = sum(1 for x in sentences if x[3:6] == "GGA")
+    assert len(sentences) >= 2 * gga > 0 and sum(new) == gga
+    assert epoch_of("$GPGGA,130711.00,4038.0,N,00839.0,W,1,08,1.0,10.0,M,50.0,M,,*4A") == epoch_of(
+        "$GPRMC,130711,A,4038.0,N,00839.0,W,0.0,0.0,180626,,,A*6B") == 130711.0
+    assert epoch_of("$GPGSV,3,1,11,...*00") is None

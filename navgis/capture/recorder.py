@@ -62,9 +62,11 @@ class StreamStatus:
     last_error: str = ""
     _recent: deque = field(default_factory=lambda: deque(maxlen=400), repr=False)
 
-    def count(self, t: float) -> None:
+    def count(self, t: float, new_epoch: bool = True) -> None:
+        """One message; `new_epoch` False for a message of an instant already counted (a rate is of instants)."""
         self.messages += 1
-        self._recent.append(t)
+        if new_epoch:
+            self._recent.append(t)
 
     def update_rate(self, now: float, window_s: float = 2.0) -> None:
         recent = [t for t in self._recent if now - t <= window_s]
@@ -149,10 +151,25 @@ class _LaserStream(_Stream):
         self.driver.close()
 
 
+def epoch_of(sentence: str) -> float | None:
+    """The UTC time of day a timed NMEA sentence is for (GGA, RMC, GNS, ZDA, GLL), as seconds; else None.
+    A receiver sends several sentences per fix: its rate is the rate of new times, not of sentences."""
+    fields = sentence.split("*")[0].split(",")
+    kind = fields[0][-3:]
+    at = {"GGA": 1, "RMC": 1, "GNS": 1, "ZDA": 1, "GLL": 5}.get(kind)
+    if at is None or len(fields) <= at:
+        return None
+    try:
+        return float(fields[at])  # "130711" and "130711.00" are one instant
+    except ValueError:
+        return None
+
+
 class _GpsStream(_Stream):
     def __init__(self, reader: NmeaReader, *args: Any) -> None:
         super().__init__(*args)
         self.reader = reader
+        self._epoch: float | None = None
 
     def connect(self) -> None:
         self.reader.connect()
@@ -161,7 +178,10 @@ class _GpsStream(_Stream):
         while not self.stop.is_set():
             for recv, sentence in self.reader.read():
                 self.out.put(("nmea", self.role, (recv, sentence)))
-                self.status.count(time.monotonic())
+                epoch = epoch_of(sentence)
+                new = epoch is not None and epoch != self._epoch  # the rate shown is of fixes
+                self._epoch = epoch if epoch is not None else self._epoch
+                self.status.count(time.monotonic(), new)
             c = self.reader.framer.counts
             self.status.bad = c.bad_checksum + c.garbage
             self.status.detail = "" if c.fix_quality is None else f"fix {c.fix_quality}, {c.satellites} sats"

@@ -87,9 +87,10 @@ class AlignmentPanel(QWidget):
         w.valueChanged.connect(self._edited)
         return w
 
-    def set_georef(self, g: Georeference) -> None:
-        """A new starting point (a fresh result): shown, with no undo history."""
-        self.stack.clear()
+    def set_georef(self, g: Georeference, keep_history: bool = False) -> None:
+        """A new starting point (a fresh result): shown; the undo history goes with a new survey only."""
+        if not keep_history:
+            self.stack.clear()
         self._show(g)
         self.setEnabled(True)
 

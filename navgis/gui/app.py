@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from PySide6.QtCore import QSettings, Qt, QTimer
-from PySide6.QtGui import QAction
+from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayout, QLabel, QMainWindow, QMessageBox,
                                QProgressBar, QPushButton, QTabWidget, QVBoxLayout, QWidget)
 
@@ -114,6 +114,13 @@ class MainWindow(QMainWindow):
             menu.addAction(action)
         self.recent_menu = menu.addMenu("Open &recent")
         self._refresh_recent()
+        edit = self.menuBar().addMenu("&Edit")  # Ctrl+Z / Ctrl+Shift+Z undo and redo the alignment edits
+        self.undo_action = self.alignment.stack.createUndoAction(self, "&Undo alignment")
+        self.undo_action.setShortcut(QKeySequence.StandardKey.Undo)
+        self.redo_action = self.alignment.stack.createRedoAction(self, "&Redo alignment")
+        self.redo_action.setShortcut(QKeySequence.StandardKey.Redo)
+        edit.addAction(self.undo_action)
+        edit.addAction(self.redo_action)
 
     @property
     def config(self) -> NavgisConfig:
@@ -127,11 +134,24 @@ class MainWindow(QMainWindow):
             self.parameters.set_config(value)   # a control point or an alignment edit: the panel follows
 
     # -- actions -------------------------------------------------------------------------
-    def open_survey(self, path: Path) -> bool:
+    def open_survey(self, path: Path, _keep_georef: bool = False) -> bool:
+        """Make `path` the current survey; another survey than the last starts from a clean map and
+        the default georeference (a project's own is kept: open_project passes _keep_georef)."""
         path = Path(path)
         if not path.is_file():
             self.show_error(f"{path}: no such survey file")
             return False
+        if self.survey_path is not None and path.resolve() != self.survey_path.resolve() and not _keep_georef:
+            # another survey: the last one's map, origin, alignment and control points are not its own
+            g0 = NavgisConfig().georef
+            geo = self.config.georef.model_copy(update={k: getattr(g0, k) for k in (
+                "method", "origin_lat_deg", "origin_lon_deg", "gamma_deg", "offset_e_m", "offset_n_m", "control_points")})
+            self.config = self.config.model_copy(update={"georef": geo})
+            self.map_view.clear()
+            self.view3d.clear()
+            self.alignment.stack.clear()
+            self.alignment.setEnabled(False)
+            self._show_control_points()
         self.survey_path = path
         self.survey = self.result = None
         self.add_recent(path)
@@ -152,7 +172,7 @@ class MainWindow(QMainWindow):
             return False
         self.config = proj.config
         self.project_path = Path(path)
-        self.open_survey(proj.survey)
+        self.open_survey(proj.survey, _keep_georef=True)
         self._show_control_points()
         self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
@@ -273,11 +293,16 @@ class MainWindow(QMainWindow):
         g = self.result.georef
         if self._pick is None:
             self._pick = projected_to_local(np.array([[east, north]]), g)[0]
+            self.map_view.show_pick((east, north))
             self.status.setText(f"survey point {self._pick[0]:.2f}, {self._pick[1]:.2f} m: now click where it belongs")
             return
         lon, lat = Transformer.from_crs(g.projected_crs, "EPSG:4326", always_xy=True).transform(east, north)
         self.add_control_point(float(self._pick[0]), float(self._pick[1]), float(lon), float(lat))
         self._pick = None
+        self.map_view.show_pick(None)
+        self.alignment.pick_button.setChecked(False)  # one pair per press: a next press starts a new one
+        n = len(self.config.georef.control_points)
+        self.status.setText(f"control point {n} added; press Add control point for another")
 
     def add_control_point(self, x_m: float, y_m: float, lon_deg: float, lat_deg: float) -> None:
         from dataclasses import replace
@@ -321,6 +346,7 @@ class MainWindow(QMainWindow):
             return
         res = control_point_residuals(points, self.result.georef)
         self.alignment.show_points([(p.x_m, p.y_m, p.lon_deg, p.lat_deg, r) for p, r in zip(points, res)])
+        self.map_view.show_control_points(points)
 
     def process(self) -> None:
         """Run the pipeline; after a result, only from the first stage the changed parameters feed."""
@@ -399,12 +425,16 @@ class MainWindow(QMainWindow):
             self.cancel_button.setEnabled(False)
 
     def _on_finished(self, survey, result, prepared=None) -> None:  # noqa: ANN001
+        again = self.result is not None  # a re-run of the survey on screen: its zoom and undo history stay
+        view = self.map_view.plot.getViewBox().viewRange() if again else None
         self.survey, self.result = survey, result
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef, result.cloud,
                                   result.labels, survey.rig.gps_antenna_m, prepared, defer_points=True)
+        if view is not None:
+            self.map_view.plot.getViewBox().setRange(xRange=view[0], yRange=view[1], padding=0)
         self._3d_drawn = False
         self._draw_3d_if_shown()
-        self.alignment.set_georef(result.georef)
+        self.alignment.set_georef(result.georef, keep_history=again)
         self._show_control_points()
         self.progress.setValue(100)
         for w in result.warnings:

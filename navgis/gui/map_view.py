@@ -54,6 +54,8 @@ class MapView(QWidget):
         self.plot.showGrid(x=True, y=True, alpha=0.2)
         self.plot.setLabel("bottom", "east (m)")
         self.plot.setLabel("left", "north (m)")
+        self.plot.setMenuEnabled(False)          # pyqtgraph's raw menu, with an "Export…" that is not navgis's
+        self.plot.scene().contextMenu = []
         self.items: dict[str, object] = {}
         self.toggles: dict[str, QCheckBox] = {}
         row = QHBoxLayout()
@@ -68,6 +70,56 @@ class MapView(QWidget):
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.plot, 1)
         lay.addLayout(row)
+
+    def clear(self) -> None:
+        """Nothing drawn (a new survey, before it is processed); the basemap stays for the next result."""
+        self._generation = getattr(self, "_generation", 0) + 1
+        self.plot.clear()
+        self.items.clear()
+        self._survey_items, self._base, self.handles = [], {}, {}
+        self._residual_lines = None
+        self.georef = None
+
+    def show_pick(self, en: tuple[float, float] | None) -> None:
+        """A marker where the first click of a control-point pair fell (None: no pair pending)."""
+        old = self.items.pop("pick", None)
+        if old is not None:
+            self.plot.removeItem(old)
+        if en is not None:
+            item = pg.ScatterPlotItem([en[0]], [en[1]], size=14, symbol="x", pen=pg.mkPen(0, 90, 200, width=2),
+                                      brush=pg.mkBrush(0, 90, 200))
+            item.setZValue(90)
+            self.plot.addItem(item)
+            self.items["pick"] = item
+
+    def show_control_points(self, points: list) -> None:  # noqa: ANN001 - ControlPointConfig
+        """Each control point twice: where it is in the survey (moves with it) and where it belongs
+        (fixed on the map), joined by a line: the residual drawn."""
+        for name in ("cp_survey", "cp_target", "cp_lines"):
+            old = self.items.pop(name, None)
+            if old is not None:
+                self.plot.removeItem(old)
+                if old in getattr(self, "_survey_items", []):
+                    self._survey_items.remove(old)
+        if not points or self.georef is None:
+            return
+        from ..geometry.georef import from_wgs84, local_to_projected
+
+        local = np.array([[p.x_m, p.y_m] for p in points])
+        e, n = from_wgs84(self.georef.projected_crs).transform([p.lon_deg for p in points], [p.lat_deg for p in points])
+        target = np.column_stack([e, n])
+        here = local_to_projected(local, self.georef)
+        survey = pg.ScatterPlotItem(local[:, 0], local[:, 1], size=12, symbol="+", pen=pg.mkPen(0, 90, 200, width=2))
+        fixed = pg.ScatterPlotItem(target[:, 0], target[:, 1], size=12, symbol="x", pen=pg.mkPen(200, 0, 120, width=2))
+        lines = pg.PlotDataItem(np.column_stack([here[:, 0], target[:, 0]]).ravel(),
+                                np.column_stack([here[:, 1], target[:, 1]]).ravel(), connect="pairs",
+                                pen=pg.mkPen(200, 0, 120, width=1))
+        for name, item in (("cp_survey", survey), ("cp_target", fixed), ("cp_lines", lines)):
+            item.setZValue(80)
+            self.plot.addItem(item)
+            self.items[name] = item
+        self._survey_items.append(survey)
+        self.set_georef(self.georef, preview=True)
 
     def set_visible(self, name: str, on: bool) -> None:
         item = self.items.get(name)

@@ -37,6 +37,8 @@ class View3D(QWidget):
         self.plot.hideAxis("bottom")
         self.plot.hideAxis("left")
         self.plot.setMouseEnabled(x=False, y=False)
+        self.plot.setMenuEnabled(False)
+        self.plot.scene().contextMenu = []
         self.azimuth, self.elevation = -60.0, 35.0
         self.points = pg.ImageItem(axisOrder="row-major")
         self.image: PointImage | None = None
@@ -64,6 +66,12 @@ class View3D(QWidget):
         self._colours = colour_table(COLOURS, labels.labels[keep])
         self.redraw()
         self.plot.autoRange()
+
+    def clear(self) -> None:
+        self._xyz, self._track = np.zeros((0, 3)), np.zeros((0, 3))
+        self.image = None
+        self.points.clear()
+        self.track.setData([], [])
 
     def set_view(self, azimuth_deg: float, elevation_deg: float) -> None:
         self.azimuth = float(azimuth_deg) % 360.0
