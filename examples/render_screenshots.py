@@ -80,6 +80,29 @@ def main(survey: str, out_dir: str) -> None:
     out = Path(out_dir) / "gui-map.png"
     w.grab().save(str(out))
     print(f"wrote {out}")
+    # a hand edit: an area drawn on the map and marked an obstacle (a fenced-off work site)
+    import numpy as np
+
+    from navgis.geometry.georef import local_to_projected
+
+    x0, y0, x1, y1 = w.result.layers.navigable.bounds
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    corners = local_to_projected(np.array([[cx - 3, cy - 1.5], [cx + 2, cy - 2], [cx + 3, cy + 1.5], [cx - 2, cy + 2]]),
+                                 w.result.georef)
+    edits_dock = w.edits.parentWidget()
+    edits_dock.raise_()
+    w.edits.kind.setCurrentText("obstacle")
+    w.edits.reason.setText("works: fenced off")
+    w.edits.date.setText("2026-12-18")
+    w.edits.draw_button.setChecked(True)
+    for e, n in corners:
+        w.map_clicked(float(e), float(n))
+    w.edits.finish()
+    for _ in range(20):
+        app.processEvents()
+    out = Path(out_dir) / "gui-edit.png"
+    w.grab().save(str(out))
+    print(f"wrote {out}")
     w.views.setCurrentWidget(w.view3d)
     w.view3d.set_view(-70.0, 30.0)
     for _ in range(20):

@@ -202,6 +202,29 @@ class RigConfig(_Section):
     wheelbase_m: float = Field(0.5, gt=0, le=10, description="Distance between the axles (bicycle model).")
 
 
+class HandEditConfig(_Section):
+    kind: Literal["obstacle", "navigable", "unknown"] = Field(
+        description="What the area is, whatever the survey made of it: an obstacle, navigable ground, or unknown.")
+    lonlat: list[tuple[float, float]] = Field(
+        min_length=3, description="The polygon's corners as [lon, lat] pairs (WGS84), so that the edit stays on the "
+                                  "ground when the survey is processed again or aligned anew.")
+    reason: str = Field("", description="Why, in a few words (kept in the edits layer).")
+    date: str = Field("", description="When the edit was made or the place checked, e.g. 2026-12-18.")
+
+    @model_validator(mode="after")
+    def _on_the_earth(self) -> "HandEditConfig":
+        bad = [p for p in self.lonlat if not (-180 <= p[0] <= 180 and -90 <= p[1] <= 90)]
+        if bad:
+            raise ValueError(f"corner {list(bad[0])} is not a [lon, lat] pair in degrees")
+        return self
+
+
+class EditsConfig(_Section):
+    polygons: list[HandEditConfig] = Field(
+        default_factory=list, description="Hand corrections, applied in order on top of the computed layers at export "
+                                          "(a later one wins where they overlap), and exported as the 'edits' layer.")
+
+
 class NavgisConfig(_Section):
     localisation: LocalisationConfig = LocalisationConfig()
     accumulation: AccumulationConfig = AccumulationConfig()
@@ -212,6 +235,7 @@ class NavgisConfig(_Section):
     export: ExportConfig = ExportConfig()
     imports: ImportConfig = ImportConfig()
     rig: RigConfig = RigConfig()
+    edits: EditsConfig = EditsConfig()
 
 
 def preset_table(name: str) -> dict[str, dict[str, Any]]:

@@ -231,7 +231,7 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
 # The rig moves sensors (everything); imports only change how a file is read (everything).
 SECTION_STAGE = {"localisation": "localise", "rig": "localise", "imports": "localise", "accumulation": "accumulate",
                  "vehicle": "terrain", "terrain": "terrain", "polygons": "polygons", "georef": "georeference",
-                 "export": None}
+                 "export": None, "edits": None}  # edits are applied at export, on the georeference in force
 
 
 def first_affected_stage(before: NavgisConfig, after: NavgisConfig) -> str | None:
@@ -310,9 +310,17 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
     from .geometry.control_points import control_point_residuals
 
     points = tuple(result.config.georef.control_points)
-    return build_layer_set(result.layers, result.trajectory, survey.gps, g, meta, result.config.export.decimals,
+    return build_layer_set(edited_layers(result), result.trajectory, survey.gps, g, meta, result.config.export.decimals,
                            gps_residuals_m=residuals, control_points=points,
-                           control_residuals_m=control_point_residuals(list(points), g))
+                           control_residuals_m=control_point_residuals(list(points), g),
+                           edits=tuple(result.config.edits.polygons))
+
+
+def edited_layers(result: Result) -> MapLayers:
+    """The computed layers with the hand edits on top, placed by the georeference in force."""
+    from .geometry.edits import apply_edits
+
+    return apply_edits(result.layers, list(result.config.edits.polygons), result.georef)
 
 
 def _calendar(t_ns: int):  # noqa: ANN202 - a datetime, imported here
@@ -361,14 +369,14 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         elif suffix == ".tif":
             from .export.rasters import write_geotiff
 
-            written.extend(write_geotiff(out, result.layers, result.cloud, result.georef, result.config.export.crs,
+            written.extend(write_geotiff(out, edited_layers(result), result.cloud, result.georef, result.config.export.crs,
                                          result.config.export.raster_cell_m, ls.metadata, overwrite))
         elif suffix == ".laz":
             from .export.rasters import write_laz
 
             written.append(write_laz(out, result.cloud, result.labels, result.georef, result.config.export.crs, overwrite))
         else:
-            written.append(write_preview(out, result.layers, result.trajectory, survey.gps, result.georef,
+            written.append(write_preview(out, edited_layers(result), result.trajectory, survey.gps, result.georef,
                                          f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",
                                          overwrite))
         if progress is not None:

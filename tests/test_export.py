@@ -225,7 +225,7 @@ def test_gpkg_carries_default_qgis_styles(exported):
     rows = {r[0]: r[1:] for r in con.execute(
         "SELECT f_table_name, f_geometry_column, useAsDefault, styleQML FROM layer_styles")}
     assert set(rows) == {"coverage", "unknown", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes",
-                         "control_points"}
+                         "control_points", "edits"}
     geom_cols = dict(con.execute("SELECT table_name, column_name FROM gpkg_geometry_columns"))
     for layer, (geom, default, qml) in rows.items():
         assert default == 1 and geom == geom_cols[layer]

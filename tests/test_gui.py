@@ -579,3 +579,53 @@ def test_undo_keys_menus_a_new_survey_and_a_rerun(window, qtbot, short_survey_fi
     assert g.method == "auto" and g.offset_e_m == 0.0 and not g.control_points and g.origin_lat_deg is None
     assert window.config.vehicle.max_step_m == 0.2                  # the user's own parameters stay
     assert not window.map_view.items and not window.alignment.isEnabled() and not window.alignment.stack.canUndo()
+
+
+def test_an_edit_drawn_in_the_app_survives_process_save_reopen_and_exports_as_the_cli(window, qtbot, short_survey_file,
+                                                                                      tmp_path):
+    """Draw an area on the map, mark it an obstacle: the export changes inside it, the edit is kept through
+    a re-run, a saved and reopened project, and the CLI's export of that project is the app's, byte for byte."""
+    from navgis.geometry.georef import local_to_projected
+
+    assert window.open_survey(short_survey_file)
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not None and not window.busy, timeout=60_000)
+    x0, y0, x1, y1 = window.result.layers.navigable.bounds
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    corners = local_to_projected(np.array([[cx - 1, cy - 1], [cx + 1, cy - 1], [cx + 1, cy + 1], [cx - 1, cy + 1]]),
+                                 window.result.georef)
+    panel = window.edits
+    panel.kind.setCurrentText("obstacle")
+    panel.reason.setText("works")
+    panel.draw_button.setChecked(True)
+    assert not window.alignment.pick_button.isChecked()
+    for e, n in corners:
+        window.map_clicked(e, n)
+    assert "draft" in window.map_view.items and panel.finish_button.isEnabled()
+    assert panel.finish()
+    (edit,) = window.config.edits.polygons
+    assert edit.kind == "obstacle" and edit.reason == "works" and len(edit.lonlat) == 4
+    assert len(window.map_view.items["edits"]) == 1 and "draft" not in window.map_view.items
+    panel.undo_button.click()
+    assert not window.config.edits.polygons
+    panel.redo_button.click()
+    assert len(window.config.edits.polygons) == 1
+    # a re-run from another parameter keeps it
+    first = window.result
+    window.config = window.config.model_copy(update={"vehicle": window.config.vehicle.model_copy(update={"max_step_m": 0.2})})
+    window.process()
+    qtbot.waitUntil(lambda: window.result is not first and not window.busy, timeout=60_000)
+    assert len(window.config.edits.polygons) == 1 and len(window.map_view.items["edits"]) == 1
+    project = window.save_project(tmp_path / "edited.toml")
+    other = MainWindow()
+    qtbot.addWidget(other)
+    assert other.open_project(project)
+    assert other.config.edits == window.config.edits and other.edits.table.rowCount() == 1
+    window.export([tmp_path / "gui.kml", tmp_path / "gui.gpkg"])
+    r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"),
+                                 "-o", str(tmp_path / "cli.gpkg"), "-q"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()
+    assert len(fiona.open(tmp_path / "cli.gpkg", layer="edits")) == 1
+    for layer in fiona.listlayers(tmp_path / "cli.gpkg"):
+        assert _features(tmp_path / "gui.gpkg", layer) == _features(tmp_path / "cli.gpkg", layer), layer

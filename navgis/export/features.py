@@ -11,17 +11,18 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiPolygon, Point
+from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from ..geometry.georef import geometry_to_lonlat, local_to_lonlat
 from ..geometry.raster import as_multipolygon
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 
 # Layer order is drawing order in Google Earth: areas first, then lines and points on top.
-LAYER_ORDER = ("coverage", "unknown", "navigable", "obstacles", "trajectory", "trajectory_poses", "gps_fixes", "control_points")
+LAYER_ORDER = ("coverage", "unknown", "navigable", "obstacles", "edits", "trajectory", "trajectory_poses", "gps_fixes",
+               "control_points")
 LAYER_TITLES = {"coverage": "Laser coverage", "unknown": "Unknown (never observed)", "navigable": "Navigable",
                 "obstacles": "Obstacles", "trajectory": "Trajectory", "trajectory_poses": "Trajectory poses",
-                "gps_fixes": "GPS fixes", "control_points": "Control points"}
+                "gps_fixes": "GPS fixes", "control_points": "Control points", "edits": "Hand edits"}
 # Attribute schema of each layer, so an empty layer is still written with its columns.
 LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "coverage": (("area_m2", float),),
@@ -32,6 +33,7 @@ LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "trajectory_poses": (("time_s", float), ("heading_deg", float), ("quality", float)),
     "gps_fixes": (("time_s", float), ("quality", int), ("hdop", float), ("satellites", int), ("residual_m", float)),
     "control_points": (("name", str), ("x_m", float), ("y_m", float), ("residual_m", float)),
+    "edits": (("kind", str), ("reason", str), ("date", str), ("area_m2", float)),
 }
 
 
@@ -69,7 +71,7 @@ def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int
 def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
                     metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0,
                     gps_residuals_m: np.ndarray | None = None, control_points: tuple = (),
-                    control_residuals_m: np.ndarray | None = None) -> LayerSet:
+                    control_residuals_m: np.ndarray | None = None, edits: tuple = ()) -> LayerSet:
     out: dict[str, tuple[Feature, ...]] = {}
     out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
     out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
@@ -80,8 +82,10 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
         if not ll.is_valid:
             ll = shapely.orient_polygons(as_multipolygon(ll))
         label = "height_m" if ob.kind == "positive" else "depth_m"
+        title = (f"{ob.kind} obstacle {k + 1} ({label} {ob.height_m:.2f})" if ob.point_count
+                 else f"obstacle {k + 1} (drawn by hand)")
         obstacles.append(Feature(ll, {"kind": ob.kind, "height_m": ob.height_m, "area_m2": round(ob.area_m2, 3),
-                                      "point_count": ob.point_count}, f"{ob.kind} obstacle {k + 1} ({label} {ob.height_m:.2f})"))
+                                      "point_count": ob.point_count}, title))
     out["obstacles"] = tuple(f for f in obstacles if not f.geometry.is_empty)
     if len(trajectory) >= 2:
         ll = np.round(local_to_lonlat(trajectory.xyz_m[:, :2], g), decimals)
@@ -114,4 +118,14 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
                 {"name": p.name or f"control point {k + 1}", "x_m": p.x_m, "y_m": p.y_m, "residual_m": round(float(cres[k]), 3)},
                 p.name or f"control point {k + 1}")
         for k, p in enumerate(control_points))
+    # The edits as drawn (lon/lat), each with what it says the place is and why
+    from pyproj import Geod
+
+    geod = Geod(ellps="WGS84")
+    out["edits"] = tuple(
+        Feature(shapely.orient_polygons(Polygon(np.round(np.asarray(e.lonlat, dtype=np.float64), decimals))),
+                {"kind": e.kind, "reason": e.reason, "date": e.date,
+                 "area_m2": round(abs(geod.polygon_area_perimeter(*np.asarray(e.lonlat, dtype=np.float64).T)[0]), 3)},
+                f"{e.kind} (edit {k + 1}{': ' + e.reason if e.reason else ''})")
+        for k, e in enumerate(edits))
     return LayerSet(out, g, metadata)

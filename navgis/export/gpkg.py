@@ -32,6 +32,7 @@ LAYER_DESCRIPTIONS = {
     "trajectory_poses": "The localised poses, with time and quality",
     "gps_fixes": "GPS fixes, with their residual against the georeferenced trajectory",
     "control_points": "Control points and their residuals",
+    "edits": "Hand edits: areas a person marked obstacle, navigable or unknown, applied on top of the computed layers",
 }
 # GeoPackage 1.2: what GDAL >= 2.2 and QGIS >= 3.22 (GDAL 3.6, Debian 12) open without a warning,
 # and what Debian's validator accepts (GDAL 3.12 writes 1.4 by default, whose R-tree triggers
@@ -40,7 +41,7 @@ GPKG_VERSION = "1.2"
 
 GEOMETRY_TYPES = {"coverage": "MultiPolygon", "unknown": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
                   "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point",
-                  "control_points": "Point"}
+                  "control_points": "Point", "edits": "Polygon"}
 
 
 FIXED_STAMP = "2000-01-01T00:00:00.000Z"

@@ -32,6 +32,7 @@ STYLES: dict[str, tuple[str, str, float]] = {
     "trajectory": ("ffff5500", "00000000", 3.0),
     "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
     "control_points": ("ffff00ff", "ffff00ff", 1.2),
+    "edits": ("ff00a5ff", "00000000", 2.5),   # orange outlines over the layers they change
 }
 # every layer but the poses (a point every half second would bury the map in Google Earth)
 KML_LAYERS = tuple(name for name in LAYER_ORDER if name != "trajectory_poses")
@@ -122,6 +123,10 @@ def describe(layer: str, p: dict) -> str:
         return (f"GPS fix at {_num(p.get('time_s'), '.1f')} s: quality {p.get('quality', '?')}, HDOP "
                 f"{_num(p.get('hdop'), '.1f')}, {p.get('satellites', '?')} satellites; "
                 f"{_num(p.get('residual_m'), '.2f')} m from where the map puts the antenna.")
+    if layer == "edits":
+        what = {"obstacle": "an obstacle", "navigable": "navigable", "unknown": "unknown"}.get(p.get("kind"), "?")
+        return (f"Hand edit: marked {what}{' on ' + p['date'] if p.get('date') else ''}"
+                f"{' (' + p['reason'] + ')' if p.get('reason') else ''}; {_num(p.get('area_m2'), ',.1f')} m².")
     if layer == "control_points":
         return f"Control point {p.get('name', '')}: the map puts it {_num(p.get('residual_m'), '.2f')} m from here."
     return ""

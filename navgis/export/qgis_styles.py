@@ -73,6 +73,8 @@ def layer_qml(layer: str) -> str | None:
         return _single(_marker_symbol("240,190,0,255", 1.8))
     if layer == "control_points":
         return _single(_marker_symbol("255,0,255,255", 2.6))
+    if layer == "edits":
+        return _single(_line_symbol("255,165,0,255", 0.9))
     return None
 
 

@@ -8,23 +8,12 @@ from __future__ import annotations
 from dataclasses import replace
 
 from PySide6.QtCore import Signal
-from PySide6.QtGui import QUndoCommand, QUndoStack
+from PySide6.QtGui import QUndoStack
 from PySide6.QtWidgets import (QDoubleSpinBox, QFormLayout, QHBoxLayout, QPushButton, QTableWidget,
                                QTableWidgetItem, QVBoxLayout, QWidget)
 
 from ..model import Georeference
-
-
-class _Edit(QUndoCommand):
-    def __init__(self, panel: "AlignmentPanel", before: Georeference, after: Georeference) -> None:
-        super().__init__("align")
-        self.panel, self.before, self.after = panel, before, after
-
-    def redo(self) -> None:
-        self.panel._apply(self.after)
-
-    def undo(self) -> None:
-        self.panel._apply(self.before)
+from .undo import Swap
 
 
 class AlignmentPanel(QWidget):
@@ -97,7 +86,7 @@ class AlignmentPanel(QWidget):
     def propose(self, g: Georeference) -> None:
         """A georeference from elsewhere (the auto-align button), as one undoable edit."""
         if self.georef is not None:
-            self.stack.push(_Edit(self, self.georef, g))
+            self.stack.push(Swap(self._apply, self.georef, g, "align"))
 
     def _show(self, g: Georeference) -> None:
         self.georef = g
@@ -116,4 +105,4 @@ class AlignmentPanel(QWidget):
         after = replace(self.georef, gamma_deg=self.gamma.value(), offset_e_m=self.east.value(),
                         offset_n_m=self.north.value(), method="manual: aligned in the app", rmse_m=None,
                         gamma_sigma_deg=None, position_sigma_m=None)
-        self.stack.push(_Edit(self, self.georef, after))
+        self.stack.push(Swap(self._apply, self.georef, after, "align"))

@@ -18,6 +18,7 @@ from ..config import NavgisConfig
 from ..errors import NavgisError
 from .alignment import AlignmentPanel
 from .capture_panel import CapturePanel
+from .edits_panel import EditsPanel
 from .map_view import MapView
 from .view3d import View3D
 from .parameters import ParametersPanel
@@ -28,6 +29,13 @@ RECENT_MAX = 8
 # Every format `navgis export` writes, so that the app can write what the CLI does.
 EXPORT_FILTER = ("GeoPackage (*.gpkg);;KMZ, Google Earth (*.kmz);;KML (*.kml);;GeoJSON (*.geojson);;"
                  "GeoTIFF terrain raster (*.tif);;LAZ classified cloud (*.laz);;Map picture (*.png)")
+
+
+def _to_lonlat(crs: str, east: float, north: float) -> tuple[float, float]:
+    from pyproj import Transformer
+
+    lon, lat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(east, north)
+    return float(lon), float(lat)
 
 
 def _fitting_size(width: int, height: int) -> tuple[int, int]:
@@ -95,12 +103,20 @@ class MainWindow(QMainWindow):
         align_dock = QDockWidget("Alignment", self)
         align_dock.setWidget(self.alignment)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
+        self.edits = EditsPanel()
+        self.edits.changed.connect(self._on_edits)
+        self.edits.drawing_changed.connect(self._on_drawing)
+        self.edits.set_edits([e.model_dump() for e in self.config.edits.polygons])
+        edits_dock = QDockWidget("Edits", self)
+        edits_dock.setWidget(self.edits)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, edits_dock)
         self.capture = CapturePanel()
         self.capture.recorded.connect(lambda path: self.open_survey(path))
         self.capture.failed.connect(self.show_error)
         capture_dock = QDockWidget("Capture", self)
         capture_dock.setWidget(self.capture)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, capture_dock)
+        self.tabifyDockWidget(align_dock, edits_dock)
         self.tabifyDockWidget(align_dock, capture_dock)
         align_dock.raise_()
         self.project_path: Path | None = None
@@ -173,6 +189,7 @@ class MainWindow(QMainWindow):
         self.config = proj.config
         self.project_path = Path(path)
         self.open_survey(proj.survey, _keep_georef=True)
+        self.edits.set_edits([e.model_dump() for e in proj.config.edits.polygons])
         self._show_control_points()
         self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
@@ -284,6 +301,12 @@ class MainWindow(QMainWindow):
         """In control-point mode: the first click picks a place in the survey, the second where it
         belongs on the map (east/north in the map's frame). The pair joins georef.control_points
         and the map is placed by them, as `navgis export` will place it."""
+        if self.edits.draw_button.isChecked() and self.map_view.georef is not None:
+            lon, lat = _to_lonlat(self.map_view.georef.projected_crs, east, north)
+            self.edits.add_vertex(lon, lat)
+            self.map_view.show_draft(self.edits.vertices)
+            self.status.setText(f"{len(self.edits.vertices)} corner(s): click the next, or Finish (3 at least)")
+            return
         if not self.alignment.pick_button.isChecked() or self.result is None:
             return
         from pyproj import Transformer
@@ -436,12 +459,32 @@ class MainWindow(QMainWindow):
         self._draw_3d_if_shown()
         self.alignment.set_georef(result.georef, keep_history=again)
         self._show_control_points()
+        self._show_edits()
         self.progress.setValue(100)
         for w in result.warnings:
             self.status.setText(f"warning: {w}")
         self.status.setText(f"processed: {len(result.layers.obstacles)} obstacles, "
                             f"{result.layers.navigable.area:.0f} m² navigable")
         self.export_button.setEnabled(True)
+
+    def _on_edits(self, edits: list[dict]) -> None:
+        """The drawn edits become the config (lon/lat): every export applies them, the CLI's too."""
+        from ..config import EditsConfig
+
+        self.config = self.config.model_copy(update={"edits": EditsConfig.model_validate({"polygons": edits})})
+        self.map_view.show_draft([])
+        self._show_edits()
+        self.status.setText(f"{len(edits)} hand edit(s); they are applied on export")
+
+    def _on_drawing(self, on: bool) -> None:
+        if on:
+            self.alignment.pick_button.setChecked(False)   # one click mode at a time
+            self.status.setText("click the corners of the area on the map, then Finish")
+        else:
+            self.map_view.show_draft([])
+
+    def _show_edits(self) -> None:
+        self.map_view.show_edits(list(self.config.edits.polygons))
 
     def _draw_3d_if_shown(self) -> None:
         """The 3D view is drawn when its tab is first shown, not with every result: it is the

@@ -80,6 +80,48 @@ class MapView(QWidget):
         self._residual_lines = None
         self.georef = None
 
+    def show_edits(self, edits: list) -> None:  # noqa: ANN001 - HandEditConfig
+        """The hand edits, filled as what they make the place, outlined in orange. They are drawn where
+        they are on the ground (lon/lat), so an alignment edit moves the survey under them, not them."""
+        for item in self.items.pop("edits", []):
+            self.plot.removeItem(item)
+        if self.georef is None or not edits:
+            return
+        from ..geometry.georef import from_wgs84
+
+        to_en = from_wgs84(self.georef.projected_crs)
+        fills = {"obstacle": STYLE["obstacles"][0], "navigable": STYLE["navigable"][0], "unknown": STYLE["unknown"][0]}
+        drawn = []
+        for e in edits:
+            e_, n_ = to_en.transform(*np.asarray(e.lonlat, dtype=np.float64).T)
+            item = QGraphicsPathItem(_path([shapely.Polygon(np.column_stack([e_, n_]))]))
+            r, g, b, _ = fills[e.kind]
+            item.setBrush(QBrush(QColor(r, g, b, 230)))
+            pen = QPen(QColor(255, 140, 0))
+            pen.setCosmetic(True)
+            pen.setWidthF(2.0)
+            item.setPen(pen)
+            item.setZValue(60)
+            self.plot.addItem(item)
+            drawn.append(item)
+        self.items["edits"] = drawn
+
+    def show_draft(self, lonlat: list[tuple[float, float]]) -> None:
+        """The corners of the area being drawn, joined, as the user clicks them."""
+        old = self.items.pop("draft", None)
+        if old is not None:
+            self.plot.removeItem(old)
+        if not lonlat or self.georef is None:
+            return
+        from ..geometry.georef import from_wgs84
+
+        e, n = from_wgs84(self.georef.projected_crs).transform(*np.asarray(lonlat, dtype=np.float64).T)
+        item = pg.PlotDataItem(np.append(e, e[0]), np.append(n, n[0]), pen=pg.mkPen(255, 140, 0, width=2,
+                               style=pg.QtCore.Qt.PenStyle.DashLine), symbol="o", symbolSize=6, symbolBrush=(255, 140, 0))
+        item.setZValue(95)
+        self.plot.addItem(item)
+        self.items["draft"] = item
+
     def show_pick(self, en: tuple[float, float] | None) -> None:
         """A marker where the first click of a control-point pair fell (None: no pair pending)."""
         old = self.items.pop("pick", None)
