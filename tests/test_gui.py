@@ -629,3 +629,27 @@ def test_an_edit_drawn_in_the_app_survives_process_save_reopen_and_exports_as_th
     assert len(fiona.open(tmp_path / "cli.gpkg", layer="edits")) == 1
     for layer in fiona.listlayers(tmp_path / "cli.gpkg"):
         assert _features(tmp_path / "gui.gpkg", layer) == _features(tmp_path / "cli.gpkg", layer), layer
+
+
+def test_measuring_gives_pyproj_s_geodesic_answer_and_the_cursor_its_place(shown_processed):
+    from pyproj import Geod, Transformer
+
+    w = shown_processed
+    g = w.result.georef
+    lonlat = np.array([[-8.65900, 40.63300], [-8.65880, 40.63310], [-8.65870, 40.63290]])
+    en = np.column_stack(Transformer.from_crs(4326, g.projected_crs, always_xy=True).transform(*lonlat.T))
+    w.map_view.measure_button.setChecked(True)
+    for e, n in en:
+        w.map_clicked(float(e), float(n))
+    geod = Geod(ellps="WGS84")
+    length = sum(geod.inv(*lonlat[k], *lonlat[k + 1])[2] for k in range(2))
+    area = abs(geod.polygon_area_perimeter(lonlat[:, 0], lonlat[:, 1])[0])
+    said = w.status.text()
+    got_length = float(said.split("distance ")[1].split(" m")[0])
+    got_area = float(said.split("area ")[1].split(" m²")[0])
+    assert got_length == pytest.approx(length, abs=1e-3) and got_area == pytest.approx(area, abs=1e-3)
+    assert len(w.config.georef.control_points) == 0 and not w.config.edits.polygons  # measuring changes nothing
+    w.map_view.measure_button.setChecked(False)
+    assert "measure" not in w.map_view.items
+    lat, lon = (float(v.rstrip(",")) for v in w.map_view.cursor_text(*en[0]).split()[:2])
+    assert abs(lat - 40.633) < 1e-7 and abs(lon - -8.659) < 1e-7

@@ -22,6 +22,11 @@ def _to_wgs84(projected_crs: str) -> Transformer:
         raise InputError(f"projected CRS {projected_crs!r} is not valid: {err}") from None
 
 
+def to_wgs84(projected_crs: str) -> Transformer:
+    """`projected_crs` -> lon, lat (cached)."""
+    return _to_wgs84(projected_crs)
+
+
 @lru_cache(maxsize=16)
 def from_wgs84(crs: str) -> Transformer:
     """lon, lat -> `crs` (cached: making a transformer costs ~40 ms, applying one microseconds)."""

@@ -32,9 +32,9 @@ EXPORT_FILTER = ("GeoPackage (*.gpkg);;KMZ, Google Earth (*.kmz);;KML (*.kml);;G
 
 
 def _to_lonlat(crs: str, east: float, north: float) -> tuple[float, float]:
-    from pyproj import Transformer
+    from ..geometry.georef import to_wgs84
 
-    lon, lat = Transformer.from_crs(crs, "EPSG:4326", always_xy=True).transform(east, north)
+    lon, lat = to_wgs84(crs).transform(east, north)
     return float(lon), float(lat)
 
 
@@ -301,6 +301,10 @@ class MainWindow(QMainWindow):
         """In control-point mode: the first click picks a place in the survey, the second where it
         belongs on the map (east/north in the map's frame). The pair joins georef.control_points
         and the map is placed by them, as `navgis export` will place it."""
+        if self.map_view.measure_button.isChecked() and self.map_view.georef is not None:
+            points = getattr(self.map_view, "measured", []) + [_to_lonlat(self.map_view.georef.projected_crs, east, north)]
+            self.status.setText(self.map_view.show_measure(points))
+            return
         if self.edits.draw_button.isChecked() and self.map_view.georef is not None:
             lon, lat = _to_lonlat(self.map_view.georef.projected_crs, east, north)
             self.edits.add_vertex(lon, lat)

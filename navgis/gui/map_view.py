@@ -7,7 +7,7 @@ import pyqtgraph as pg
 import shapely
 from PySide6.QtCore import Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
-from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QVBoxLayout, QWidget
+from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
 from ..model import Georeference, GpsFixes, MapLayers, TerrainClass, Trajectory
 from .palette import CLASS_COLOURS as MAP_COLOURS
@@ -66,6 +66,15 @@ class MapView(QWidget):
             self.toggles[name] = box
             row.addWidget(box)
         row.addStretch(1)
+        self.measure_button = QPushButton("Measure")
+        self.measure_button.setCheckable(True)
+        self.measure_button.setToolTip("Click points on the map: the geodesic distance along them, and the area "
+                                       "they enclose from the third on")
+        self.measure_button.toggled.connect(lambda on: self.show_measure([]) if not on else None)
+        row.addWidget(self.measure_button)
+        self.cursor_label = QLabel("")
+        row.addWidget(self.cursor_label)
+        self.plot.scene().sigMouseMoved.connect(self._cursor_moved)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.plot, 1)
@@ -121,6 +130,42 @@ class MapView(QWidget):
         item.setZValue(95)
         self.plot.addItem(item)
         self.items["draft"] = item
+
+    def cursor_text(self, east: float, north: float) -> str:
+        """Where the cursor is: lon/lat (WGS84) and east/north in the map's CRS."""
+        if self.georef is None:
+            return f"E {east:.2f}  N {north:.2f} m"
+        from ..geometry.georef import to_wgs84
+
+        lon, lat = to_wgs84(self.georef.projected_crs).transform(east, north)
+        return f"{lat:.7f}, {lon:.7f}   E {east:.2f}  N {north:.2f} m"
+
+    def _cursor_moved(self, pos) -> None:  # noqa: ANN001 - a QPointF in scene coordinates
+        p = self.plot.plotItem.vb.mapSceneToView(pos)
+        self.cursor_label.setText(self.cursor_text(p.x(), p.y()))
+
+    def show_measure(self, lonlat: list[tuple[float, float]]) -> str:
+        """Draw the measured path and say its geodesic length (and area, closed, from three points)."""
+        from ..geometry.measure import geodesic_area_m2, geodesic_length_m
+
+        old = self.items.pop("measure", None)
+        if old is not None:
+            self.plot.removeItem(old)
+        self.measured = list(lonlat)
+        if not lonlat or self.georef is None:
+            return ""
+        from ..geometry.georef import from_wgs84
+
+        e, n = from_wgs84(self.georef.projected_crs).transform(*np.asarray(lonlat, dtype=np.float64).T)
+        item = pg.PlotDataItem(np.atleast_1d(e), np.atleast_1d(n), pen=pg.mkPen(20, 20, 20, width=2), symbol="s",
+                               symbolSize=6, symbolBrush=(255, 255, 255))
+        item.setZValue(96)
+        self.plot.addItem(item)
+        self.items["measure"] = item
+        text = f"distance {geodesic_length_m(np.asarray(lonlat)):.3f} m"
+        if len(lonlat) >= 3:
+            text += f", area {geodesic_area_m2(np.asarray(lonlat)):.3f} m² (closed)"
+        return text
 
     def show_pick(self, en: tuple[float, float] | None) -> None:
         """A marker where the first click of a control-point pair fell (None: no pair pending)."""
