@@ -73,6 +73,8 @@ class MapView(QWidget):
         self.measure_button.toggled.connect(lambda on: self.show_measure([]) if not on else None)
         row.addWidget(self.measure_button)
         self.cursor_label = QLabel("")
+        # a fixed width: a label that grows with its text would resize the map under a drag
+        self.cursor_label.setFixedWidth(self.cursor_label.fontMetrics().horizontalAdvance("0" * 44))
         row.addWidget(self.cursor_label)
         self.plot.scene().sigMouseMoved.connect(self._cursor_moved)
         lay = QVBoxLayout(self)
