@@ -129,6 +129,9 @@ def test_a_project_saved_by_the_app_exports_in_the_cli_exactly_as_in_the_app(win
     assert other.open_project(project)
     assert other.config == window.config and other.survey_path == short_survey_file.resolve()
     assert other.parameters.editors["georef.gamma_deg"].value() == -7.25
+    # it is processed as it opens (it was not: the old map stayed and Export was off)
+    qtbot.waitUntil(lambda: other.result is not None and not other.busy, timeout=60_000)
+    assert other.export_button.isEnabled() and other.result.config == window.config
     # a project whose survey moved: a message, and the open project is untouched
     moved = tmp_path / "moved.navgis.toml"
     moved.write_text(project.read_text().replace('survey = "', 'survey = "gone/'))
@@ -621,6 +624,7 @@ def test_an_edit_drawn_in_the_app_survives_process_save_reopen_and_exports_as_th
     qtbot.addWidget(other)
     assert other.open_project(project)
     assert other.config.edits == window.config.edits and other.edits.table.rowCount() == 1
+    qtbot.waitUntil(lambda: other.result is not None and not other.busy, timeout=60_000)
     window.export([tmp_path / "gui.kml", tmp_path / "gui.gpkg"])
     r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"),
                                  "-o", str(tmp_path / "cli.gpkg"), "-q"])

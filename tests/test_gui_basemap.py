@@ -143,6 +143,7 @@ def test_recent_files_are_kept_newest_first_and_reopen(qtbot, short_survey_file,
     project = tmp_path / "p.toml"
     assert w.save_project(project)
     assert w.open_project(project)
+    qtbot.waitUntil(lambda: not w.busy, timeout=60_000)
     assert w.recent()[:2] == [str(project.resolve()), str(short_survey_file.resolve())]
     again = MainWindow()  # a new window (next start of the app) sees the same list
     qtbot.addWidget(again)

@@ -193,6 +193,7 @@ class MainWindow(QMainWindow):
         self._show_control_points()
         self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
+        self.process()  # a project is a map to look at: it is processed as it opens, and Export follows
         return True
 
     def save_project(self, path: Path) -> Path | None:
