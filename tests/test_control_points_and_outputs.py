@@ -232,3 +232,13 @@ def test_control_points_put_the_exported_obstacles_within_half_a_metre_of_the_tr
     assert cp.georef_error_m < 0.1 and cp.ate_m < 0.1
     assert cp.obstacle_recall >= 0.95                      # every observed obstacle within 0.25 m of where it is
     assert scores["gps"].georef_error_m > 3 * cp.georef_error_m
+
+
+def test_control_points_out_of_range_name_the_csv_line(tmp_path):
+    from navgis.errors import InputError
+    from navgis.formats.control_points import read_control_points
+
+    p = tmp_path / "cp.csv"
+    p.write_text("name,x_m,y_m,lon_deg,lat_deg\na,1,2,-8.65,40.63\nb,3,4,-8.65,440.63\n")
+    with pytest.raises(InputError, match=r"cp.csv, line 3: lon_deg, lat_deg = -8.65, 440.63: expected degrees"):
+        read_control_points(p)

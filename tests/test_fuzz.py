@@ -116,3 +116,31 @@ def test_any_set_value_gives_a_config_or_a_config_error(key, raw):
         load_config(None, [f"{key}={raw}"])
     except ConfigError as err:
         assert (key.split(".")[0] in str(err) or "--set" in str(err)) and len(str(err).splitlines()) <= 4
+
+
+# What the 100,000-input campaign (make bench) found, kept as cases: a PLY header cut short crashed
+# open3d (SIGSEGV), a ROS 2 bag whose schema is damaged raised UnicodeDecodeError, control points
+# out of range were blamed on --set instead of the CSV's line.
+FOUND = [("cloud.ply", 4, 368), ("ros2.db3", 3, 294), ("ros2.db3", 9, 220), ("ros2.db3", 9, 485),
+         ("ros2.db3", 11, 386), ("points.csv", 1, 267), ("points.csv", 6, 315), ("points.csv", 11, 95)]
+
+
+@pytest.mark.parametrize("name, seed, k", FOUND)
+def test_what_the_long_campaign_found(seeds_dir, name, seed, k):
+    seed_path = next(seeds_dir.rglob(name))
+    for label, data in fuzzing.inputs(name, seed_path, k + 1, seed):
+        pass
+    target = seeds_dir.parent / f"found_{name}"
+    target.write_bytes(data)
+    verdict, _ = fuzzing.run_one(fuzzing.readers()[name], target, 60.0)
+    assert verdict in ("ok", "error"), f"{name} {label}: {verdict}"
+
+
+@pytest.mark.parametrize("name", ["cloud.ply", "cloud-ascii.pcd", "cloud-binary.pcd"])
+def test_a_cloud_header_cut_anywhere_is_a_navgis_error(seeds_dir, name):
+    data = next(seeds_dir.rglob(name)).read_bytes()
+    target = seeds_dir.parent / f"cut_{name}"
+    read = fuzzing.readers()[name]
+    for cut in range(1, 300, 7):
+        target.write_bytes(data[:cut])
+        assert fuzzing.run_one(read, target, 60.0)[0] == "error", cut

@@ -36,6 +36,9 @@ def read_control_points(path: str | Path) -> str:
         bad = [c for c, v in values.items() if not math.isfinite(v)]
         if bad:
             raise InputError(f"{p}, line {k}: {', '.join(bad)} = {', '.join(row[c] for c in bad)}: expected finite numbers")
+        if not (-180 <= values["lon_deg"] <= 180 and -90 <= values["lat_deg"] <= 90):
+            raise InputError(f"{p}, line {k}: lon_deg, lat_deg = {row['lon_deg']}, {row['lat_deg']}: expected degrees "
+                             "(longitude -180..180, latitude -90..90)")
         name = json.dumps(row.get("name") or f"point {k - 1}")
         items.append("{ name = " + name + ", " + ", ".join(f"{c} = {v!r}" for c, v in values.items()) + " }")
     return "[" + ", ".join(items) + "]"

@@ -99,7 +99,13 @@ def _pcd_ply_header_problem(p: Path, suffix: str) -> str | None:
     (open3d sizes its arrays by the header and dies of std::bad_alloc on a damaged count)."""
     size = p.stat().st_size
     with open(p, "rb") as f:
-        head = f.read(4096).split(b"\n")
+        raw = f.read(65536)
+    # a header cut short: open3d's PLY reader (rply) dies of a segmentation fault on one
+    if suffix == ".ply" and b"end_header" not in raw:
+        return "its header has no end_header (cut short?)"
+    if suffix == ".pcd" and not any(line.split()[:1] == [b"DATA"] for line in raw.split(b"\n")):
+        return "its header has no DATA line (cut short?)"
+    head = raw.split(b"\n")
     words = [line.split() for line in head[:-1]]
     points = row = 0
     binary = compressed = False

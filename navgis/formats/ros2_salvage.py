@@ -57,7 +57,7 @@ def _rows(con: sqlite3.Connection, lo: int, hi: int,
     try:
         return con.execute("SELECT id, topic_id, timestamp, data FROM messages WHERE id >= ? AND id < ? ORDER BY id",
                            (lo, hi)).fetchall()
-    except sqlite3.DatabaseError:
+    except (sqlite3.DatabaseError, UnicodeDecodeError):
         if hi - lo <= SMALLEST:
             lost.append((lo, hi))
             return []
@@ -81,9 +81,10 @@ def salvage(path: Path, wanted: Callable[[str], bool], store: Any,
         return
     with tempfile.TemporaryDirectory(prefix="navgis-salvage-") as tmp:
         with closing(sqlite3.connect(f"file:{_readable_copy(db3, Path(tmp))}?mode=ro", uri=True)) as con:
+            con.text_factory = lambda b: b.decode("utf-8", "replace")  # a damaged name is still a name
             try:
                 topics = _topics(con)
-            except sqlite3.DatabaseError:
+            except (sqlite3.DatabaseError, UnicodeDecodeError):  # a damaged schema: column names that are no text
                 return  # no topic table: nothing says what the rows are
             lost: list[tuple[int, int]] = []
             read = skipped = 0
