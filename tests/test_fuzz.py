@@ -144,3 +144,20 @@ def test_a_cloud_header_cut_anywhere_is_a_navgis_error(seeds_dir, name):
     for cut in range(1, 300, 7):
         target.write_bytes(data[:cut])
         assert fuzzing.run_one(read, target, 60.0)[0] == "error", cut
+
+
+def test_a_laz_layer_size_that_no_chunk_can_hold_is_refused_before_lazrs_allocates_it(seeds_dir):
+    """One byte of a LAZ 1.4 chunk's layer sizes made lazrs reserve 3.5 GB for a 22 KB file (one of the
+    100,000 campaign's inputs): the sizes are now checked against the chunk table first."""
+    name, seed, k = "cloud.laz", 7, 1
+    for _, data in fuzzing.inputs(name, next(seeds_dir.rglob(name)), k + 1, seed):
+        pass
+    target = seeds_dir.parent / "found_layers.laz"
+    target.write_bytes(data)
+    verdict, grown = fuzzing.run_one(fuzzing.readers()[name], target, 60.0)
+    assert verdict == "error" and grown < 200 * 2**20, (verdict, grown)
+    from navgis.errors import FormatError
+    from navgis.formats.pointcloud import read_cloud
+
+    with pytest.raises(FormatError, match="claims layers of"):
+        read_cloud(target)

@@ -188,6 +188,47 @@ def _laz_chunk_table_problem(p: Path, points_at: int) -> str | None:
     return None
 
 
+_LAYERS = {10: lambda size: 9, 11: lambda size: 1, 12: lambda size: 2, 13: lambda size: 1, 14: lambda size: size}
+
+
+def _laz_layers_problem(p: Path, h) -> str | None:  # noqa: ANN001 - a laspy header
+    """A layer size no chunk can hold, read by hand before lazrs allocates it.
+
+    In LAZ 1.4 (point formats 6-10) each chunk starts with its first point raw, its point count and one
+    uint32 byte count per layer (9 for the point, 1 for RGB, 2 for RGB+NIR, one per extra byte); lazrs
+    reserves each count before it reads the layer and aborts the process when a damaged one asks for
+    gigabytes (3.5 GB for a 22 KB file, found by the fuzz campaign). The items come from the LASzip VLR
+    (uint16 type, size, version after its 34-byte head); the chunks from lazrs's own table reader."""
+    import lazrs
+
+    vlr = next((v for v in h.vlrs if v.user_id == "laszip encoded"), None)
+    if vlr is None:
+        return None
+    data = vlr.record_data
+    if len(data) < 34:
+        return "its LASzip record is cut short"
+    (n_items,) = struct.unpack_from("<H", data, 32)
+    items = [struct.unpack_from("<HHH", data, 34 + 6 * k) for k in range(n_items) if 34 + 6 * k + 6 <= len(data)]
+    if not items or any(t not in _LAYERS for t, _, _ in items):
+        return None  # LAZ 1.2 items (point formats 0-5): no layers to check
+    layers = sum(_LAYERS[t](size) for t, size, _ in items)
+    raw_point = sum(size for _, size, _ in items)
+    with open(p, "rb") as f:
+        f.seek(h.offset_to_point_data)
+        try:
+            table = lazrs.read_chunk_table(f, lazrs.LazVlr(data))
+        except Exception as err:  # noqa: BLE001 - lazrs raises its own errors on a damaged table
+            return f"its chunk table is damaged ({str(err)[:80]})"
+        at = h.offset_to_point_data + 8
+        for _, byte_count in table:
+            f.seek(at + raw_point + 4)
+            sizes = np.frombuffer(f.read(4 * layers), dtype="<u4")
+            if len(sizes) < layers or int(sizes.sum(dtype=np.uint64)) > byte_count:
+                return f"a chunk at byte {at:,} claims layers of {int(sizes.sum(dtype=np.uint64)):,} bytes in {byte_count:,}"
+            at += byte_count
+    return None
+
+
 def _read_las(p: Path) -> tuple[np.ndarray, str | None, float, np.ndarray]:
     import laspy
     from pyproj.exceptions import CRSError
@@ -203,6 +244,7 @@ def _read_las(p: Path) -> tuple[np.ndarray, str | None, float, np.ndarray]:
                 raise FormatError(f"{p}: its header says {h.point_count:,} points, more than {have:,} bytes of LAZ can "
                                   "hold: the header is damaged")
             problem = _laz_chunk_table_problem(p, h.offset_to_point_data) if h.are_points_compressed else None
+            problem = problem or (_laz_layers_problem(p, h) if h.are_points_compressed else None)
             if problem:
                 raise FormatError(f"{p}: a damaged LAZ file: {problem}")
             if not h.are_points_compressed and need > have:
