@@ -180,6 +180,9 @@ def _status_kb(field: str) -> int:
 def _child(read: Callable[[Path], object], target: Path, w: int) -> None:
     from navgis.errors import NavgisError
 
+    import faulthandler
+
+    faulthandler.disable()  # a crash is the verdict, not a page of tracebacks in the test log
     # A forked child maps its parent's file-backed pages lazily: its peak is measured from its own start.
     os.write(w, f"{_status_kb('VmRSS:')}\n".encode())
     try:

@@ -237,7 +237,9 @@ def _read_las(p: Path) -> tuple[np.ndarray, str | None, float, np.ndarray]:
     if problem:
         raise FormatError(f"{p}: not a readable LAS/LAZ file: {problem}")
     try:
-        with laspy.open(p) as reader:
+        # LAZ through the sequential decompressor: the parallel one's thread pool does not survive a fork,
+        # and a process that forks after it ran (multiprocessing's default on Linux) hangs in its next read
+        with laspy.open(p, laz_backend=laspy.LazBackend.Lazrs) as reader:
             h = reader.header
             need, have = h.point_count * h.point_format.size, p.stat().st_size - h.offset_to_point_data
             if h.are_points_compressed and need > LAZ_MAX_RATIO * max(have, 1):
