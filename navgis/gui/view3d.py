@@ -2,7 +2,7 @@
 
 Drawn by projecting the points with the view's rotation onto a pyqtgraph plot rather than with
 OpenGL (pyqtgraph.opengl, open3d's viewer): the app runs on machines and in CI sessions with no
-GPU or GL context (Qt's offscreen platform has none). 200k points projected with numpy and
+GPU or GL context (Qt's offscreen platform has none). 120k points projected with numpy and
 splatted into one image (point_image.py) redraw in tens of milliseconds. Drag with the left button
 to orbit, wheel to zoom.
 """
@@ -19,7 +19,7 @@ from ..model import PointCloud, TerrainLabels, Trajectory
 from .palette import CLASS_COLOURS as COLOURS
 from .point_image import PointImage, colour_table, splat
 
-MAX_POINTS = 200_000
+MAX_POINTS = 120_000  # an orbit step in ~30 ms on this machine; the map carries the detail
 def view_matrix(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     """Rows: screen right, screen up, towards the viewer, for a camera at this azimuth and elevation."""
     a, e = np.deg2rad(azimuth_deg), np.deg2rad(elevation_deg)
