@@ -220,8 +220,12 @@ def _laz_layers_problem(p: Path, h) -> str | None:  # noqa: ANN001 - a laspy hea
         except Exception as err:  # noqa: BLE001 - lazrs raises its own errors on a damaged table
             return f"its chunk table is damaged ({str(err)[:80]})"
         at = h.offset_to_point_data + 8
-        for _, byte_count in table:
-            f.seek(at + raw_point + 4)
+        for chunk_points, byte_count in table:
+            f.seek(at + raw_point)
+            head = f.read(4)
+            count = struct.unpack("<I", head)[0] if len(head) == 4 else 0
+            if count > max(chunk_points, 1):  # lazrs reserves this many points too
+                return f"a chunk at byte {at:,} claims {count:,} points, more than its {chunk_points:,}"
             sizes = np.frombuffer(f.read(4 * layers), dtype="<u4")
             if len(sizes) < layers or int(sizes.sum(dtype=np.uint64)) > byte_count:
                 return f"a chunk at byte {at:,} claims layers of {int(sizes.sum(dtype=np.uint64)):,} bytes in {byte_count:,}"
