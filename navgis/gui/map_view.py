@@ -9,10 +9,9 @@ from PySide6.QtCore import Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
 from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
 
-from ..model import Georeference, GpsFixes, MapLayers, TerrainClass, Trajectory
+from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 from .palette import CLASS_COLOURS as MAP_COLOURS
-
-MAP_ON_TOP = (int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE))
+from .palette import ON_TOP as MAP_ON_TOP
 
 STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
     "coverage": ((200, 200, 200, 90), (150, 150, 150, 255)),
@@ -82,6 +81,15 @@ class MapView(QWidget):
         lay.addWidget(self.plot, 1)
         lay.addLayout(row)
 
+    def _replace(self, name: str, item=None) -> None:  # noqa: ANN001 - a pyqtgraph item, or None
+        """Remove what is drawn under `name`, and draw `item` there instead (if any)."""
+        old = self.items.pop(name, None)
+        if old is not None:
+            self.plot.removeItem(old)
+        if item is not None:
+            self.plot.addItem(item)
+            self.items[name] = item
+
     def clear(self) -> None:
         """Nothing drawn (a new survey, before it is processed); the basemap stays for the next result."""
         self._generation = getattr(self, "_generation", 0) + 1
@@ -119,9 +127,7 @@ class MapView(QWidget):
 
     def show_draft(self, lonlat: list[tuple[float, float]]) -> None:
         """The corners of the area being drawn, joined, as the user clicks them."""
-        old = self.items.pop("draft", None)
-        if old is not None:
-            self.plot.removeItem(old)
+        self._replace("draft")
         if not lonlat or self.georef is None:
             return
         from ..geometry.georef import from_wgs84
@@ -130,8 +136,7 @@ class MapView(QWidget):
         item = pg.PlotDataItem(np.append(e, e[0]), np.append(n, n[0]), pen=pg.mkPen(255, 140, 0, width=2,
                                style=pg.QtCore.Qt.PenStyle.DashLine), symbol="o", symbolSize=6, symbolBrush=(255, 140, 0))
         item.setZValue(95)
-        self.plot.addItem(item)
-        self.items["draft"] = item
+        self._replace("draft", item)
 
     def cursor_text(self, east: float, north: float) -> str:
         """Where the cursor is: lon/lat (WGS84) and east/north in the map's CRS."""
@@ -150,9 +155,7 @@ class MapView(QWidget):
         """Draw the measured path and say its geodesic length (and area, closed, from three points)."""
         from ..geometry.measure import geodesic_area_m2, geodesic_length_m
 
-        old = self.items.pop("measure", None)
-        if old is not None:
-            self.plot.removeItem(old)
+        self._replace("measure")
         self.measured = list(lonlat)
         if not lonlat or self.georef is None:
             return ""
@@ -162,8 +165,7 @@ class MapView(QWidget):
         item = pg.PlotDataItem(np.atleast_1d(e), np.atleast_1d(n), pen=pg.mkPen(20, 20, 20, width=2), symbol="s",
                                symbolSize=6, symbolBrush=(255, 255, 255))
         item.setZValue(96)
-        self.plot.addItem(item)
-        self.items["measure"] = item
+        self._replace("measure", item)
         text = f"distance {geodesic_length_m(np.asarray(lonlat)):.3f} m"
         if len(lonlat) >= 3:
             text += f", area {geodesic_area_m2(np.asarray(lonlat)):.3f} m² (closed)"
@@ -171,15 +173,12 @@ class MapView(QWidget):
 
     def show_pick(self, en: tuple[float, float] | None) -> None:
         """A marker where the first click of a control-point pair fell (None: no pair pending)."""
-        old = self.items.pop("pick", None)
-        if old is not None:
-            self.plot.removeItem(old)
+        self._replace("pick")
         if en is not None:
             item = pg.ScatterPlotItem([en[0]], [en[1]], size=14, symbol="x", pen=pg.mkPen(0, 90, 200, width=2),
                                       brush=pg.mkBrush(0, 90, 200))
             item.setZValue(90)
-            self.plot.addItem(item)
-            self.items["pick"] = item
+            self._replace("pick", item)
 
     def show_control_points(self, points: list) -> None:  # noqa: ANN001 - ControlPointConfig
         """Each control point twice: where it is in the survey (moves with it) and where it belongs

@@ -13,3 +13,6 @@ CLASS_COLOURS: dict[int, tuple[int, int, int, int]] = {  # RGBA per class, as th
     int(TerrainClass.TRANSIENT): (240, 190, 0, 200),
     int(TerrainClass.OVERHEAD): (90, 160, 230, 160),
 }
+
+# drawn over the ground they stand on, in the map's picture of the cloud
+ON_TOP: tuple[int, ...] = (int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE))

@@ -67,14 +67,12 @@ def prepare_drawing(survey: Any, result: Any) -> dict[str, Any]:
     """What the map draws that takes numpy or pyproj time, made here so that the UI thread only shows it:
     the cloud's picture from above, the GPS fixes in the map's CRS."""
     from ..geometry.georef import from_wgs84
-    from ..model import TerrainClass
-    from .palette import CLASS_COLOURS
+    from .palette import CLASS_COLOURS, ON_TOP
     from .point_image import map_cloud_image
 
     out: dict[str, Any] = {"projected_crs": result.georef.projected_crs}
     if len(result.cloud):
-        out["cloud_image"] = map_cloud_image(result.cloud.xyz_m, result.labels.labels, CLASS_COLOURS,
-                                             (int(TerrainClass.OBSTACLE), int(TerrainClass.NEGATIVE)))
+        out["cloud_image"] = map_cloud_image(result.cloud.xyz_m, result.labels.labels, CLASS_COLOURS, ON_TOP)
     if len(survey.gps):
         out["gps_en"] = from_wgs84(result.georef.projected_crs).transform(survey.gps.lon_deg, survey.gps.lat_deg)
     return out
