@@ -200,6 +200,15 @@ class RigConfig(_Section):
     inclined: MountConfig | None = Field(None, description="Mount of the inclined laser, used when a recording has no tf for it.")
     gps_antenna_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="GPS antenna position in base_link.")
     wheelbase_m: float = Field(0.5, gt=0, le=10, description="Distance between the axles (bicycle model).")
+    mounts_from: Literal["recording", "config"] = Field(
+        "recording", description="Whose mounts and antenna win when both the recording (its tf or rig metadata) and "
+                                 "this table give them: 'config' for a calibration (navgis calibrate writes it).")
+    inclined_time_offset_s: float = Field(0.0, ge=-1, le=1, description="Added to every inclined-laser stamp to put "
+                                                                         "it on the horizontal laser's clock (negative: its clock is late).")
+    odometry_scale: float = Field(1.0, ge=0.5, le=2, description="How much too fast the wheel odometry reads: "
+                                                                 "its speeds are divided by this.")
+    steering_bias_deg: float = Field(0.0, ge=-10, le=10, description="What the steering angle reads when the car "
+                                                                     "drives straight: subtracted from every reading.")
 
 
 class HandEditConfig(_Section):

@@ -74,6 +74,15 @@ def health_report(survey: Survey) -> dict[str, Any]:
         else:
             report["lasers"][name] = None
             warnings.append(f"{name} laser: none in this recording")
+    from .process.calibrate.mount_check import check_mount
+
+    mc = check_mount(survey.inclined, survey.rig.inclined, t0)
+    if mc is not None:
+        report["inclined_mount"] = {"ground_height_m": round(mc.ground_height_m, 4),
+                                    "ground_tilt_deg": round(mc.ground_tilt_deg, 3), "seconds": mc.seconds,
+                                    "moved_at_s": mc.moved_at_s, "height_step_m": round(mc.height_step_m, 4),
+                                    "tilt_step_deg": round(mc.tilt_step_deg, 3)}
+        warnings += mc.warnings()
     g = survey.gps
     gps: dict[str, Any] = {"fixes": len(g)}
     if len(survey.nmea):
@@ -173,6 +182,11 @@ def format_report(report: dict[str, Any]) -> str:
                      f"{len(g['gaps'])} gaps")
     else:
         lines.append("gps           no fixes")
+    m = report.get("inclined_mount")
+    if m:
+        lines.append(f"mount check   the inclined laser's ground at {m['ground_height_m'] * 100:+.1f} cm, tilted "
+                     f"{m['ground_tilt_deg']:+.2f} deg in base_link (0 and 0 for a right mount on level ground)"
+                     + (f"; moved at {m['moved_at_s']:.0f} s" if m["moved_at_s"] is not None else ""))
     o = report["odometry"]
     lines.append(f"odometry      {'wheel ' + str(o['wheel']) if o['wheel'] else ''}{' poses ' + str(o['poses']) if o['poses'] else ''}"
                  f"{'none' if not (o['wheel'] or o['poses']) else ''}")

@@ -24,7 +24,7 @@ from .. import __version__
 from ..errors import DeviceError, NavgisError, OutputError
 from ..formats.survey_mcap import SurveyWriter
 from ..config import RigConfig
-from ..formats.rosbag import mount_from_config
+from ..rig_settings import config_mount
 from ..model.rig import LaserMount, Rig, atlas_2000
 from .hokuyo import Hokuyo, SensorInfo
 from .nmea_reader import NmeaReader
@@ -198,7 +198,7 @@ def rig_from_config(cfg: RigConfig) -> Rig:
     base = atlas_2000()
     mounts = {r: getattr(base, r) for r in LASER_ROLES}
     for r in LASER_ROLES:
-        m = mount_from_config(r, cfg)
+        m = config_mount(cfg, r)
         if m is not None:
             mounts[r] = LaserMount(r, mounts[r].spec, m)
     antenna = cfg.gps_antenna_m if any(cfg.gps_antenna_m) else base.gps_antenna_m

@@ -389,8 +389,10 @@ def gui(survey: Path | None) -> None:
     sys.exit(gui_main([str(survey)] if survey else []))
 
 
+from .calibrate_cmd import calibrate  # noqa: E402 - after the group it joins
 from .capture_cmds import capture, emulate  # noqa: E402 - after the group they join
 
+cli.add_command(calibrate)
 cli.add_command(capture)
 cli.add_command(emulate)
 

@@ -65,7 +65,17 @@ def _looks_like_nmea(path: Path, head_bytes: int = 65536) -> bool:
 
 
 def open_survey(path: str | Path, config: NavgisConfig | None = None) -> Survey:
-    """A Survey from a navgis .mcap, a ROS 1/2 bag (file or folder), a bare ROS 2 .mcap, a CARMEN or NMEA log."""
+    """A Survey from a navgis .mcap, a ROS 1/2 bag (file or folder), a bare ROS 2 .mcap, a CARMEN or NMEA log,
+    with the config's [rig] corrections (a calibration) applied, so that every stage sees the same rig."""
+    survey = _read_survey(path, config)
+    if config is None:
+        return survey
+    from ..rig_settings import with_rig_config
+
+    return with_rig_config(survey, config.rig)
+
+
+def _read_survey(path: str | Path, config: NavgisConfig | None) -> Survey:
     from ..inputs import regular_file
 
     p = regular_file(path, "a survey (.mcap, .bag, a ROS 2 bag folder, a CARMEN or NMEA log)")

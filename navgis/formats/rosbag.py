@@ -19,13 +19,14 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ImportConfig, NavgisConfig, RigConfig
+from ..config import ImportConfig, NavgisConfig
 from ..errors import FormatError, InputError
 from ..model import GpsFixes, LaserScans, LaserSpec, NmeaLog, PoseOdometry, Rig, Survey, WheelOdometry
-from ..model.rig import LaserMount, mount_matrix
+from ..model.rig import LaserMount
 from ..model.rotation import matrix_rpy
 from . import ros_types as rt
 from .nmea import decode
+from ..rig_settings import config_mount
 
 BASE_FRAMES = ("base_link", "base_footprint")
 
@@ -218,11 +219,6 @@ def _scans(sensor: str, topic: str, items: list[tuple[int, Any]], warnings: list
     return LaserScans(sensor, spec, np.array([t for t, _ in kept], dtype=np.int64), ranges, intens)
 
 
-def mount_from_config(sensor: str, rig_cfg: RigConfig) -> np.ndarray | None:
-    m = getattr(rig_cfg, sensor)
-    return None if m is None else mount_matrix(m.xyz_m, tuple(np.deg2rad(m.rpy_deg)))
-
-
 def _pick(options: dict[str, Any], wanted: str | None, what: str, path: Path) -> str | None:
     if wanted is not None:
         if wanted not in options:
@@ -270,7 +266,7 @@ def read_bag(path: str | Path, config: NavgisConfig | None = None) -> Survey:
         scans = _scans(sensor, topic, c.scans[topic], warnings)
         m = mounts.get(topic)
         if m is None:
-            m = mount_from_config(sensor, rig_cfg)
+            m = config_mount(rig_cfg, sensor)
             if m is None:
                 raise InputError(f"{p}: no mount for the {sensor} laser ({topic}, frame {c.frames[topic]!r}): the bag has "
                                  f"no tf for it. Give it in the config, e.g. [rig] {sensor} = "

@@ -46,6 +46,10 @@ class SimOptions:
     gps_latency_s: float = 0.08
     people: bool = True
     dropout_rate: float = 0.001
+    # A knock: from this time on the inclined laser sits moved by (dx, dy, dz m, droll, dpitch, dyaw deg),
+    # while the survey still records the mount it had at the start.
+    knock_at_s: float | None = None
+    knock: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def _no_progress(stage: str, fraction: float) -> None:
@@ -120,7 +124,16 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     h_t = stamps(rig.horizontal.spec.scan_period_s, 0.0)
     i_t = stamps(rig.inclined.spec.scan_period_s, 0.013)
     h_r, h_hits = _scan_laser(scene, raster, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser")
-    i_r, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
+    if opts.knock_at_s is None:
+        i_r, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
+    else:
+        from .miscalibrate import moved
+
+        after = LaserMount(rig.inclined.sensor, rig.inclined.spec, moved(rig.inclined.mount, opts.knock[:3], opts.knock[3:]))
+        k = int(np.searchsorted(i_t, opts.knock_at_s))
+        r0, h0 = _scan_laser(scene, raster, path, rig.inclined, i_t[:k], rng, opts, progress, "inclined laser")
+        r1, h1 = _scan_laser(scene, raster, path, after, i_t[k:], rng, opts, progress, "inclined laser")
+        i_r, i_hits = np.concatenate([r0, r1]), h0 + h1
     to_ns = lambda t: START_NS + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
     horizontal = LaserScans("horizontal", rig.horizontal.spec, to_ns(h_t), h_r, _intensities(h_r, rng))
     inclined = LaserScans("inclined", rig.inclined.spec, to_ns(i_t), i_r, None)
