@@ -18,6 +18,7 @@ from ..config import NavgisConfig
 from ..errors import NavgisError
 from .alignment import AlignmentPanel
 from .capture_panel import CapturePanel
+from .calibration_panel import CalibrationPanel
 from .edits_panel import EditsPanel
 from .map_view import MapView
 from .view3d import View3D
@@ -116,8 +117,16 @@ class MainWindow(QMainWindow):
         capture_dock = QDockWidget("Capture", self)
         capture_dock.setWidget(self.capture)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, capture_dock)
+        self.calibration = CalibrationPanel()
+        self.calibration.requested.connect(self.calibrate)
+        self.calibration.changed.connect(self._on_calibration)
+        self._set_calibration_current()
+        calibration_dock = QDockWidget("Calibration", self)
+        calibration_dock.setWidget(self.calibration)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, calibration_dock)
         self.tabifyDockWidget(align_dock, edits_dock)
         self.tabifyDockWidget(align_dock, capture_dock)
+        self.tabifyDockWidget(align_dock, calibration_dock)
         align_dock.raise_()
         self.project_path: Path | None = None
         self._pick = None
@@ -170,6 +179,7 @@ class MainWindow(QMainWindow):
             self._show_control_points()
         self.survey_path = path
         self.survey = self.result = None
+        self._set_calibration_current()
         self.add_recent(path)
         self.status.setText(f"survey: {path}")
         self.process_button.setEnabled(True)
@@ -190,6 +200,7 @@ class MainWindow(QMainWindow):
         self.project_path = Path(path)
         self.open_survey(proj.survey, _keep_georef=True)
         self.edits.set_edits([e.model_dump() for e in proj.config.edits.polygons])
+        self._set_calibration_current()
         self._show_control_points()
         self.add_recent(Path(path))
         self.status.setText(f"project: {path} (survey {proj.survey})")
@@ -396,6 +407,19 @@ class MainWindow(QMainWindow):
         self._run.start()
         self._poll.start()
 
+    def calibrate(self) -> None:
+        """Run `navgis calibrate` on the open survey in the worker; the report lands in the Calibration panel."""
+        if self.survey_path is None or self._run is not None:
+            return
+        self._run = PipelineRun(self.survey_path, self.config, calibrate=True)
+        self.stages_seen = []
+        self.status.setText("calibrating…")
+        self.process_button.setEnabled(False)
+        self.calibration.run_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self._run.start()
+        self._poll.start()
+
     def cancel(self) -> None:
         if self._run is not None:
             self._run.cancel()
@@ -440,6 +464,11 @@ class MainWindow(QMainWindow):
                 self._on_progress(*args)
             elif kind == "finished":
                 self._on_finished(*args)
+            elif kind == "calibrated":
+                text, config, rows = args
+                self.calibration.show_result(text, config.rig.model_dump(), config.georef.gps_latency_s, rows)
+                self.progress.setValue(100)
+                self.status.setText("calibration done: see the Calibration panel, Apply to use it")
             elif kind == "cancelled":  # what the user asked for: said on the status line, not as an error
                 self.progress.setValue(0)
                 self.status.setText("processing cancelled; the previous map is kept" if self.result is not None
@@ -450,6 +479,7 @@ class MainWindow(QMainWindow):
             self._poll.stop()
             self._run = None
             self.process_button.setEnabled(True)
+            self.calibration.run_button.setEnabled(True)
             self.cancel_button.setEnabled(False)
 
     def _on_finished(self, survey, result, prepared=None) -> None:  # noqa: ANN001
@@ -505,6 +535,20 @@ class MainWindow(QMainWindow):
     def _on_scene_click(self, event) -> None:  # noqa: ANN001 - a pyqtgraph mouse event
         p = self.map_view.plot.plotItem.vb.mapSceneToView(event.scenePos())
         self.map_clicked(p.x(), p.y())
+
+    def _set_calibration_current(self) -> None:
+        self.calibration.set_current(self.config.rig.model_dump(), self.config.georef.gps_latency_s)
+
+    def _on_calibration(self, value) -> None:  # noqa: ANN001 - (rig dict, latency), from the panel's undo stack
+        """An applied (or undone) calibration becomes the config's [rig]: every stage and export uses it."""
+        from ..config import RigConfig
+
+        rig, latency = value
+        geo = self.config.georef.model_copy(update={"gps_latency_s": latency})
+        self.config = self.config.model_copy(update={"rig": RigConfig.model_validate(rig), "georef": geo})
+        self.parameters.set_config(self.config)
+        self.status.setText("calibrated rig in use: Process to see it" if rig.get("mounts_from") == "config"
+                            else "recorded rig in use again: Process to see it")
 
     def _on_parameters(self, config: NavgisConfig) -> None:
         self.config = config

@@ -22,30 +22,40 @@ from ..config import NavgisConfig
 _CTX = mp.get_context("spawn")
 
 
+def _guarded(post: Any, job: Any) -> Any:
+    """job()'s value; a cancel, a navgis error or a bug is posted as its message instead (None)."""
+    from ..errors import NavgisError
+    from ..pipeline import Cancelled
+
+    try:
+        return job()
+    except Cancelled:
+        post(("cancelled",))
+    except NavgisError as err:
+        post(("failed", str(err)))
+    except Exception as err:  # a bug must not kill the app: show it
+        post(("failed", f"internal error: {type(err).__name__}: {err}"))
+    return None
+
+
 def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any, previous: Any = None, from_stage: str = "localise") -> None:
     from .. import pipeline
-    from ..errors import NavgisError
     from ..formats.detect import open_survey
 
     post = out.put
-    try:
+
+    def job() -> tuple[Any, Any]:
         post(("progress", "read", 0.0))
         survey = open_survey(path, config)
         report = lambda s, f: post(("progress", s, f))  # noqa: E731
         if previous is not None and from_stage != "localise":
-            result = pipeline.rerun(survey, previous, config, from_stage, report, cancel.is_set)
-        else:
-            result = pipeline.run(survey, config, report, cancel.is_set)
-    except pipeline.Cancelled:
-        post(("cancelled",))
-        return
-    except NavgisError as err:
-        post(("failed", str(err)))
-        return
-    except Exception as err:  # a bug must not kill the app: show it
-        post(("failed", f"internal error: {type(err).__name__}: {err}"))
-        return
-    post_large(out, ("finished", survey, result, prepare_drawing(survey, result)))
+            return survey, pipeline.rerun(survey, previous, config, from_stage, report, cancel.is_set)
+        return survey, pipeline.run(survey, config, report, cancel.is_set)
+
+    got = _guarded(post, job)
+    if got is not None:
+        survey, result = got
+        post_large(out, ("finished", survey, result, prepare_drawing(survey, result)))
 
 
 def post_large(out: Any, msg: tuple[Any, ...]) -> None:
@@ -128,17 +138,44 @@ class _Messages:
         return self._done.is_set() and self._local.empty()
 
 
+def _calibrate(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
+    """`navgis calibrate` in the worker: posts ("calibrated", report text, calibrated config, rows)."""
+    from ..formats.detect import open_survey
+    from ..pipeline import Cancelled
+    from ..process.calibrate.report import format_calibration
+    from ..process.calibrate.run import calibrate
+
+    post = out.put
+
+    def report(stage: str, fraction: float) -> None:
+        post(("progress", stage, fraction))
+        if cancel.is_set():
+            raise Cancelled(f"cancelled during {stage}")
+
+    def job() -> Any:
+        report("read", 0.0)
+        return calibrate(open_survey(path, config), config, report)
+
+    cal = _guarded(post, job)
+    if cal is not None:
+        post(("calibrated", format_calibration(cal), cal.config, [p.row() for p in cal.parameters]))
+
+
 class PipelineRun:
     """One processing run. Messages: ("progress", stage, fraction), ("finished", survey, result, prepare_drawing(...)),
-    ("cancelled",), ("failed", text)."""
+    ("cancelled",), ("failed", text); a calibration run posts ("calibrated", ...) instead of "finished"."""
 
-    def __init__(self, survey_path: Path, config: NavgisConfig, previous: Any = None, from_stage: str = "localise") -> None:
+    def __init__(self, survey_path: Path, config: NavgisConfig, previous: Any = None, from_stage: str = "localise",
+                 calibrate: bool = False) -> None:
         """`previous` (a Result of the same survey) is reused up to `from_stage` (pipeline.rerun)."""
         self._cancel = _CTX.Event()
         q = _CTX.Queue()
         self.from_stage = from_stage if previous is not None else "localise"
-        self._proc = _CTX.Process(target=_work, args=(Path(survey_path), config, q, self._cancel, previous, self.from_stage),
-                                  name="navgis-pipeline", daemon=True)
+        if calibrate:
+            target, args = _calibrate, (Path(survey_path), config, q, self._cancel)
+        else:
+            target, args = _work, (Path(survey_path), config, q, self._cancel, previous, self.from_stage)
+        self._proc = _CTX.Process(target=target, args=args, name="navgis-pipeline", daemon=True)
         self.messages = _Messages(q, self._proc)
 
     def start(self) -> None:
