@@ -28,6 +28,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/eval_carmen.py
 	$(BIN)/python tests/benchmarks/bench_capture.py
 	$(BIN)/python tests/benchmarks/bench_terrain.py
+	$(BIN)/python tests/benchmarks/eval_calibration.py
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py
 
 system:

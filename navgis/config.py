@@ -209,6 +209,8 @@ class RigConfig(_Section):
                                                                  "its speeds are divided by this.")
     steering_bias_deg: float = Field(0.0, ge=-10, le=10, description="What the steering angle reads when the car "
                                                                      "drives straight: subtracted from every reading.")
+    odometry_time_offset_s: float = Field(0.0, ge=-1, le=1, description="Added to every wheel-odometry stamp to put "
+                                                                         "it on the horizontal laser's clock.")
 
 
 class HandEditConfig(_Section):

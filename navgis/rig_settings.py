@@ -36,8 +36,9 @@ def with_rig_config(survey: Survey, cfg: RigConfig) -> Survey:
     if cfg.inclined_time_offset_s and survey.inclined is not None:
         shift = int(round(cfg.inclined_time_offset_s * 1e9))
         changes["inclined"] = replace(survey.inclined, stamp_ns=survey.inclined.stamp_ns + shift)
-    if (cfg.odometry_scale != 1.0 or cfg.steering_bias_deg) and survey.odometry is not None:
+    if (cfg.odometry_scale != 1.0 or cfg.steering_bias_deg or cfg.odometry_time_offset_s) and survey.odometry is not None:
         o = survey.odometry
-        changes["odometry"] = WheelOdometry(o.stamp_ns, o.speed_mps / cfg.odometry_scale,
+        shift = int(round(cfg.odometry_time_offset_s * 1e9))
+        changes["odometry"] = WheelOdometry(o.stamp_ns + shift, o.speed_mps / cfg.odometry_scale,
                                             o.steering_rad - np.float32(np.deg2rad(cfg.steering_bias_deg)))
     return replace(survey, **changes) if changes else survey

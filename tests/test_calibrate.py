@@ -18,7 +18,12 @@ from navgis.sim.miscalibrate import RigError, miscalibrated
 from navgis.sim.simulate import SimOptions, simulate
 
 ERROR = RigError(inclined_xyz_m=(0.03, -0.02, 0.03), inclined_rpy_deg=(1.0, 2.0, 1.5), inclined_clock_s=0.03,
-                 horizontal_yaw_deg=1.0, antenna_xy_m=(0.2, -0.1))
+                 horizontal_yaw_deg=1.0, antenna_xy_m=(0.2, -0.1), odometry_clock_s=0.04)
+
+
+# dead_reckon holds each odometry reading over the interval after it, so the motion it integrates
+# lags by half the 50 Hz period: the clock offset that makes the trajectory right includes that.
+ODOMETRY_HOLD_S = 0.01
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +48,7 @@ def true_values(survey, error: RigError = ERROR) -> dict[str, float]:
     return {"inclined x": i[0], "inclined y": i[1], "inclined z": i[2], "inclined roll": i[3], "inclined pitch": i[4],
             "inclined yaw": i[5], "inclined time offset": -error.inclined_clock_s, "horizontal roll": h[0],
             "horizontal pitch": h[1], "horizontal yaw": h[2], "odometry scale": SimOptions.odometry_scale,
-            "steering bias": SimOptions.steering_bias_deg, "antenna x": rig.gps_antenna_m[0],
+            "steering bias": SimOptions.steering_bias_deg, "odometry time offset": -error.odometry_clock_s - ODOMETRY_HOLD_S, "antenna x": rig.gps_antenna_m[0],
             "antenna y": rig.gps_antenna_m[1], "GPS latency": SimOptions.gps_latency_s}
 
 
@@ -147,7 +152,7 @@ def test_rig_keys_each_do_what_they_say(short_sim):
     np.testing.assert_array_equal(moved.rig.inclined.mount, survey.rig.inclined.mount)  # the recording wins...
     cfg = RigConfig(mounts_from="config", inclined={"xyz_m": (0.4, 0.0, 0.8), "rpy_deg": (0.0, 25.0, 0.0)},
                     gps_antenna_m=(0.1, 0.2, 0.9), inclined_time_offset_s=-0.02, odometry_scale=1.25,
-                    steering_bias_deg=1.0)
+                    steering_bias_deg=1.0, odometry_time_offset_s=0.01)
     s = with_rig_config(survey, cfg)                                                    # ...unless told otherwise
     assert np.rad2deg(matrix_rpy(s.rig.inclined.mount)[1]) == pytest.approx(25.0)
     np.testing.assert_allclose(s.rig.inclined.mount[:3, 3], (0.4, 0.0, 0.8))
@@ -156,6 +161,7 @@ def test_rig_keys_each_do_what_they_say(short_sim):
     np.testing.assert_array_equal(s.inclined.stamp_ns, survey.inclined.stamp_ns - 20_000_000)
     np.testing.assert_allclose(s.odometry.speed_mps, survey.odometry.speed_mps / 1.25, rtol=1e-6)
     np.testing.assert_allclose(s.odometry.steering_rad, survey.odometry.steering_rad - np.deg2rad(1.0), atol=1e-6)
+    np.testing.assert_array_equal(s.odometry.stamp_ns, survey.odometry.stamp_ns + 10_000_000)
 
 
 def test_the_sandwich_sigma_is_honest_when_residuals_share_errors():

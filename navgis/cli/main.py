@@ -55,10 +55,14 @@ def cli(debug: bool) -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--duration", type=click.FloatRange(min=1.0), default=None, help="Seconds to drive (default: the whole path).")
 @click.option("--laps", type=click.IntRange(1, 20), default=1, show_default=True, help="Times round the scene's loop.")
+@click.option("--wrong-rig", "wrong_rig", type=int, default=None, metavar="SEED",
+              help="Record a rig wrong by a random error from SEED (up to 3 deg, 5 cm, 50 ms, a 0.3 m lever arm), "
+                   "the data as the true rig saw them: a survey to try navgis calibrate on.")
 @click.option("--overwrite", is_flag=True, help="Replace existing files.")
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
-def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, overwrite: bool, quiet: bool) -> None:
+def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, wrong_rig: int | None,
+             overwrite: bool, quiet: bool) -> None:
     """Simulate a survey of a campus scene, with its ground truth."""
     from ..formats.survey_mcap import write_survey
     from ..sim.simulate import SimOptions
@@ -68,6 +72,12 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: 
     _check_outputs([output, truth_path_for(output)], [], overwrite)   # the truth beside it too, before simulating
     bar = StageBar(quiet)
     survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps), bar)
+    if wrong_rig is not None:
+        import numpy as np
+
+        from ..sim.miscalibrate import RigError, miscalibrated
+
+        survey = miscalibrated(survey, RigError.random(np.random.default_rng(wrong_rig)))
     write_survey(survey, output, overwrite=overwrite)
     truth_path = truth.save(truth_path_for(output))
     bar.close()

@@ -22,12 +22,13 @@ class RigError:
     inclined_clock_s: float = 0.0          # the inclined laser's stamps run this late
     horizontal_yaw_deg: float = 0.0
     antenna_xy_m: tuple[float, float] = (0.0, 0.0)
+    odometry_clock_s: float = 0.0          # the wheel odometry's stamps run this late
 
     @classmethod
     def random(cls, rng: np.random.Generator, scale: float = 1.0) -> "RigError":
         """Within the issue's bounds: 3 deg pitch, 2 deg roll, 3 deg yaw, 5 cm, 50 ms, 0.3 m."""
         u = lambda a: float(rng.uniform(-a, a) * scale)  # noqa: E731
-        return cls((u(0.05), u(0.05), u(0.05)), (u(2.0), u(3.0), u(3.0)), u(0.05), u(3.0), (u(0.3), u(0.3)))
+        return cls((u(0.05), u(0.05), u(0.05)), (u(2.0), u(3.0), u(3.0)), u(0.05), u(3.0), (u(0.3), u(0.3)), u(0.05))
 
 
 def moved(mount: np.ndarray, xyz: tuple[float, float, float], rpy_deg: tuple[float, float, float]) -> np.ndarray:
@@ -45,7 +46,10 @@ def miscalibrated(survey: Survey, err: RigError) -> Survey:
     inclined = survey.inclined
     if inclined is not None and err.inclined_clock_s:
         inclined = replace(inclined, stamp_ns=inclined.stamp_ns + int(round(err.inclined_clock_s * 1e9)))
-    return replace(survey, rig=wrong, inclined=inclined)
+    odometry = survey.odometry
+    if odometry is not None and err.odometry_clock_s:
+        odometry = replace(odometry, stamp_ns=odometry.stamp_ns + int(round(err.odometry_clock_s * 1e9)))
+    return replace(survey, rig=wrong, inclined=inclined, odometry=odometry)
 
 
 __all__ = ["RigError", "miscalibrated", "moved"]

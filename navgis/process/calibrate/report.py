@@ -33,7 +33,7 @@ def format_calibration(cal: Calibration) -> str:
         elif p.value == p.prior:
             verdict = "not observable: recorded value kept"
         else:
-            verdict = "weakly observable (within its combination)"
+            verdict = "weakly observable: moved only along what the survey sees"
         sig = _fmt(p.sigma, p.unit).lstrip("+") if p.unit else f"{p.sigma:.4f}"
         lines.append(f"{p.name:24s} {_abs(p.prior, p.unit):>13s} {_abs(p.value, p.unit):>13s} "
                      f"{_fmt(p.change, p.unit) if p.unit else f'{p.change:+.4f}':>13s} {sig:>11s}  {verdict}")

@@ -77,13 +77,14 @@ def _correlated_notes(params: list[Parameter], fit: Fit, names: tuple[str, ...],
     """For each parameter seen but not pinned, the one it trades off with (|correlation| > 0.8)."""
     sd = np.sqrt(np.maximum(np.diag(fit.cov), 1e-30))
     corr = fit.cov / np.outer(sd, sd)
-    notes = []
+    notes, said = [], set()
     for k, name in enumerate(names):
         p = next(q for q in params if q.name == f"{prefix}{name}")
         if p.observable or p.value == p.prior:
             continue
         j = int(np.argmax(np.where(np.arange(len(names)) == k, 0, np.abs(corr[k]))))
-        if abs(corr[k, j]) > 0.8:
+        if abs(corr[k, j]) > 0.8 and frozenset((k, j)) not in said:
+            said.add(frozenset((k, j)))
             notes.append(f"{p.name} and {prefix}{names[j]} are seen together only (correlation {corr[k, j]:+.2f}): "
                          f"the survey fixed their combination, not each")
     return notes
@@ -153,17 +154,19 @@ def calibrate(survey: Survey, config: NavgisConfig, progress: Progress | None = 
         new_i = (v[:3], v[3:6], float(v[6]))
 
     odo_scale, odo_bias = config.rig.odometry_scale, np.deg2rad(config.rig.steering_bias_deg)
+    odo_clock = config.rig.odometry_time_offset_s
     if survey.odometry is not None and len(survey.odometry) > 2:
         step("calibrate odometry", 0.0)
         from .odometry import NAMES as O_NAMES, PRIOR_SIGMA as O_SIGMA
 
         fit = calibrate_odometry(survey.odometry, rig.wheelbase_m, trajectory)
-        o_params = _params("", O_NAMES, np.zeros(2), fit, O_SIGMA, np.array([1.0, deg]), ("", "deg"),
-                           np.array([0.005, 0.1]), "less than two seconds of odometry")
+        o_params = _params("", O_NAMES, np.zeros(3), fit, O_SIGMA, np.array([1.0, deg, 1.0]), ("", "deg", "s"),
+                           np.array([0.005, 0.1, 0.005]), "less than two seconds of odometry")
         # Shown as totals: the config's correction times (or plus) what this survey adds.
-        o_params = [_shift(o_params[0], odo_scale, multiply=True), _shift(o_params[1], np.rad2deg(odo_bias))]
+        o_params = [_shift(o_params[0], odo_scale, multiply=True), _shift(o_params[1], np.rad2deg(odo_bias)),
+                    _shift(o_params[2], config.rig.odometry_time_offset_s)]
         params += o_params
-        odo_scale, odo_bias = o_params[0].value, np.deg2rad(o_params[1].value)
+        odo_scale, odo_bias, odo_clock = o_params[0].value, np.deg2rad(o_params[1].value), o_params[2].value
 
     lever, latency = rig.gps_antenna_m.copy(), config.georef.gps_latency_s or 0.0
     if len(survey.gps) >= 10:
@@ -186,7 +189,7 @@ def calibrate(survey: Survey, config: NavgisConfig, progress: Progress | None = 
         stats["GPS fixes used"] = res[1] if res else 0
 
     step("calibrate", 1.0)
-    new_cfg = _calibrated_config(config, survey, new_h, new_i, lever, latency, odo_scale, odo_bias)
+    new_cfg = _calibrated_config(config, survey, new_h, new_i, lever, latency, (odo_scale, odo_bias, odo_clock))
     return Calibration(tuple(params), new_cfg, tuple(notes), stats)
 
 
@@ -200,7 +203,7 @@ def _shift(p: Parameter, base: float, multiply: bool = False) -> Parameter:
 
 def _calibrated_config(config: NavgisConfig, survey: Survey, h_mount: np.ndarray,
                        inclined: tuple[np.ndarray, np.ndarray, float] | None, lever: np.ndarray, latency: float,
-                       odo_scale: float, odo_bias: float) -> NavgisConfig:
+                       odometry: tuple[float, float, float]) -> NavgisConfig:
     def mount_cfg(m: np.ndarray) -> MountConfig:
         return MountConfig(xyz_m=tuple(round(float(v), 5) for v in m[:3, 3]),
                            rpy_deg=tuple(round(float(np.rad2deg(a)), 4) for a in matrix_rpy(m)))
@@ -217,8 +220,9 @@ def _calibrated_config(config: NavgisConfig, survey: Survey, h_mount: np.ndarray
         rig["inclined"] = mount_cfg(survey.rig.inclined.mount).model_dump()
     rig["gps_antenna_m"] = tuple(round(float(v), 4) for v in lever)
     rig["wheelbase_m"] = survey.rig.wheelbase_m
-    rig["odometry_scale"] = round(float(odo_scale), 5)
-    rig["steering_bias_deg"] = round(float(np.rad2deg(odo_bias)), 4)
+    rig["odometry_scale"] = round(float(odometry[0]), 5)
+    rig["steering_bias_deg"] = round(float(np.rad2deg(odometry[1])), 4)
+    rig["odometry_time_offset_s"] = round(float(odometry[2]), 5)
     data = config.model_dump()
     data["rig"] = rig
     data["georef"]["gps_latency_s"] = round(float(latency), 4)
