@@ -120,9 +120,11 @@ def test_any_set_value_gives_a_config_or_a_config_error(key, raw):
 
 # What the 100,000-input campaign (make bench) found, kept as cases: a PLY header cut short crashed
 # open3d (SIGSEGV), a ROS 2 bag whose schema is damaged raised UnicodeDecodeError, control points
-# out of range were blamed on --set instead of the CSV's line.
+# out of range were blamed on --set instead of the CSV's line; a LAZ 1.4 file with an empty chunk table
+# and a damaged layer size made lazrs reserve 1.5 GB for 17 KB.
 FOUND = [("cloud.ply", 4, 368), ("ros2.db3", 3, 294), ("ros2.db3", 9, 220), ("ros2.db3", 9, 485),
-         ("ros2.db3", 11, 386), ("points.csv", 1, 267), ("points.csv", 6, 315), ("points.csv", 11, 95)]
+         ("ros2.db3", 11, 386), ("points.csv", 1, 267), ("points.csv", 6, 315), ("points.csv", 11, 95),
+         ("cloud.laz", 6, 288)]
 
 
 @pytest.mark.parametrize("name, seed, k", FOUND)
@@ -132,8 +134,9 @@ def test_what_the_long_campaign_found(seeds_dir, name, seed, k):
         pass
     target = seeds_dir.parent / f"found_{name}"
     target.write_bytes(data)
-    verdict, _ = fuzzing.run_one(fuzzing.readers()[name], target, 60.0)
+    verdict, grown = fuzzing.run_one(fuzzing.readers()[name], target, 60.0)
     assert verdict in ("ok", "error"), f"{name} {label}: {verdict}"
+    assert grown <= 2 * len(data) + fuzzing.MEMORY_SLACK, f"{name} {label}: {grown / 2**20:.0f} MB"
 
 
 @pytest.mark.parametrize("name", ["cloud.ply", "cloud-ascii.pcd", "cloud-binary.pcd"])

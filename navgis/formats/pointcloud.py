@@ -220,6 +220,8 @@ def _laz_layers_problem(p: Path, h) -> str | None:  # noqa: ANN001 - a laspy hea
         except Exception as err:  # noqa: BLE001 - lazrs raises its own errors on a damaged table
             return f"its chunk table is damaged ({str(err)[:80]})"
         at = h.offset_to_point_data + 8
+        if not table:  # no table (a writer that died, or damage): lazrs reads on through the rest of the file
+            table = [(h.point_count, p.stat().st_size - at)]
         for chunk_points, byte_count in table:
             f.seek(at + raw_point)
             head = f.read(4)
