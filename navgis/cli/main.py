@@ -12,6 +12,21 @@ from .. import __version__
 from .common import StageBar, load_survey, report_errors
 
 SCENE_NAMES = ("plaza", "ramp", "open")
+
+
+class SceneName(click.ParamType):
+    """A named scene or random-SEED (a random campus patch)."""
+
+    name = "scene"
+
+    def convert(self, value, param, ctx):  # noqa: ANN001, ANN201 - click's signature
+        if value in SCENE_NAMES or (str(value).startswith("random-") and str(value)[7:].isdigit()):
+            return value
+        self.fail(f"{value!r}: expected one of {', '.join(SCENE_NAMES)} or random-SEED (a random campus patch, "
+                  "e.g. random-7)", param, ctx)
+
+    def get_metavar(self, param, ctx=None):  # noqa: ANN001, ANN201 - click's signature
+        return "[" + "|".join(SCENE_NAMES) + "|random-SEED]"
 ROLE_OPTIONS = ("horizontal_topic", "inclined_topic", "gps_topic", "odometry_topic")
 
 
@@ -51,18 +66,20 @@ def cli(debug: bool) -> None:
 @cli.command()
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Survey file to write (.mcap); the truth goes beside it as NAME.truth.json.")
-@click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
+@click.option("--scene", type=SceneName(), default="plaza", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--duration", type=click.FloatRange(min=1.0), default=None, help="Seconds to drive (default: the whole path).")
 @click.option("--laps", type=click.IntRange(1, 20), default=1, show_default=True, help="Times round the scene's loop.")
+@click.option("--sensor-effects", is_flag=True, help="Real Hokuyos' ways: mixed pixels at edges, glass and dark paint "
+              "without returns, foliage, noise that grows with range.")
 @click.option("--wrong-rig", "wrong_rig", type=int, default=None, metavar="SEED",
               help="Record a rig wrong by a random error from SEED (up to 3 deg, 5 cm, 50 ms, a 0.3 m lever arm), "
                    "the data as the true rig saw them: a survey to try navgis calibrate on.")
 @click.option("--overwrite", is_flag=True, help="Replace existing files.")
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
-def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, wrong_rig: int | None,
-             overwrite: bool, quiet: bool) -> None:
+def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, sensor_effects: bool,
+             wrong_rig: int | None, overwrite: bool, quiet: bool) -> None:
     """Simulate a survey of a campus scene, with its ground truth."""
     from ..formats.survey_mcap import write_survey
     from ..sim.simulate import SimOptions
@@ -71,7 +88,8 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: 
     _check_suffix(output, ".mcap")
     _check_outputs([output, truth_path_for(output)], [], overwrite)   # the truth beside it too, before simulating
     bar = StageBar(quiet)
-    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps), bar)
+    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps,
+                                       sensor_effects=sensor_effects), bar)
     if wrong_rig is not None:
         import numpy as np
 
@@ -294,7 +312,7 @@ def localise(survey: Path, outputs: tuple[Path, ...], map_png: Path | None, map_
 @cli.command()
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=Path("navgis-demo"),
               show_default=True, help="Folder for the demo's survey and maps.")
-@click.option("--scene", type=click.Choice(SCENE_NAMES), default="plaza", show_default=True)
+@click.option("--scene", type=SceneName(), default="plaza", show_default=True)
 @click.option("--duration", type=click.FloatRange(min=5.0), default=None, help="Seconds to drive (default: the whole path).")
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors

@@ -27,7 +27,7 @@ class Prism:
     name: str
     footprint: Polygon
     height_m: float
-    kind: Literal["pillar", "palm", "bench", "wall", "curb", "box", "post"] = "box"
+    kind: Literal["pillar", "palm", "bench", "wall", "curb", "box", "post", "car", "hedge", "fence", "glass"] = "box"
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,8 @@ class Depression:
 
 @dataclass(frozen=True)
 class Person:
-    """Walks back and forth between two points at `speed_mps`, starting at `phase` (0..1) of a leg."""
+    """Walks back and forth between two points at `speed_mps`, starting at `phase` (0..1) of a leg;
+    or, `once`, stands at `a` until `start_s`, walks to `b` and stays there."""
 
     a: tuple[float, float]
     b: tuple[float, float]
@@ -49,12 +50,17 @@ class Person:
     phase: float = 0.0
     radius_m: float = 0.25
     height_m: float = 1.75
+    start_s: float = 0.0
+    once: bool = False
 
     def position(self, t_s: np.ndarray) -> np.ndarray:
         a, b = np.asarray(self.a), np.asarray(self.b)
         leg = float(np.linalg.norm(b - a))
-        s = (np.asarray(t_s) * self.speed_mps / leg + self.phase) % 2.0
-        f = np.where(s <= 1.0, s, 2.0 - s)
+        if self.once:
+            f = np.clip((np.asarray(t_s) - self.start_s) * self.speed_mps / leg, 0.0, 1.0)
+        else:
+            s = (np.asarray(t_s) * self.speed_mps / leg + self.phase) % 2.0
+            f = np.where(s <= 1.0, s, 2.0 - s)
         return a + (b - a) * f[..., None]
 
 
@@ -221,3 +227,14 @@ def open_space() -> Scene:
 
 
 SCENES: dict[str, Callable[[], Scene]] = {"plaza": plaza, "ramp": ramp, "open": open_space}
+
+
+def scene_named(name: str) -> Scene:
+    """A hand-made scene by name, or `random-SEED`: a random campus patch (sim/generator.py)."""
+    if name in SCENES:
+        return SCENES[name]()
+    if name.startswith("random-") and name[7:].isdigit():
+        from .generator import random_scene
+
+        return random_scene(int(name[7:]))
+    raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(SCENES)} or random-SEED (e.g. random-7)")

@@ -21,7 +21,7 @@ from ..geometry.raster import Grid, as_multipolygon, mask_to_polygon
 from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, Trajectory, WheelOdometry, atlas_2000
 from .gnss import gps_errors, nmea_epoch
 from .raycast import HeightRaster, cast_rays, rasterise
-from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, SCENES, Scene
+from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, scene_named
 from .truth import SimTruth, TruthObstacle
 from ..model.rotation import rpy_matrices
 from .vehicle import RATE_HZ, TruePath, drive
@@ -49,6 +49,9 @@ class SimOptions:
     # A knock: from this time on the inclined laser sits moved by (dx, dy, dz m, droll, dpitch, dyaw deg),
     # while the survey still records the mount it had at the start.
     knock_at_s: float | None = None
+    # Real Hokuyos' ways (the random-scene benchmark turns them on): range noise that grows with range,
+    # mixed pixels at depth edges, glass and dark paint with no return, foliage returning from inside.
+    sensor_effects: bool = False
     knock: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -74,6 +77,7 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
     people = scene.people if opts.people else ()
     radii = np.array([p.radius_m for p in people])
     ranges = np.empty((len(stamps_s), spec.beam_count), dtype=np.float32)
+    codes = np.array([0] + [EFFECT_CODES.get(p.kind, 0) for p in scene.prisms], dtype=np.int8)
     hits: list[np.ndarray] = []
     for c0 in range(0, len(stamps_s), SCAN_CHUNK):
         t = (stamps_s[c0:c0 + SCAN_CHUNK, None] + beam_dt[None, :]).ravel()
@@ -89,7 +93,10 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
         r, hit = cast_rays(raster, origins, dirs, spec.range_min_m, spec.range_max_m, pxy, radii, base, top)
         hit_pts = origins + dirs * np.where(np.isfinite(r), r, 0.0)[:, None]
         hits.append(np.column_stack([hit_pts, hit, t]).astype(np.float64)[np.isfinite(r)])
-        noisy = r + rng.normal(0.0, spec.range_sigma_m, r.shape)
+        if opts.sensor_effects:
+            noisy = _sensor_effects(r, hit, spec, codes, rng)
+        else:
+            noisy = r + rng.normal(0.0, spec.range_sigma_m, r.shape)
         noisy = np.round(noisy, 3)  # the sensor reports whole millimetres
         noisy[~np.isfinite(r) | (noisy > spec.range_max_m)] = np.inf
         noisy[noisy < spec.range_min_m] = -np.inf
@@ -99,15 +106,40 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
     return ranges, hits
 
 
+EFFECT_CODES = {"glass": 1, "car": 2, "hedge": 3}
+
+
+def _sensor_effects(r: np.ndarray, hit: np.ndarray, spec, codes: np.ndarray, rng: np.random.Generator) -> np.ndarray:  # noqa: ANN001
+    """Ranges as a real Hokuyo reports them, from the true ones of a chunk of whole scans (flattened).
+
+    Glass returns 10 % of beams, dark car paint 70 %; foliage returns from up to 40 cm inside half
+    the time; where neighbouring beams straddle an edge (a jump of over 30 cm) half of them return a
+    mixed pixel between the two surfaces; the noise grows with range past 4 m."""
+    out = np.array(r, dtype=np.float64)
+    c = np.where(hit > 0, codes[np.clip(hit, 0, len(codes) - 1)], 0)
+    out[(c == 1) & (rng.random(out.shape) < 0.9)] = np.inf
+    out[(c == 2) & (rng.random(out.shape) < 0.3)] = np.inf
+    porous = (c == 3) & np.isfinite(out) & (rng.random(out.shape) < 0.5)
+    out[porous] += rng.uniform(0.0, 0.4, int(porous.sum()))
+    rows = out.reshape(-1, spec.beam_count)
+    nxt = np.roll(rows, -1, axis=1)
+    with np.errstate(invalid="ignore"):   # inf - inf where neither beam returned: not an edge
+        edge = np.isfinite(rows) & np.isfinite(nxt) & (np.abs(rows - nxt) > 0.3)
+    edge[:, -1] = False
+    mix = edge & (rng.random(rows.shape) < 0.5)
+    w = rng.uniform(0.0, 1.0, int(mix.sum()))
+    rows[mix] = rows[mix] * (1.0 - w) + nxt[mix] * w
+    sigma = spec.range_sigma_m * np.maximum(1.0, np.where(np.isfinite(out), out, 0.0) / 4.0)
+    return out + rng.normal(0.0, 1.0, out.shape) * sigma
+
+
 def _intensities(ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     r = np.where(np.isfinite(ranges), ranges, 60.0)
     return np.round(np.clip(6000.0 * np.exp(-r / 12.0) + rng.normal(0, 80, r.shape), 0, 12000)).astype(np.float32)
 
 
 def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress) -> tuple[Survey, SimTruth]:
-    if opts.scene not in SCENES:
-        raise ValueError(f"unknown scene {opts.scene!r}; expected one of {', '.join(SCENES)}")
-    scene = SCENES[opts.scene]()
+    scene = scene_named(opts.scene)
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
     path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)

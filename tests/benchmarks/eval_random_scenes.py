@@ -1,0 +1,138 @@
+"""Terrain scores over random campus patches (and the three named scenes): distributions, not a best run.
+
+    python tests/benchmarks/eval_random_scenes.py [--scenes 30] [--readme] [--json out.json]
+
+Each random patch (`random-SEED`, navgis/sim/generator.py) is simulated with the real Hokuyos' ways
+on (mixed pixels, glass, dark paint, foliage, range-dependent noise) and scored twice with
+navgis's defaults: the terrain stages alone on the true trajectory and georeference, and end to
+end (localisation and GPS included; the obstacle scores after the trajectory's SE(2) alignment,
+as the issue asks). Prints a markdown table of each score's median, 90th percentile and worst,
+draws them (resources/random-scenes.png), and with --readme writes both into the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests"))
+
+# score, better when (higher / lower), the issue's goal at the 90th percentile
+GOALS = {"obstacle recall": ("higher", 0.95), "obstacle area in navigable": ("lower", 0.01),
+         "phantom m² per 1000 m²": ("lower", 1.0), "negative recall": ("higher", 0.95),
+         "navigable IoU": ("higher", 0.93), "people phantom m² per person": ("lower", 0.2)}
+
+
+def scores_of(sc, truth, people: int) -> dict[str, float]:
+    observed = max(truth.observed.area, 1e-9)
+    people = max(people, 1)
+    return {"obstacle recall": sc.aligned_obstacle_recall, "obstacle area in navigable": sc.aligned_obstacle_in_navigable,
+            "phantom m² per 1000 m²": 1000.0 * sc.aligned_false_obstacle_area_m2 / observed,
+            "negative recall": sc.negative_recall, "navigable IoU": sc.aligned_navigable_iou,
+            "people phantom m² per person": sc.phantom_people_area_m2 / people}
+
+
+def one(scene: str, seed: int, tmp: Path) -> dict:
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+    from navgis.evaluate import evaluate
+    from navgis.sim.scene import scene_named
+    from navgis.sim.simulate import SimOptions, simulate
+
+    random = scene.startswith("random-")
+    people = len(scene_named(scene).people)
+    survey, truth = simulate(SimOptions(scene=scene, seed=seed, sensor_effects=random))
+    cfg = NavgisConfig()
+    out = {"scene": scene, "description": survey.provenance.get("scene_description", ""), "people": people}
+    cloud, labels, layers = pipeline.map_terrain(survey, truth.trajectory, cfg)
+    alone = pipeline.Result(truth.trajectory, cloud, labels, layers, truth.georef, cfg, "truth")
+    pipeline.export(alone, survey, [tmp / f"{scene}-alone.gpkg"])
+    out["terrain alone"] = scores_of(evaluate(tmp / f"{scene}-alone.gpkg", truth), truth, people)
+    result = pipeline.run(survey, cfg)
+    pipeline.export(result, survey, [tmp / f"{scene}-e2e.gpkg"])
+    out["end to end"] = scores_of(evaluate(tmp / f"{scene}-e2e.gpkg", truth), truth, people)
+    return out
+
+
+def _dist(values: list[float], better: str) -> tuple[float, float, float]:
+    a = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=np.float64)
+    if not len(a):
+        return (np.nan, np.nan, np.nan)
+    if better == "higher":  # the 90th percentile of a score that should be high is its 10th from the top
+        return float(np.median(a)), float(np.percentile(a, 10)), float(a.min())
+    return float(np.median(a)), float(np.percentile(a, 90)), float(a.max())
+
+
+def table(runs: list[dict]) -> str:
+    n_random = sum(r["scene"].startswith("random-") for r in runs)
+    lines = [f"Over {n_random} random patches and the three named scenes ({len(runs)} surveys): median / 90th percentile "
+             "(the 10th for scores that should be high) / worst.", "",
+             "| score | goal (90th pct) | terrain alone | end to end | met end to end |", "|---|---|---|---|---|"]
+    for name, (better, goal) in GOALS.items():
+        cells = []
+        for mode in ("terrain alone", "end to end"):
+            med, p90, worst = _dist([r[mode][name] for r in runs], better)
+            cells.append(f"{med:.3g} / {p90:.3g} / {worst:.3g}")
+        _, p90, _ = _dist([r["end to end"][name] for r in runs], better)
+        met = (p90 >= goal) if better == "higher" else (p90 <= goal)
+        lines.append(f"| {name} | {'≥' if better == 'higher' else '≤'} {goal} | {cells[0]} | {cells[1]} | {'yes' if met else 'no'} |")
+    return "\n".join(lines)
+
+
+def plot(runs: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(GOALS), figsize=(17, 3.6))
+    for ax, (name, (better, goal)) in zip(axes, GOALS.items()):
+        data = [[r[m][name] for r in runs if r[m][name] is not None and np.isfinite(r[m][name])]
+                for m in ("terrain alone", "end to end")]
+        ax.boxplot(data, whis=(10, 90) if better == "higher" else (10, 90), showfliers=True)
+        ax.set_xticks([1, 2], ["terrain", "end to end"])
+        ax.axhline(goal, color="#c44e52", lw=1, ls="--")
+        ax.set_title(name, fontsize=9)
+    fig.suptitle(f"navgis defaults over {len(runs)} surveys (random patches with sensor effects, and the named scenes); "
+                 "red: the goal at the 90th percentile", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--scenes", type=int, default=30, help="How many random patches (random-0 ...).")
+    ap.add_argument("--readme", action="store_true", help="Write the table and the plot into the README.")
+    ap.add_argument("--json", type=Path, default=None)
+    a = ap.parse_args()
+    names = [f"random-{k}" for k in range(a.scenes)] + ["plaza", "ramp", "open"]
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, scene in enumerate(names):
+            runs.append(one(scene, k, Path(tmp)))
+            e = runs[-1]["end to end"]
+            print(f"{scene}: recall {e['obstacle recall']:.2f}, phantom {e['phantom m² per 1000 m²']:.2f}/1000 m², "
+                  f"IoU {e['navigable IoU']:.3f}", file=sys.stderr, flush=True)
+    if a.json:
+        a.json.write_text(json.dumps(runs, indent=1, default=float))
+    text = table(runs)
+    print(text)
+    if a.readme:
+        plot(runs, REPO / "resources" / "random-scenes.png")
+        readme = REPO / "README.md"
+        s = readme.read_text()
+        start, end = "<!-- random-scenes -->", "<!-- /random-scenes -->"
+        block = f"{start}\n{text}\n\n![terrain scores over random patches](resources/random-scenes.png)\n{end}"
+        s = s[:s.index(start)] + block + s[s.index(end) + len(end):] if start in s else s + "\n" + block + "\n"
+        readme.write_text(s)
+
+
+if __name__ == "__main__":
+    main()
