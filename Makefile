@@ -29,6 +29,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/bench_capture.py
 	$(BIN)/python tests/benchmarks/bench_terrain.py
 	$(BIN)/python tests/benchmarks/eval_calibration.py
+	$(BIN)/python tests/benchmarks/eval_random_scenes.py --readme
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py
 
 system:

@@ -78,7 +78,11 @@ def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
     pred_nav = overlay("intersection", nav, obs)
     union = overlay("union", pred_nav, truth.navigable).area
     iou = float(overlay("intersection", pred_nav, truth.navigable).area / union) if union > 0 else float("nan")
-    near_true = shapely.union_all([o.polygon.buffer(MATCH_TOLERANCE_M) for o in truth.obstacles])
+    # Ground too steep to drive (a bank) is not drivable either: an obstacle drawn there is right, not a phantom.
+    rest = overlay("difference", obs, overlay("union", truth.navigable, true_ob))
+    steep = [g for g in getattr(rest, "geoms", [rest]) if g.area > 0.01]
+    near_true = shapely.union_all([o.polygon.buffer(MATCH_TOLERANCE_M) for o in truth.obstacles]
+                                  + [g.buffer(MATCH_TOLERANCE_M) for g in steep])
     pred_union = shapely.union_all(predicted) if predicted else shapely.Polygon()
     false_area = overlay("difference", pred_union, near_true)
     phantom = overlay("intersection", false_area, truth.people_swept)

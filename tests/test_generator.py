@@ -20,7 +20,7 @@ def test_a_seed_gives_one_patch_and_seeds_differ():
 
 
 def test_patches_vary_what_the_named_scenes_do_not_and_keep_the_drive_clear():
-    kinds, people, ramps, banks, pits, steep = set(), 0, 0, 0, 0, 0
+    kinds, people, ramps, banks, pits, steep, steps = set(), 0, 0, 0, 0, 0, 0
     for seed in range(20):
         s = random_scene(seed)
         line = LineString(np.vstack([s.path, s.path[:1]]))
@@ -38,9 +38,11 @@ def test_patches_vary_what_the_named_scenes_do_not_and_keep_the_drive_clear():
         banks += np.isfinite(s.terrain.bank_y)
         pits += len(s.depressions)
         steep += len(s.steep_zones)
+        steps += s.terrain.step_m > 0
+        assert all(p.height_m >= 0.17 for p in s.prisms if p.kind == "curb")   # a kerb in the truth is one the car cannot climb
         assert s.terrain.ramp_slope <= 0.15
     assert {"post", "bench", "box", "car", "palm", "hedge", "wall", "fence", "glass", "curb"} <= kinds
-    assert people >= 40 and ramps >= 5 and banks >= 4 and pits >= 10 and steep >= 1
+    assert people >= 40 and ramps >= 5 and banks >= 4 and pits >= 10 and steep >= 1 and steps >= 2
 
 
 def test_a_person_can_stand_and_then_leave():

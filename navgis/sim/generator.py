@@ -3,9 +3,10 @@ vary, so that no threshold is chosen on one place.
 
 A drive loop of random size; around it, at random: obstacle kinds and sizes (posts, bollards,
 benches, bins, planters, bike racks, parked cars, tree trunks, hedges, low walls, fences, glass
-screens, a building), kerbs of random height, a ramp of 0-15 %, a bank beside the path (steeper
-than the car can drive past 15 degrees), pits; people walking across, alongside, towards and away
-from the car, in groups, and standing still before they leave. Everything that stands keeps clear
+screens, a building), kerbs the car climbs (4-12 cm) and kerbs it cannot (17-25 cm), a ramp of
+0-15 %, a bank beside the path (steeper than the car can drive past 15 degrees), pits; people
+walking across, alongside, towards and away from the car, in groups, and standing still before
+they leave. Everything that stands keeps clear
 of the drive corridor. The heightfield simulator has no overhangs: canopies and covered passages
 are not generated (see the note in the issue).
 """
@@ -34,11 +35,15 @@ class Terrain:
     bank_y: float = np.inf
     bank_slope: float = 0.0
     pits: tuple[tuple[float, float, float, float, float], ...] = ()   # x0, y0, x1, y1, depth
+    step_y: float = -np.inf          # a kerb the car can climb: the ground beyond y < step_y is raised
+    step_m: float = 0.0
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         z = _flat(x, y) + np.clip(x - self.ramp_x[0], 0.0, self.ramp_x[1] - self.ramp_x[0]) * self.ramp_slope
         if np.isfinite(self.bank_y):
             z = z + np.clip(y - self.bank_y, 0.0, 6.0) * self.bank_slope
+        if self.step_m:
+            z = z + np.where(y < self.step_y, self.step_m, 0.0)
         for x0, y0, x1, y1, depth in self.pits:
             z = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), z - depth, z)
         return z
@@ -131,11 +136,14 @@ def random_scene(seed: int) -> Scene:
                 pits.append((cx - w / 2, cy - d / 2, cx + w / 2, cy + d / 2, depth))
                 break
     prisms: list[Prism] = []
-    if rng.random() < 0.6:  # a kerb beside the drive, 10-20 cm: a step the car cannot climb past 15 cm
+    step_y, step_m = -np.inf, 0.0
+    if rng.random() < 0.3:  # a kerb the car climbs (4-12 cm, below vehicle.max_step_m): a raised pavement
+        step_y, step_m = -u(1.6, 2.5), u(0.04, 0.12)
+    elif rng.random() < 0.5:  # a kerb it cannot (17-25 cm): an obstacle. Not 12-17 cm, where the threshold decides.
         y = rng.choice([-u(1.6, 2.5), width + u(1.6, 2.5)])
         fp = box(u(0.0, 5.0), y - 0.1, u(length - 5.0, length), y + 0.1)
         if not any(fp.intersects(t) for t in taken[1:]):
-            prisms.append(Prism("kerb", fp, u(0.08, 0.2), "curb"))
+            prisms.append(Prism("kerb", fp, u(0.17, 0.25), "curb"))
             taken.append(fp)
     if rng.random() < 0.5:  # a building along one side, beyond what the inclined laser reaches
         y = rng.choice([-8.5, width + 8.0])
@@ -158,8 +166,9 @@ def random_scene(seed: int) -> Scene:
     return Scene(
         name=f"random-{seed}",
         description=(f"random patch {seed}: a {length:.0f} x {width:.1f} m loop, {len(prisms)} obstacles ({', '.join(kinds)}), "
-                     f"{len(depressions)} pits, ramp {100 * slope:.0f} %, bank {100 * bank_slope:.0f} %"),
-        extent=extent, terrain=Terrain(ramp, slope, bank_y, bank_slope, tuple(pits)), prisms=tuple(prisms),
+                     f"{len(depressions)} pits, ramp {100 * slope:.0f} %, bank {100 * bank_slope:.0f} %"
+                     + (f", a {100 * step_m:.0f} cm kerb to climb" if step_m else "")),
+        extent=extent, terrain=Terrain(ramp, slope, bank_y, bank_slope, tuple(pits), step_y, step_m), prisms=tuple(prisms),
         depressions=tuple(depressions), people=_people(rng, 0.0, length, 0.0, width), path=path,
         rotation_deg=float(u(0.0, 360.0)), shift_en_m=(float(u(-50, 50)), float(u(-50, 50))), steep_zones=steep,
     )

@@ -92,11 +92,13 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
             pxy = base = top = None
         r, hit = cast_rays(raster, origins, dirs, spec.range_min_m, spec.range_max_m, pxy, radii, base, top)
         hit_pts = origins + dirs * np.where(np.isfinite(r), r, 0.0)[:, None]
-        hits.append(np.column_stack([hit_pts, hit, t]).astype(np.float64)[np.isfinite(r)])
         if opts.sensor_effects:
             noisy = _sensor_effects(r, hit, spec, codes, rng)
+            seen = np.isfinite(r) & np.isfinite(noisy)   # the truth counts what returned: glass mostly does not
         else:
+            seen = np.isfinite(r)
             noisy = r + rng.normal(0.0, spec.range_sigma_m, r.shape)
+        hits.append(np.column_stack([hit_pts, hit, t]).astype(np.float64)[seen])
         noisy = np.round(noisy, 3)  # the sensor reports whole millimetres
         noisy[~np.isfinite(r) | (noisy > spec.range_max_m)] = np.inf
         noisy[noisy < spec.range_min_m] = -np.inf
