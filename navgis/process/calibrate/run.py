@@ -25,6 +25,12 @@ from .horizontal import calibrate_tilt, calibrate_yaw, rebase
 from .inclined import calibrate_inclined, mount_with, surface_reference
 
 UNSEEN = 0.7   # posterior sigma over prior sigma above which the survey barely saw a parameter
+# What the cues' models cannot know better than, whatever the data (added to each sigma), set from the
+# calibration benchmark's failures (30 surveys): a planar trajectory does not know the car's pitch on a
+# ramp (2 mm, 0.05 deg of the inclined mount there); the localised trajectory's own timing against the
+# laser stamps is known to a few milliseconds (the odometry clock came out 6 ms off in 3 of 30).
+INCLINED_FLOOR = np.array([0.002, 0.002, 0.002, np.deg2rad(0.05), np.deg2rad(0.05), np.deg2rad(0.05), 0.001])
+ODOMETRY_FLOOR = np.array([0.0, 0.0, 0.0025])
 
 Progress = Callable[[str, float], None]
 
@@ -49,9 +55,13 @@ class Calibration:
 
 
 def _params(prefix: str, names: tuple[str, ...], prior: np.ndarray, fit: Fit | None, prior_sigma: np.ndarray,
-            scale: np.ndarray, units: tuple[str, ...], tol: np.ndarray, note: str = "") -> list[Parameter]:
-    """Parameters in display units; one the survey did not see keeps its prior exactly."""
+            scale: np.ndarray, units: tuple[str, ...], tol: np.ndarray, note: str = "",
+            floor: np.ndarray | None = None) -> list[Parameter]:
+    """Parameters in display units; one the survey did not see keeps its prior exactly. `floor` (solver
+    units) is what the cues' models cannot know better than, whatever the data: added to each sigma."""
     out = []
+    if fit is not None and floor is not None:
+        fit = Fit(fit.x, fit.cov + np.diag(np.asarray(floor, dtype=np.float64) ** 2), fit.sigma_data, fit.counts)
     for k, name in enumerate(names):
         if fit is None:
             out.append(Parameter(f"{prefix}{name}", units[k], prior[k] * scale[k], prior[k] * scale[k],
@@ -147,7 +157,7 @@ def calibrate(survey: Survey, config: NavgisConfig, progress: Progress | None = 
         scale = np.array([1, 1, 1, deg, deg, deg, 1])
         units = ("m", "m", "m", "deg", "deg", "deg", "s")
         tol = np.array([0.01, 0.01, 0.01, 0.2, 0.2, 0.2, 0.005])
-        i_params = _params("inclined ", NAMES, i_prior, fit, PRIOR_SIGMA, scale, units, tol)
+        i_params = _params("inclined ", NAMES, i_prior, fit, PRIOR_SIGMA, scale, units, tol, floor=INCLINED_FLOOR)
         params += i_params
         notes += _correlated_notes(i_params, fit, NAMES, "inclined ")
         v = np.array([p.value for p in i_params]) / scale
@@ -161,7 +171,7 @@ def calibrate(survey: Survey, config: NavgisConfig, progress: Progress | None = 
 
         fit = calibrate_odometry(survey.odometry, rig.wheelbase_m, trajectory)
         o_params = _params("", O_NAMES, np.zeros(3), fit, O_SIGMA, np.array([1.0, deg, 1.0]), ("", "deg", "s"),
-                           np.array([0.005, 0.1, 0.005]), "less than two seconds of odometry")
+                           np.array([0.005, 0.1, 0.005]), "less than two seconds of odometry", floor=ODOMETRY_FLOOR)
         # Shown as totals: the config's correction times (or plus) what this survey adds.
         o_params = [_shift(o_params[0], odo_scale, multiply=True), _shift(o_params[1], np.rad2deg(odo_bias)),
                     _shift(o_params[2], config.rig.odometry_time_offset_s)]
