@@ -110,12 +110,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", type=int, default=30, help="How many random patches (random-0 ...).")
     ap.add_argument("--readme", action="store_true", help="Write the table and the plot into the README.")
-    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--json", type=Path, default=None, help="Also write every survey's scores here.")
+    ap.add_argument("--from-json", type=Path, default=None, help="Tabulate (and draw) a run saved with --json.")
     a = ap.parse_args()
     names = [f"random-{k}" for k in range(a.scenes)] + ["plaza", "ramp", "open"]
-    runs = []
+    runs = json.loads(a.from_json.read_text()) if a.from_json else []
     with tempfile.TemporaryDirectory() as tmp:
-        for k, scene in enumerate(names):
+        for k, scene in enumerate(names if not a.from_json else []):
             runs.append(one(scene, k, Path(tmp)))
             e = runs[-1]["end to end"]
             print(f"{scene}: recall {e['obstacle recall']:.2f}, phantom {e['phantom m² per 1000 m²']:.2f}/1000 m², "
