@@ -1,6 +1,8 @@
 """Render the README's screenshots from the real app, offscreen.
 
-    QT_QPA_PLATFORM=offscreen python examples/render_screenshots.py SURVEY.mcap resources/
+    QT_QPA_PLATFORM=offscreen python examples/render_screenshots.py SURVEY.mcap resources/ [WRONG_RIG.mcap]
+
+WRONG_RIG.mcap (`navgis simulate --wrong-rig SEED`) adds the Calibration panel's screenshot.
 
 With the simulator's truth beside the survey (SURVEY.truth.json, as `navgis demo` writes it),
 a stand-in orthophoto is drawn from the scene (paving, the obstacles' footprints, the drops)
@@ -112,7 +114,35 @@ def main(survey: str, out_dir: str) -> None:
     print(f"wrote {out}")
 
 
+def calibration_shot(survey: str, out_dir: str) -> None:
+    """The Calibration panel after Calibrate on a survey whose recorded rig is wrong."""
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    w = MainWindow()
+    w.resize(1400, 800)
+    w.show()
+    if not w.open_survey(Path(survey)):
+        sys.exit(w.status.text())
+    w.calibration.parentWidget().raise_()
+    w.calibrate()
+    start = time.time()
+    while (w._run is not None or w.calibration.proposal is None) and time.time() - start < 180:
+        app.processEvents()
+        time.sleep(0.02)
+    w.calibration.apply()
+    w.process()
+    while (w.busy or w.result is None) and time.time() - start < 300:
+        app.processEvents()
+        time.sleep(0.02)
+    for _ in range(20):
+        app.processEvents()
+    out = Path(out_dir) / "gui-calibration.png"
+    w.grab().save(str(out))
+    print(f"wrote {out}")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
+    if len(sys.argv) not in (3, 4):
         sys.exit(__doc__)
     main(sys.argv[1], sys.argv[2])
+    if len(sys.argv) == 4:
+        calibration_shot(sys.argv[3], sys.argv[2])

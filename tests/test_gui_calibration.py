@@ -29,8 +29,14 @@ def test_calibrate_apply_undo_in_the_app_and_the_same_rig_as_the_cli(qtbot, wron
     assert recorded.mounts_from == "recording"
     w.calibration.run_button.click()
     qtbot.waitUntil(lambda: w.calibration.proposal is not None and w._run is None, timeout=120_000)
-    text = w.calibration.report.toPlainText()
+    text = w.calibration.report_text
     assert "inclined roll" in text and "observable" in text
+    names = [w.calibration.table.item(k, 0).text() for k in range(w.calibration.table.rowCount())]
+    assert "inclined roll" in names and len(names) == len(text.split("observable in this survey")[0].splitlines()) - 4
+    for k, row in enumerate(w.calibration.rows):        # each row's verdict is the report's
+        verdict = w.calibration.table.item(k, 3).text()
+        assert (verdict == "observable") == row["observable"], row["name"]
+        assert (verdict == "kept (not seen)") == (not row["observable"] and row["value"] == row["prior"]), row["name"]
     assert "observable in this survey" in w.calibration.summary.text()
     assert w.config.rig == recorded                     # nothing changes before Apply
     w.calibration.apply_button.click()

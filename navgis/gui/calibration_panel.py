@@ -10,8 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 from PySide6.QtCore import Signal
-from PySide6.QtGui import QFontDatabase, QUndoStack
-from PySide6.QtWidgets import QHBoxLayout, QLabel, QPlainTextEdit, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtGui import QUndoStack
+from PySide6.QtWidgets import QHBoxLayout, QLabel, QPushButton, QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget
 
 from .undo import Swap
 
@@ -41,17 +41,18 @@ class CalibrationPanel(QWidget):
         self.summary = QLabel("Calibrate estimates the laser mounts, clocks, odometry and GPS lever arm "
                               "from the survey itself.")
         self.summary.setWordWrap(True)
-        self.report = QPlainTextEdit()
-        self.report.setReadOnly(True)
-        self.report.setFont(QFontDatabase.systemFont(QFontDatabase.SystemFont.FixedFont))
-        self.report.setLineWrapMode(QPlainTextEdit.LineWrapMode.NoWrap)
+        self.table = QTableWidget(0, 4)   # one row a parameter; the whole report is its tooltip
+        self.table.setHorizontalHeaderLabels(["parameter", "recorded", "calibrated ± 1σ", "verdict"])
+        self.table.verticalHeader().setVisible(False)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.report_text = ""
         row = QHBoxLayout()
         for b in (self.run_button, self.apply_button, self.undo_button, self.redo_button):
             row.addWidget(b)
         lay = QVBoxLayout(self)
         lay.addLayout(row)
         lay.addWidget(self.summary)
-        lay.addWidget(self.report, 1)
+        lay.addWidget(self.table, 1)
         for b in (self.apply_button, self.undo_button, self.redo_button):
             b.setEnabled(False)
 
@@ -61,11 +62,24 @@ class CalibrationPanel(QWidget):
         self.proposal = None
         self.rows = []
         self.stack.clear()
-        self.report.setPlainText("")
+        self.report_text = ""
+        self.table.setRowCount(0)
         self.apply_button.setEnabled(False)
 
     def show_result(self, text: str, rig: dict, latency: float | None, rows: list[dict[str, Any]]) -> None:
-        self.report.setPlainText(text)
+        self.report_text = text
+        self.table.setToolTip(text)
+        self.table.setRowCount(len(rows))
+        for k, r in enumerate(rows):
+            verdict = ("observable" if r["observable"] else "kept (not seen)" if r["value"] == r["prior"]
+                       else "weakly observable")
+            cells = (r["name"], _value(r["prior"], r["unit"]), f"{_value(r['value'], r['unit'])} ± {_value(r['sigma'], r['unit'])}",
+                     verdict)
+            for col, cell in enumerate(cells):
+                item = QTableWidgetItem(cell)
+                item.setToolTip(r.get("note") or verdict)
+                self.table.setItem(k, col, item)
+        self.table.resizeColumnsToContents()
         self.proposal = (rig, latency)
         self.rows = rows
         seen = sum(r["observable"] for r in rows)
@@ -81,3 +95,8 @@ class CalibrationPanel(QWidget):
     def _apply(self, value: tuple[dict, float | None]) -> None:
         self.current = value
         self.changed.emit(value)
+
+
+def _value(v: float, unit: str) -> str:
+    return {"m": f"{v * 100:.2f} cm" if abs(v) < 1 else f"{v:.4f} m", "s": f"{v * 1000:.1f} ms",
+            "deg": f"{v:.3f}°"}.get(unit, f"{v:.4f}")
