@@ -204,3 +204,16 @@ def test_info_finds_a_knock_and_when_it_happened(plaza):
     assert "moved at" in format_report(report)
     steady = health_report(plaza[0])     # the same scene without a knock: nothing moved
     assert steady["inclined_mount"]["moved_at_s"] is None
+
+
+def test_a_laser_without_a_height_says_nothing_of_its_tilt(short_sim):
+    """A CARMEN log's laser sits at z = 0 in its rig: every return is 'at ground height', and the
+    tilt fit once called roll and pitch observable to 0.000 degrees on ACES."""
+    from navgis.model import LaserMount, mount_matrix
+    from navgis.process.calibrate.horizontal import calibrate_tilt
+
+    survey, _ = short_sim
+    flat = LaserMount("horizontal", survey.horizontal.spec, mount_matrix((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    fit, used = calibrate_tilt(survey.horizontal, flat)
+    assert used == 0
+    np.testing.assert_allclose(np.sqrt(np.diag(fit.cov)), np.deg2rad(3.0), rtol=1e-6)

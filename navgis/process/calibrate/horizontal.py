@@ -69,7 +69,10 @@ def calibrate_tilt(scans: LaserScans, mount: LaserMount) -> tuple[Fit, int]:
     """The change (droll, dpitch) that puts the laser's ground returns at z = 0, and how many there were."""
     returns = sample_returns(scans, mount.mount, 40_000)
     q = returns.p @ mount.mount[:3, :3].T + mount.mount[:3, 3]
-    ground = np.flatnonzero(np.abs(q[:, 2]) < 0.15)
+    down = (returns.p / np.linalg.norm(returns.p, axis=1)[:, None]) @ mount.mount[2, :3]
+    # Ground the beam reaches going down by a degree or more: a laser with no height in the rig (a CARMEN
+    # log's sits at z = 0) or a level beam says nothing of the tilt, whatever z its returns have.
+    ground = np.flatnonzero((np.abs(q[:, 2]) < 0.15) & (down < -0.017)) if mount.mount[2, 3] > 0.1 else np.zeros(0, int)
     p = returns.p[ground]
 
     def cues(x: np.ndarray) -> list[np.ndarray]:

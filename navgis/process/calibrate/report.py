@@ -43,8 +43,10 @@ def format_calibration(cal: Calibration) -> str:
                  f"(3 sigma within their tolerance: 1 cm, 0.2 deg, 5 ms; 5 cm for the antenna).")
     lines += [f"- {n}" for n in cal.notes]
     if seen == 0:
-        lines.append("- The survey has too little excitation (drive turns, stop and go, past walls and posts): "
-                     "nothing was changed.")
+        moved = [p.name for p in cal.parameters if p.value != p.prior]
+        lines.append("- The survey has too little excitation to pin any parameter (drive turns, stop and go, past walls "
+                     "and posts): " + ("nothing was changed." if not moved else
+                                       f"only {', '.join(moved)} moved, along what the survey sees."))
     return "\n".join(lines)
 
 

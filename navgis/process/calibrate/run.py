@@ -136,8 +136,8 @@ def calibrate(survey: Survey, config: NavgisConfig, progress: Progress | None = 
                         np.array([deg]), ("deg",), np.array([0.2]), "the car never moved")
     params += h_params
     if ground_hits < 50:
-        notes.append(f"horizontal roll and pitch: the laser met level ground {ground_hits} times: not observable "
-                     "(a level laser over level ground never does)")
+        notes.append(f"horizontal roll and pitch: {ground_hits} returns from level ground below the laser: not observable "
+                     "(a level laser over level ground never meets it, and a rig without the laser's height cannot say)")
     new_rpy = np.array([next(p.value for p in h_params if p.name == f"horizontal {n}") for n in ("roll", "pitch", "yaw")]) * rad
     new_h = mount_with(h_mount, np.r_[0, 0, 0, new_rpy - h_rpy])
     trajectory = rebase(trajectory, h_mount, new_h)
