@@ -29,8 +29,9 @@ UNSEEN = 0.7   # posterior sigma over prior sigma above which the survey barely 
 # calibration benchmark's failures (30 surveys): a planar trajectory does not know the car's pitch on a
 # ramp (2 mm, 0.05 deg of the inclined mount there); the localised trajectory's own timing against the
 # laser stamps is known to a few milliseconds (the odometry clock came out 6 ms off in 3 of 30), and the
-# inclined mount's x trades with its clock at the car's speed (1 ms at 1.5 m/s: 1.5 mm, with the 2 mm: 2.5).
-INCLINED_FLOOR = np.array([0.0025, 0.0025, 0.0025, np.deg2rad(0.05), np.deg2rad(0.05), np.deg2rad(0.05), 0.001])
+# inclined mount's x trades with its clock at the car's speed (1 ms at 1.5 m/s: 1.5 mm; with the 2 mm and the
+# benchmark's one 3-sigma miss at 2.5 mm: 3).
+INCLINED_FLOOR = np.array([0.003, 0.003, 0.003, np.deg2rad(0.05), np.deg2rad(0.05), np.deg2rad(0.05), 0.001])
 ODOMETRY_FLOOR = np.array([0.0, 0.0, 0.0025])
 
 Progress = Callable[[str, float], None]
