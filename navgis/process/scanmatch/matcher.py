@@ -17,6 +17,7 @@ from ...columns import column_max, column_min
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
 from .grid import GridLevel, logit
+from .with_car import WithCar
 from .ground import ReliefMap
 from .map_points import BeamLookup, fill_surfaces, kept_joins, to_world
 from .backend import DEFAULT as DEFAULT_BACKEND
@@ -102,6 +103,13 @@ class MatcherSettings:
     # a correlative search on the coarse grid over +-(turn_search_base_rad + turn_search_per_rad *
     # |turn|) starts a second Gauss-Newton, and whichever lands more points on walls wins.
     turn_search: bool = True
+    # Returns that move with the car (a ramp's ground line far ahead, a person walking alongside) left
+    # out of matching and of the map, by the odometry's motion (with_car.py). Off: it fixes the random
+    # patch it was made for (random-16: ATE 1.38 -> 0.06 m) and the front end on every real log (no
+    # loop closures: ACES 0.085 -> 0.059 m, Intel 0.82 -> 0.78, CSAIL 0.345 -> 0.240; with them CSAIL
+    # 0.387 -> 0.236, ACES 0.041 -> 0.045, Intel 0.115 -> 0.114), but the named ramp scene (two laps)
+    # goes from 4 to 50 cm, and 12 random patches are mixed. Not a default until that is understood.
+    with_car: bool = False
     turn_search_min_rad: float = 0.03
     turn_search_base_rad: float = 0.05
     turn_search_per_rad: float = 0.5
@@ -409,6 +417,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     lookup = BeamLookup(directions, mount.mount[:2, 3])
     pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
     transients = 0
+    with_car = WithCar() if s.with_car and prior_dxy is not None else None
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
     raw = (0.0, 0.0, 0.0)
     for i in range(n):
@@ -446,6 +455,10 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         else:
             pts, beam, _ = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, no_relief, no_relief, 0.0, 0.0, 1.0,
                                       gx, gy, gth, 0.0, 9, False, svx, svy, svth, beam_dt)
+        if with_car is not None:
+            keep = with_car.filter(stamp_list[i] * 1e-9, (prior_dxy[i][0], prior_dxy[i][1], prior_th[i]), pts)
+            if not keep.all():
+                pts, beam = np.ascontiguousarray(pts[keep]), beam[keep]
         vox = None
         if i == 0:
             x, y, th = gx, gy, gth
