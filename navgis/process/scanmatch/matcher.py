@@ -107,8 +107,9 @@ class MatcherSettings:
     # out of matching and of the map, by the odometry's motion (with_car.py). Off: it fixes the random
     # patch it was made for (random-16: ATE 1.38 -> 0.06 m) and the front end on every real log (no
     # loop closures: ACES 0.085 -> 0.059 m, Intel 0.82 -> 0.78, CSAIL 0.345 -> 0.240; with them CSAIL
-    # 0.387 -> 0.236, ACES 0.041 -> 0.045, Intel 0.115 -> 0.114), but the named ramp scene (two laps)
-    # goes from 4 to 50 cm, and 12 random patches are mixed. Not a default until that is understood.
+    # 0.387 -> 0.236, ACES 0.041 -> 0.045, Intel 0.115 -> 0.114), but on the named scenes (pipeline
+    # ATE, seeds 0/1) open goes 4.5/4.3 -> 4.1/5.9 cm, past the 5 cm every scene must hold, plaza
+    # 1.9/3.1 -> 2.1/3.4, ramp 4.1/3.9 -> 4.3/3.9; and 12 random patches are mixed. Not a default yet.
     with_car: bool = False
     turn_search_min_rad: float = 0.03
     turn_search_base_rad: float = 0.05
