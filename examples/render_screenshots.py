@@ -55,6 +55,73 @@ def fake_orthophoto(truth_path: Path, out: Path, res_m: float = 0.1) -> Path:
     return out
 
 
+def serve_as_tiles(geotiff: Path) -> str:
+    """Serve a GeoTIFF as XYZ tiles on 127.0.0.1 (each cut on request, warped to Web Mercator): a
+    campus's own tile service stand-in, so that the screenshot shows a web basemap in the real window."""
+    import threading
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+    from io import BytesIO
+
+    import numpy as np
+    import rasterio
+    from PIL import Image
+    from rasterio.transform import from_origin
+    from rasterio.warp import Resampling, reproject
+
+    half = 20037508.342789244
+    with rasterio.open(geotiff) as src:
+        image, src_transform, src_crs = src.read(), src.transform, src.crs
+
+    class Tiles(BaseHTTPRequestHandler):
+        def log_message(self, *args) -> None:
+            pass
+
+        def do_GET(self) -> None:  # noqa: N802
+            z, x, y = (int(v) for v in self.path.strip("/").removesuffix(".png").split("/")[-3:])
+            size = 2 * half / 2 ** z
+            left, top = -half + x * size, half - y * size
+            rgb = np.zeros((3, 256, 256), np.uint8)
+            reproject(image, rgb, src_transform=src_transform, src_crs=src_crs, dst_crs="EPSG:3857",
+                      dst_transform=from_origin(left, top, size / 256, size / 256), resampling=Resampling.bilinear)
+            alpha = np.where(rgb.any(axis=0), 255, 0).astype(np.uint8)
+            buf = BytesIO()
+            Image.fromarray(np.dstack([*rgb, alpha]), "RGBA").save(buf, "PNG")
+            self.send_response(200)
+            self.send_header("Content-Type", "image/png")
+            self.end_headers()
+            self.wfile.write(buf.getvalue())
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Tiles)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    return f"http://127.0.0.1:{httpd.server_address[1]}/tiles/{{z}}/{{x}}/{{y}}.png"
+
+
+def web_basemap_shot(w, app, ortho: Path, out_dir: str) -> None:  # noqa: ANN001
+    """The survey over a web basemap (XYZ tiles from a local service), at 60 % opacity, with its attribution."""
+    from navgis.config import BasemapConfig
+
+    w.set_basemap(BasemapConfig(kind="xyz", source=serve_as_tiles(ortho), name="Campus orthophoto",
+                                attribution="Stand-in orthophoto © navgis simulator", max_zoom=22, opacity=0.6))
+    wait(app, lambda: w._basemap_job is not None, 60)
+    shot(w, app, out_dir, "gui-web-basemap.png")
+
+
+def wait(app, busy, timeout_s: float) -> None:  # noqa: ANN001
+    """Let the window work while `busy()`, for at most `timeout_s`."""
+    start = time.time()
+    while busy() and time.time() - start < timeout_s:
+        app.processEvents()
+        time.sleep(0.02)
+
+
+def shot(w, app, out_dir: str, name: str) -> None:  # noqa: ANN001
+    for _ in range(20):
+        app.processEvents()
+    out = Path(out_dir) / name
+    w.grab().save(str(out))
+    print(f"wrote {out}")
+
+
 def main(survey: str, out_dir: str) -> None:
     from navgis.config import load_config
 
@@ -82,6 +149,8 @@ def main(survey: str, out_dir: str) -> None:
     out = Path(out_dir) / "gui-map.png"
     w.grab().save(str(out))
     print(f"wrote {out}")
+    if truth.exists():
+        web_basemap_shot(w, app, ortho, out_dir)
     # a hand edit: an area drawn on the map and marked an obstacle (a fenced-off work site)
     import numpy as np
 
@@ -130,14 +199,8 @@ def calibration_shot(survey: str, out_dir: str) -> None:
         time.sleep(0.02)
     w.calibration.apply()
     w.process()
-    while (w.busy or w.result is None) and time.time() - start < 300:
-        app.processEvents()
-        time.sleep(0.02)
-    for _ in range(20):
-        app.processEvents()
-    out = Path(out_dir) / "gui-calibration.png"
-    w.grab().save(str(out))
-    print(f"wrote {out}")
+    wait(app, lambda: w.busy or w.result is None, 120)
+    shot(w, app, out_dir, "gui-calibration.png")
 
 
 if __name__ == "__main__":

@@ -236,6 +236,31 @@ class EditsConfig(_Section):
                                           "(a later one wins where they overlap), and exported as the 'edits' layer.")
 
 
+class BasemapConfig(_Section):
+    """What the app draws under the survey to align it by; it changes no layer navgis computes, and its
+    attribution goes into the exports' metadata (the map was placed against it)."""
+    kind: Literal["none", "file", "xyz", "tms", "wmts", "wms"] = Field(
+        "none", description="none; file (a GeoTIFF, a world-filed image, an MBTiles file or a folder of z/x/y "
+                            "tiles); xyz or tms (a tile URL template with {z}, {x}, {y}); wmts (its capabilities "
+                            "URL); wms (its GetMap URL).")
+    source: str = Field("", max_length=2000, description="The file's path or the service's URL.")
+    name: str = Field("", max_length=200, description="What the app calls it (e.g. 'OpenStreetMap').")
+    layer: str = Field("", max_length=200, description="WMTS/WMS layer; unset for WMTS: its first layer.")
+    attribution: str = Field("", max_length=500, description="Shown on the map and written into exports' metadata.")
+    max_zoom: int = Field(19, ge=0, le=24, description="Deepest zoom level of an XYZ/TMS service.")
+    crs: str = Field("EPSG:3857", max_length=200, description="CRS a WMS image is asked in.")
+    image_format: str = Field("image/png", max_length=100, description="WMS/WMTS image format.")
+    opacity: float = Field(1.0, ge=0.0, le=1.0, description="How opaque the basemap is drawn (0 to 1).")
+
+    @model_validator(mode="after")
+    def _source_given(self) -> "BasemapConfig":
+        if self.kind != "none" and not self.source.strip():
+            raise ValueError(f"basemap.kind = {self.kind!r} needs basemap.source (a path or a URL)")
+        if self.kind in ("xyz", "tms") and not all(k in self.source for k in ("{z}", "{x}", "{y}")):
+            raise ValueError(f"basemap.source {self.source!r}: a tile URL template needs {{z}}, {{x}} and {{y}}")
+        return self
+
+
 class NavgisConfig(_Section):
     localisation: LocalisationConfig = LocalisationConfig()
     accumulation: AccumulationConfig = AccumulationConfig()
@@ -247,6 +272,7 @@ class NavgisConfig(_Section):
     imports: ImportConfig = ImportConfig()
     rig: RigConfig = RigConfig()
     edits: EditsConfig = EditsConfig()
+    basemap: BasemapConfig = BasemapConfig()
 
 
 def preset_table(name: str) -> dict[str, dict[str, Any]]:

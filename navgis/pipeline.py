@@ -231,7 +231,8 @@ def run(survey: Survey, config: NavgisConfig, progress: Progress | None = None,
 # The rig moves sensors (everything); imports only change how a file is read (everything).
 SECTION_STAGE = {"localisation": "localise", "rig": "localise", "imports": "localise", "accumulation": "accumulate",
                  "vehicle": "terrain", "terrain": "terrain", "polygons": "polygons", "georef": "georeference",
-                 "export": None, "edits": None}  # edits are applied at export, on the georeference in force
+                 "export": None, "edits": None,  # edits are applied at export, on the georeference in force
+                 "basemap": None}  # what the app draws under the survey: no layer depends on it
 
 
 def first_affected_stage(before: NavgisConfig, after: NavgisConfig) -> str | None:
@@ -307,6 +308,10 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
         meta["georef_gamma_sigma_deg"] = f"{g.gamma_sigma_deg:.3f}"
         meta["georef_position_sigma_m"] = f"{g.position_sigma_m:.3f}"
     meta["georef_projected_crs"] = g.projected_crs
+    if result.config.basemap.kind != "none":  # what the map was aligned against, and whose terms apply to it
+        bm = result.config.basemap
+        meta["basemap"] = bm.name or bm.source
+        meta["basemap_attribution"] = bm.attribution
     from .geometry.control_points import control_point_residuals
 
     points = tuple(result.config.georef.control_points)

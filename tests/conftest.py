@@ -13,6 +13,7 @@ os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 import tempfile  # noqa: E402
 
 os.environ["NAVGIS_SETTINGS_DIR"] = tempfile.mkdtemp(prefix="navgis-test-settings-")
+os.environ["NAVGIS_CACHE_DIR"] = tempfile.mkdtemp(prefix="navgis-test-cache-")  # web basemaps' tiles: not the user's
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"

@@ -196,6 +196,9 @@ def document_description(meta: dict[str, str]) -> str:
     if meta.get("georef_position_sigma_m"):
         geo += f" (±{meta['georef_position_sigma_m']} m, ±{meta.get('georef_gamma_sigma_deg', '?')}° in rotation)"
     lines.append(geo + ".")
+    if meta.get("basemap"):
+        lines.append(f"Aligned against the basemap {meta['basemap']}"
+                     + (f" ({meta['basemap_attribution']})" if meta.get("basemap_attribution") else "") + ".")
     lines.append("Green: navigable. Red: obstacles. Purple: drop-offs and pits. Grey: never observed.")
     return "\n".join(lines)
 

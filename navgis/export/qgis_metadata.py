@@ -48,6 +48,9 @@ def layer_metadata_xml(layer: str, title: str, abstract: str, meta: dict[str, st
                + (f", position ±{meta['georef_position_sigma_m']} m and rotation ±{meta['georef_gamma_sigma_deg']}°"
                   if meta.get("georef_position_sigma_m") else "") + ".",
                f"Made by navgis {meta.get('navgis_version', '')} from survey {meta.get('survey_hash', '?')}."]
+    if meta.get("basemap"):
+        history.append(f"Aligned against the basemap {meta['basemap']}"
+                       + (f" ({meta['basemap_attribution']})" if meta.get("basemap_attribution") else "") + ".")
     dates = ""
     if meta.get("survey_start_utc"):
         start = meta["survey_start_utc"].replace(" ", "T")

@@ -29,6 +29,8 @@ class Basemap:
     crs: str                                          # of the transform's output
     transform: tuple[float, float, float, float, float, float]  # x = a c + b r + c0; y = d c + e r + f0 (GDAL order)
     source: str
+    attribution: str = ""                             # drawn on the map; a service's terms ask for it
+    note: str = ""                                    # what the user should know (tiles missing, served offline)
 
 
 def load_basemap(path: str | Path, extent_lonlat: tuple[float, float, float, float] | None = None) -> Basemap:
@@ -126,40 +128,57 @@ def _tiles(p: Path, extent: tuple[float, float, float, float]) -> Basemap:
     from PIL import Image
 
     src = _TileSource(p)
-    west, south, east, north = extent
-    chosen = None
-    for z in sorted(src.zooms, reverse=True):
-        x0, y0 = _tile_xy(west, north, z)
-        x1, y1 = _tile_xy(east, south, z)
-        if (int(x1) - int(x0) + 1) * (int(y1) - int(y0) + 1) <= MAX_TILES:
-            chosen = (z, int(x0), int(y0), int(x1), int(y1))
-            break
-    if chosen is None:
-        z = min(src.zooms)
-        x0, y0 = _tile_xy(west, north, z)
-        x1, y1 = _tile_xy(east, south, z)
-        chosen = (z, int(x0), int(y0), int(x1), int(y1))
-    z, x0, y0, x1, y1 = chosen
-    size = None
-    mosaic = None
-    found = 0
-    for ty in range(y0, y1 + 1):
-        for tx in range(x0, x1 + 1):
-            data = src.get(z, tx, ty)
-            if data is None:
-                continue
-            img = Image.open(BytesIO(data)).convert("RGBA")
-            if mosaic is None:
-                size = img.size[0]
-                mosaic = np.zeros(((y1 - y0 + 1) * size, (x1 - x0 + 1) * size, 4), np.uint8)
-            mosaic[(ty - y0) * size:(ty - y0 + 1) * size, (tx - x0) * size:(tx - x0 + 1) * size] = np.asarray(img)
-            found += 1
+    z, x0, y0, x1, y1 = xyz_tiles_for(extent, src.zooms)
+    mosaic, size, found = mosaic_tiles(lambda tx, ty: src.get(z, tx, ty), range(x0, x1 + 1), range(y0, y1 + 1))
     if mosaic is None:
         raise InputError(f"{p}: no tile covers the survey (zoom {z}, x {x0}-{x1}, y {y0}-{y1})")
+    return Basemap(mosaic, "EPSG:3857", web_mercator_transform(z, x0, y0, size), f"{p} (zoom {z}, {found} tiles)")
+
+
+def xyz_tiles_for(extent: tuple[float, float, float, float], zooms) -> tuple[int, int, int, int, int]:  # noqa: ANN001
+    """The deepest zoom of `zooms` at which at most MAX_TILES tiles cover `extent` (west, south, east,
+    north): (z, x0, y0, x1, y1), the tiles' range inclusive; the shallowest zoom if none does."""
+    west, south, east, north = extent
+    ordered = sorted(zooms, reverse=True)
+    for z in ordered:
+        x0, y0 = _tile_xy(west, north, z)
+        x1, y1 = _tile_xy(east, south, z)
+        if (int(x1) - int(x0) + 1) * (int(y1) - int(y0) + 1) <= MAX_TILES or z == ordered[-1]:
+            n = 2 ** z - 1
+            return z, min(int(x0), n), min(int(y0), n), min(int(x1), n), min(int(y1), n)
+    raise ValueError("no zoom levels")
+
+
+def web_mercator_transform(z: int, x0: int, y0: int, size: int) -> tuple[float, float, float, float, float, float]:
+    """The affine transform of a mosaic whose top-left tile is (x0, y0) at zoom z (XYZ convention)."""
     metres = 2 * WEB_MERCATOR_HALF / 2 ** z / size
-    left = -WEB_MERCATOR_HALF + x0 * size * metres
-    top = WEB_MERCATOR_HALF - y0 * size * metres
-    return Basemap(mosaic, "EPSG:3857", (metres, 0.0, left, 0.0, -metres, top), f"{p} (zoom {z}, {found} tiles)")
+    return (metres, 0.0, -WEB_MERCATOR_HALF + x0 * size * metres, 0.0, -metres, WEB_MERCATOR_HALF - y0 * size * metres)
+
+
+def mosaic_tiles(get, cols: range, rows: range) -> tuple[np.ndarray | None, int, int]:  # noqa: ANN001
+    """Tiles get(col, row) (encoded images, or None where there is none) side by side as one RGBA
+    image: (the image or None, the tile size, how many tiles were found). A tile that is not an
+    image is left transparent, as a missing one is."""
+    from PIL import Image, UnidentifiedImageError
+
+    mosaic, size, found = None, 0, 0
+    for j, ty in enumerate(rows):
+        for i, tx in enumerate(cols):
+            data = get(tx, ty)
+            if data is None:
+                continue
+            try:
+                img = Image.open(BytesIO(data)).convert("RGBA")
+            except (UnidentifiedImageError, OSError, ValueError):
+                continue
+            if mosaic is None:
+                size = img.size[0]
+                mosaic = np.zeros((len(rows) * size, len(cols) * size, 4), np.uint8)
+            if img.size != (size, size):
+                img = img.resize((size, size))
+            mosaic[j * size:(j + 1) * size, i * size:(i + 1) * size] = np.asarray(img)
+            found += 1
+    return mosaic, size, found
 
 
 def corners_in(bm: Basemap, crs: str) -> np.ndarray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from queue import Empty
 from pathlib import Path
 
@@ -14,9 +15,11 @@ from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QHBoxLayo
                                QProgressBar, QPushButton, QTabWidget, QVBoxLayout, QWidget)
 
 from .. import pipeline
-from ..config import NavgisConfig
+from ..config import BasemapConfig, NavgisConfig
 from ..errors import NavgisError
 from .alignment import AlignmentPanel
+from .basemap_dialog import ServiceDialog
+from .basemap_fetch import BasemapFetch
 from .capture_panel import CapturePanel
 from .calibration_panel import CalibrationPanel
 from .edits_panel import EditsPanel
@@ -37,6 +40,11 @@ def _to_lonlat(crs: str, east: float, north: float) -> tuple[float, float]:
 
     lon, lat = to_wgs84(crs).transform(east, north)
     return float(lon), float(lat)
+
+
+def _same_basemap(a: BasemapConfig | None, b: BasemapConfig | None) -> bool:
+    """The same picture (the opacity is only how it is drawn)."""
+    return a is not None and b is not None and a.model_copy(update={"opacity": 1.0}) == b.model_copy(update={"opacity": 1.0})
 
 
 def _fitting_size(width: int, height: int) -> tuple[int, int]:
@@ -63,6 +71,11 @@ class MainWindow(QMainWindow):
         self._poll = QTimer(self)
         self._poll.setInterval(40)
         self._poll.timeout.connect(self._drain)
+        self._basemap_job: BasemapFetch | None = None
+        self._basemap_drawn: BasemapConfig | None = None   # what is on the map now
+        self._basemap_poll = QTimer(self)
+        self._basemap_poll.setInterval(40)
+        self._basemap_poll.timeout.connect(self._drain_basemap)
 
         self.map_view = MapView()
         self.status = QLabel("Open a survey (File > Open) to begin.")
@@ -138,6 +151,20 @@ class MainWindow(QMainWindow):
             action.triggered.connect(slot)
             menu.addAction(action)
         self.recent_menu = menu.addMenu("Open &recent")
+        basemaps = self.menuBar().addMenu("&Basemap")
+        from ..geometry.map_services import PRESETS
+
+        for name, preset in PRESETS.items():
+            action = QAction(name, self)
+            action.triggered.connect(lambda _=False, p=preset: self.set_basemap(
+                p.model_copy(update={"opacity": self.config.basemap.opacity})))
+            basemaps.addAction(action)
+        for text, slot in (("Add &service…", self._service_dialog), ("Open &file…", self._basemap_dialog),
+                           ("&Remove basemap", lambda: self.set_basemap(BasemapConfig()))):
+            action = QAction(text, self)
+            action.triggered.connect(slot)
+            basemaps.addAction(action)
+        self.map_view.opacity.valueChanged.connect(self._on_basemap_opacity)
         self._refresh_recent()
         edit = self.menuBar().addMenu("&Edit")  # Ctrl+Z / Ctrl+Shift+Z undo and redo the alignment edits
         self.undo_action = self.alignment.stack.createUndoAction(self, "&Undo alignment")
@@ -177,6 +204,8 @@ class MainWindow(QMainWindow):
             self.alignment.stack.clear()
             self.alignment.setEnabled(False)
             self._show_control_points()
+            if self.config.basemap.kind not in ("none", "file"):
+                self._basemap_drawn = None  # a web basemap is fetched again for where this survey is
         self.survey_path = path
         self.survey = self.result = None
         self._set_calibration_current()
@@ -225,27 +254,112 @@ class MainWindow(QMainWindow):
 
     def open_basemap(self, path: Path) -> bool:
         """Draw a georeferenced raster or a tile source under the survey; a bad one changes nothing."""
+        cfg = self.config.basemap
+        return self.set_basemap(BasemapConfig(kind="file", source=str(Path(path)), opacity=cfg.opacity))
+
+    def set_basemap(self, cfg: BasemapConfig) -> bool:
+        """Make `cfg` the basemap. The config records it (a saved project reopens with it) once it is
+        drawn; a web service is fetched off the UI thread (False if it cannot start), and one that fails
+        leaves the map and the config as they were."""
+        if cfg.kind == "none":
+            self.map_view.remove_basemap()
+            self._basemap_drawn = None
+            self._set_config_basemap(cfg)
+            self.status.setText("basemap removed")
+            return True
+        if cfg.kind == "file":
+            return self._open_basemap_file(cfg)
+        extent = self._basemap_extent()
+        if extent is None:
+            self._set_config_basemap(cfg)  # fetched when the survey is processed: its extent is known then
+            self.status.setText(f"basemap {cfg.name or cfg.source}: drawn when the survey is processed")
+            return True
+        if self._basemap_job is not None:
+            self.status.setText("a basemap is still being fetched")
+            return False
+        self._basemap_job = BasemapFetch(cfg, extent)
+        self._basemap_job.start()
+        self._basemap_poll.start()
+        self.status.setText(f"basemap {cfg.name or cfg.source}: fetching…")
+        return True
+
+    def _open_basemap_file(self, cfg: BasemapConfig) -> bool:
         from ..geometry.basemap import load_basemap
 
-        extent = None
-        if self.result is not None:
-            from ..geometry.georef import local_to_lonlat
-
-            x0, y0, x1, y1 = self.result.layers.coverage.bounds
-            ll = local_to_lonlat(np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]]), self.result.georef)
-            extent = (ll[:, 0].min(), ll[:, 1].min(), ll[:, 0].max(), ll[:, 1].max())
         try:
-            bm = load_basemap(path, extent)
+            bm = load_basemap(cfg.source, self._basemap_extent(margin=False))
         except NavgisError as err:
             self.show_error(str(err))
             return False
+        self._draw_basemap(bm, cfg)
+        return True
+
+    def _draw_basemap(self, bm, cfg: BasemapConfig) -> None:  # noqa: ANN001 - a geometry.basemap.Basemap
+        bm = replace(bm, attribution=bm.attribution or cfg.attribution)
+        self.map_view.opacity.blockSignals(True)
+        self.map_view.opacity.setValue(round(cfg.opacity * 100))
+        self.map_view.opacity.blockSignals(False)
         if self.result is not None:
             self.map_view.set_basemap(bm, self.result.georef.projected_crs)
         else:
             self.map_view.basemap = bm  # drawn when the survey is processed, in its CRS
-        self.basemap_path = Path(path)
-        self.status.setText(f"basemap: {bm.source}")
-        return True
+        self._basemap_drawn = cfg
+        self._set_config_basemap(cfg)
+        self.status.setText(f"basemap: {bm.source}" + (f" ({bm.note})" if bm.note else ""))
+
+    def _set_config_basemap(self, cfg: BasemapConfig) -> None:
+        if self.config.basemap != cfg:
+            self.config = self.config.model_copy(update={"basemap": cfg})
+
+    def _basemap_extent(self, margin: bool = True) -> tuple[float, float, float, float] | None:
+        """The survey's extent (west, south, east, north) in WGS84, once it is processed."""
+        if self.result is None:
+            return None
+        from ..geometry.georef import local_to_lonlat
+
+        x0, y0, x1, y1 = self.result.layers.coverage.bounds
+        ll = local_to_lonlat(np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]]), self.result.georef)
+        return (ll[:, 0].min(), ll[:, 1].min(), ll[:, 0].max(), ll[:, 1].max())
+
+    def _drain_basemap(self) -> None:
+        job = self._basemap_job
+        if job is None:
+            self._basemap_poll.stop()
+            return
+        while True:
+            try:
+                msg = job.messages.get_nowait()
+            except Empty:
+                return
+            if msg[0] == "progress":
+                self.status.setText(f"basemap {job.cfg.name or job.cfg.source}: {msg[1]} of {msg[2]} tiles")
+                continue
+            self._basemap_job = None
+            self._basemap_poll.stop()
+            if msg[0] == "done":
+                self._draw_basemap(msg[1], job.cfg)
+            else:
+                self.show_error(msg[1])
+            return
+
+    def _load_configured_basemap(self) -> None:
+        """After a result: the config's basemap, if it is not drawn yet (an opened project's, or a
+        web one for a survey elsewhere)."""
+        cfg = self.config.basemap
+        if cfg.kind != "none" and not _same_basemap(self._basemap_drawn, cfg):
+            self.set_basemap(cfg)
+
+    def _on_basemap_opacity(self, value: int) -> None:
+        cfg = self.config.basemap
+        if cfg.kind != "none":
+            self._set_config_basemap(cfg.model_copy(update={"opacity": value / 100.0}))
+            if self._basemap_drawn is not None:
+                self._basemap_drawn = self._basemap_drawn.model_copy(update={"opacity": value / 100.0})
+
+    def _service_dialog(self) -> None:
+        dialog = ServiceDialog(self, self.config.basemap)
+        if dialog.exec() and dialog.value is not None:
+            self.set_basemap(dialog.value.model_copy(update={"opacity": self.config.basemap.opacity}))
 
     # -- recent files ----------------------------------------------------------------------
     @staticmethod
@@ -428,7 +542,11 @@ class MainWindow(QMainWindow):
         """Write exactly what `navgis export` writes for the same survey and config."""
         if self.result is None or self.survey is None:
             raise NavgisError("nothing to export: process a survey first")
-        return pipeline.export(self.result, self.survey, outputs)
+        result = self.result
+        if pipeline.first_affected_stage(result.config, self.config) is None:
+            # what changed since (export settings, edits, the basemap) needs no stage run again
+            result = replace(result, config=self.config)
+        return pipeline.export(result, self.survey, outputs)
 
     def show_error(self, message: str) -> None:
         self.status.setText(f"error: {message}")
@@ -495,6 +613,7 @@ class MainWindow(QMainWindow):
         self.alignment.set_georef(result.georef, keep_history=again)
         self._show_control_points()
         self._show_edits()
+        self._load_configured_basemap()
         self.progress.setValue(100)
         for w in result.warnings:
             self.status.setText(f"warning: {w}")
@@ -552,6 +671,11 @@ class MainWindow(QMainWindow):
 
     def _on_parameters(self, config: NavgisConfig) -> None:
         self.config = config
+        if not _same_basemap(self._basemap_drawn, config.basemap) and (config.basemap.kind != "none"
+                                                                      or self._basemap_drawn is not None):
+            self.set_basemap(config.basemap)
+        elif round(config.basemap.opacity * 100) != self.map_view.opacity.value():
+            self.map_view.opacity.setValue(round(config.basemap.opacity * 100))
         if self.result is not None:
             self.status.setText("parameters changed: Process again to see them")
 

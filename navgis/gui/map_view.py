@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 import shapely
-from PySide6.QtCore import Signal
+from PySide6.QtCore import QEvent, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
-from PySide6.QtWidgets import QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QPushButton, QVBoxLayout, QWidget
+from PySide6.QtWidgets import (QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout,
+                               QWidget)
 
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 from .palette import CLASS_COLOURS as MAP_COLOURS
@@ -64,6 +65,13 @@ class MapView(QWidget):
             box.toggled.connect(lambda on, n=name: self.set_visible(n, on))
             self.toggles[name] = box
             row.addWidget(box)
+        self.opacity = QSlider(Qt.Orientation.Horizontal)
+        self.opacity.setRange(0, 100)
+        self.opacity.setValue(100)
+        self.opacity.setFixedWidth(80)
+        self.opacity.setToolTip("The basemap's opacity (saved in the project)")
+        self.opacity.valueChanged.connect(lambda v: self._set_item_opacity(v / 100.0))
+        row.addWidget(self.opacity)
         row.addStretch(1)
         self.measure_button = QPushButton("Measure")
         self.measure_button.setCheckable(True)
@@ -80,6 +88,38 @@ class MapView(QWidget):
         lay.setContentsMargins(0, 0, 0, 0)
         lay.addWidget(self.plot, 1)
         lay.addLayout(row)
+        # the basemap's attribution, on the map as its terms ask (OpenStreetMap's: visible, in a corner)
+        self.attribution = QLabel("", self.plot)
+        self.attribution.setStyleSheet("background: rgba(255, 255, 255, 190); color: #333; padding: 1px 4px;")
+        self.attribution.setOpenExternalLinks(False)
+        self.attribution.hide()
+        self.plot.installEventFilter(self)
+
+    def eventFilter(self, watched, event) -> bool:  # noqa: ANN001, N802 - Qt's name
+        if watched is self.plot and event.type() == QEvent.Type.Resize:
+            self._place_attribution()
+        return super().eventFilter(watched, event)
+
+    def _place_attribution(self) -> None:
+        a = self.attribution
+        a.adjustSize()
+        a.move(self.plot.width() - a.width() - 4, self.plot.height() - a.height() - 4)
+
+    def set_attribution(self, text: str) -> None:
+        self.attribution.setText(text)
+        self.attribution.setVisible(bool(text))
+        self._place_attribution()
+        self.attribution.raise_()
+
+    def _set_item_opacity(self, value: float) -> None:
+        item = self.items.get("basemap")
+        if item is not None:
+            item.setOpacity(value)
+
+    def remove_basemap(self) -> None:
+        self._replace("basemap")
+        self.basemap = None
+        self.set_attribution("")
 
     def _replace(self, name: str, item=None) -> None:  # noqa: ANN001 - a pyqtgraph item, or None
         """Remove what is drawn under `name`, and draw `item` there instead (if any)."""
@@ -228,8 +268,10 @@ class MapView(QWidget):
         item.setTransform(QTransform((p1[0] - p0[0]) / cols, (p1[1] - p0[1]) / cols,
                                      (p2[0] - p0[0]) / rows, (p2[1] - p0[1]) / rows, p0[0], p0[1]))
         item.setZValue(-100)
+        item.setOpacity(self.opacity.value() / 100.0)
         self.plot.addItem(item)
         self.items["basemap"] = item
+        self.set_attribution(getattr(bm, "attribution", ""))
         self.set_visible("basemap", self.toggles["basemap"].isChecked())
 
     def show_result(self, layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
