@@ -2,6 +2,7 @@
 
 import datetime as dt
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +12,11 @@ from hypothesis import strategies as st
 from navgis.errors import FormatError
 from navgis.formats.nmea_log import read_nmea_log
 
-LOGS = ["GPSmap-76S", "ais-nmea-type6-fid55", "bu353-glonass", "et-332", "firefly-II", "skytraq-dgps",
-        "telit-he910", "ublox-zed-f9p-nmea"]
+KNOWN = ["GPSmap-76S", "ais-nmea-type6-fid55", "bu353-glonass", "et-332", "firefly-II", "skytraq-dgps",
+         "telit-he910", "ublox-zed-f9p-nmea"]
+# every gpsd capture shared with its .chk: one added to ../shared/data/nmea is checked without a change here
+NMEA_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "nmea"
+LOGS = sorted(set(KNOWN) | {c.name.removesuffix(".log.chk") for c in NMEA_DIR.glob("*.log.chk") if c.with_suffix("").exists()})
 # gpsd TPV status: 5 dead reckoning, 7 time only, 8 simulated: not a position the receiver vouches for
 NOT_A_FIX = {5, 7, 8}
 ROLLOVER_NS = 1024 * 7 * 86_400 * 1_000_000_000
