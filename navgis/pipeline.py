@@ -141,7 +141,14 @@ def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, w
 
     prior = None
     if len(g.control_points) == 1 or len(survey.gps) or g.method == "manual":
-        prior = _method_georeference(trajectory, survey, config, warn)
+        try:
+            prior = _method_georeference(trajectory, survey, config, warn)
+        except InputError as err:
+            if len(g.control_points) == 1 or g.method == "manual":
+                raise
+            # two points or more place the map by themselves: GPS that cannot is not needed
+            warn(f"georeference: {str(err).removeprefix('georeference: ')}; the {len(g.control_points)} control points "
+                 "place the map alone")
     if g.method == "manual":
         # A manual georeference's offsets are part of where it puts the survey (the app's alignment
         # tool stores its drags there): the points refine that placement, and adding the offsets
@@ -344,6 +351,18 @@ def survey_stamp(survey: Survey) -> str | None:
     return None if end is None else end.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
 
 
+def absolute_cloud(result: Result, survey: Survey) -> PointCloud:
+    """The cloud with the car's height and pitch from the ground it drove over (ground_follow.py):
+    heights above the start, not above the car's tilted plane, for what shows heights (the height
+    raster, the LAZ, a slope along a line). A trajectory with its own z or pitch is used as it is."""
+    from .process.ground_follow import ground_following, reposed
+
+    tr = result.trajectory
+    if len(tr) < 2 or tr.xyz_m[:, 2].any() or tr.rpy_rad[:, :2].any():
+        return result.cloud
+    return reposed(result.cloud, tr, ground_following(tr, result.cloud, result.labels, survey.rig.wheelbase_m))
+
+
 def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool = True,
            progress: Progress | None = None) -> list[Path]:
     """Write each output by its suffix: .kml/.kmz, .gpkg, .geojson, .tif, .laz, .png."""
@@ -374,12 +393,18 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         elif suffix == ".tif":
             from .export.rasters import write_geotiff
 
-            written.extend(write_geotiff(out, edited_layers(result), result.cloud, result.georef, result.config.export.crs,
+            written.extend(write_geotiff(out, edited_layers(result), absolute_cloud(result, survey), result.georef,
+                                         result.config.export.crs,
                                          result.config.export.raster_cell_m, ls.metadata, overwrite))
         elif suffix == ".laz":
             from .export.rasters import write_laz
 
-            written.append(write_laz(out, result.cloud, result.labels, result.georef, result.config.export.crs, overwrite))
+            from .geometry.edits import edited_labels
+
+            cloud = absolute_cloud(result, survey)
+            labels = edited_labels(result.labels, result.cloud.xyz_m[:, :2], list(result.config.edits.polygons),
+                                   result.georef)
+            written.append(write_laz(out, cloud, labels, result.georef, result.config.export.crs, overwrite))
         else:
             written.append(write_preview(out, edited_layers(result), result.trajectory, survey.gps, result.georef,
                                          f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",

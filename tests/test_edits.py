@@ -94,3 +94,31 @@ def test_a_project_without_edits_exports_an_empty_edits_layer(short_result, shor
 def test_a_bad_edit_is_refused_in_one_line(value, says):
     with pytest.raises(ConfigError, match=says):
         load_config(None, [f"edits.polygons={value}"])
+
+
+@pytest.mark.parametrize("kind", ["obstacle", "navigable", "unknown"])
+def test_an_edit_relabels_the_exported_cloud_exactly_inside_its_polygon(short_result, short_sim, tmp_path, kind):
+    import laspy
+
+    from navgis.model.cloud import TerrainClass
+
+    r = short_result
+    survey, _ = short_sim
+    sq, ll = _square(r, half_m=3.0)
+    edited = replace(r, config=_with_edits(r.config, [{"kind": kind, "lonlat": ll}]))
+    plain = laspy.read(pipeline.export(r, survey, [tmp_path / "plain.laz"])[0])
+    laz = laspy.read(pipeline.export(edited, survey, [tmp_path / "edited.laz"])[0])
+    xy = r.cloud.xyz_m[:, :2]
+    inside = shapely.contains_xy(Polygon(sq), xy[:, 0], xy[:, 1])
+    assert inside.sum() > 100
+    np.testing.assert_array_equal(np.asarray(laz.classification)[~inside], np.asarray(plain.classification)[~inside])
+    codes = np.asarray(plain.classification)
+    code_of = {c: codes[r.labels.labels == c][0] for c in TerrainClass if (r.labels.labels == c).any()}
+    rule = {"obstacle": {TerrainClass.GROUND: TerrainClass.OBSTACLE},
+            "navigable": {TerrainClass.OBSTACLE: TerrainClass.GROUND, TerrainClass.NEGATIVE: TerrainClass.GROUND},
+            "unknown": {c: TerrainClass.UNKNOWN for c in TerrainClass}}[kind]
+    want = np.array([rule.get(TerrainClass(c), TerrainClass(c)) for c in r.labels.labels[inside]])
+    if TerrainClass.UNKNOWN not in code_of:
+        code_of[TerrainClass.UNKNOWN] = np.asarray(laz.classification)[inside][0]
+    np.testing.assert_array_equal(np.asarray(laz.classification)[inside], [code_of[c] for c in want])
+    assert (np.asarray(laz.classification)[inside] != codes[inside]).any()   # the edit changed something

@@ -108,3 +108,33 @@ def test_survey_without_gps_says_how_to_place_it_and_manual_placement_works(shor
     assert o == pytest.approx([-8.66, 40.63])
     az, _, d = GEOD.inv(o[0], o[1], p[0], p[1])
     assert az == pytest.approx(0.0, abs=1e-3) and d == pytest.approx(100.0, abs=1e-3)  # local x points north
+
+
+def test_control_points_place_the_map_when_no_gps_fix_is_usable(short_sim, short_result):
+    """Two points or more need no GPS: a quality threshold no fix meets used to stop the georeference."""
+    from pyproj import Geod
+
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+    from navgis.errors import InputError
+    from navgis.geometry.georef import local_to_lonlat
+
+    survey, truth = short_sim
+    est = short_result.trajectory
+    pts = []
+    for k in np.linspace(0, len(est) - 1, 3).astype(int):
+        true_xy, _ = truth.trajectory.interpolate(est.stamp_ns[k:k + 1])
+        lon, lat = local_to_lonlat(true_xy[:, :2], truth.georef)[0]
+        pts.append({"name": f"p{k}", "x_m": float(est.xyz_m[k, 0]), "y_m": float(est.xyz_m[k, 1]),
+                    "lon_deg": float(lon), "lat_deg": float(lat)})
+    usable = NavgisConfig.model_validate({"georef": {"control_points": pts}})
+    none_usable = NavgisConfig.model_validate({"georef": {"control_points": pts, "min_fix_quality": 5}})
+    said = []
+    g1 = pipeline.georeference(est, survey, usable)
+    g2 = pipeline.georeference(est, survey, none_usable, said.append)
+    a, b = local_to_lonlat(est.xyz_m[:, :2], g1), local_to_lonlat(est.xyz_m[:, :2], g2)
+    assert np.max(Geod(ellps="WGS84").inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])[2]) < 1e-6
+    assert any("control points place the map alone" in s for s in said)
+    one = NavgisConfig.model_validate({"georef": {"control_points": pts[:1], "min_fix_quality": 5}})
+    with pytest.raises(InputError, match="quality >= 5"):
+        pipeline.georeference(est, survey, one)

@@ -16,7 +16,8 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from ..config import HandEditConfig
-from ..model import Georeference, MapLayers, Obstacle
+from ..model import Georeference, MapLayers, Obstacle, TerrainLabels
+from ..model.cloud import TerrainClass
 from .georef import lonlat_to_local
 from .raster import as_multipolygon
 
@@ -53,3 +54,30 @@ def apply_edits(layers: MapLayers, edits: list[HandEditConfig], g: Georeference)
             unknown = as_multipolygon(shapely.union(unknown, area))
         layers = replace(layers, obstacles=tuple(kept), navigable=navigable, unknown=unknown)
     return layers
+
+
+# what an edit makes of the points inside it, in the classified cloud (LAZ): the map's word, with
+# the evidence kept where it agrees (a person's "navigable" does not turn a bench's top into ground
+# in a cloud someone may measure; it says the ground there is drivable, and obstacle points go)
+_RELABEL = {"obstacle": {TerrainClass.GROUND: TerrainClass.OBSTACLE},
+            "navigable": {TerrainClass.OBSTACLE: TerrainClass.GROUND, TerrainClass.NEGATIVE: TerrainClass.GROUND},
+            "unknown": {c: TerrainClass.UNKNOWN for c in TerrainClass}}
+
+
+def edited_labels(labels: TerrainLabels, xy: np.ndarray, edits: list[HandEditConfig], g: Georeference) -> TerrainLabels:
+    """The cloud's labels with each edit applied in order, as the layers are: inside an obstacle edit
+    ground points become obstacle points, inside a navigable one obstacle and drop-off points become
+    ground, inside an unknown one every point becomes unknown."""
+    if not edits or len(xy) == 0:
+        return labels
+    out = labels.labels.copy()
+    x, y = np.asarray(xy, dtype=np.float64)[:, 0], np.asarray(xy, dtype=np.float64)[:, 1]
+    for edit in edits:
+        area = edit_polygon(edit, g)
+        if area.is_empty:
+            continue
+        shapely.prepare(area)
+        inside = shapely.contains_xy(area, x, y)
+        for old, new in _RELABEL[edit.kind].items():
+            out[inside & (out == old)] = new
+    return replace(labels, labels=out, method=labels.method + " + hand edits")

@@ -85,6 +85,10 @@ def prepare_drawing(survey: Any, result: Any) -> dict[str, Any]:
         out["cloud_image"] = map_cloud_image(result.cloud.xyz_m, result.labels.labels, CLASS_COLOURS, ON_TOP)
     if len(survey.gps):
         out["gps_en"] = from_wgs84(result.georef.projected_crs).transform(survey.gps.lon_deg, survey.gps.lat_deg)
+    if len(result.cloud):  # heights above the start, for the Slope tool (ground_follow.py): made here, off the UI
+        from ..pipeline import absolute_cloud
+
+        out["absolute_z"] = absolute_cloud(result, survey).xyz_m[:, 2].copy()
     return out
 
 

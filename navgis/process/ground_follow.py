@@ -1,0 +1,148 @@
+"""The car's height and pitch from the ground it drives over: what a planar trajectory leaves out.
+
+Scan matching gives x, y and yaw; the cloud is placed with the car level at z = 0, so on a ramp every
+return is measured from a tilted car and heights mean "above the car's plane". Terrain
+classification does not mind (it works cell by cell), but a height map, a slope along a line and a
+ramp's grade do. The inclined laser meets level ground about 1.7 m ahead, before the car gets there, so
+the car's pose can be followed in time: the ground under its axles, measured earlier and placed
+with the car's pose then, gives its height and pitch now, which place what it sees now. Errors
+grow with distance along a long climb (each step inherits the last), the way odometry's do; roll
+is left at zero (the Atlas's track is too narrow to measure it well).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import PointCloud, TerrainLabels, Trajectory
+from ..model.cloud import TerrainClass
+from ..model.rotation import rpy_matrices
+
+CHUNK_S = 0.5        # the poses of one chunk read the ground of earlier ones (seen ~1.7 m ahead)
+CELL_M = 0.2
+AXLE_MARGIN_M = 0.5   # the ground is read from behind the rear axle to past the front
+MAX_GRADE = 0.5
+MAX_AHEAD_M = 2.5     # returns farther ahead are left out: a pitch error's leverage grows with range
+MAX_GRADE_RATE = 0.5  # per second: a car's pitch changes over its wheelbase, not in one scan
+
+
+def ground_following(trajectory: Trajectory, cloud: PointCloud, labels: TerrainLabels, wheelbase_m: float) -> Trajectory:
+    """`trajectory` with z and pitch (ROS convention: nose up is negative pitch) from the ground."""
+    n = len(trajectory)
+    ground = labels.labels == TerrainClass.GROUND
+    if n < 2 or not ground.any():
+        return trajectory
+    xyz, t = cloud.xyz_m[ground].astype(np.float64), cloud.stamp_ns[ground]
+    order = np.argsort(t, kind="stable")
+    xyz, t = xyz[order], t[order]
+    grid = _HeightGrid(xyz[:, :2], CELL_M)
+    pos, yaw = trajectory.xyz_m[:, :2], trajectory.rpy_rad[:, 2]
+    z, grade = np.zeros(n), np.zeros(n)
+    edges = np.arange(trajectory.stamp_ns[0], trajectory.stamp_ns[-1] + int(CHUNK_S * 1e9), int(CHUNK_S * 1e9))
+    last = (0.0, 0.0)
+    for a, b in zip(edges[:-1], edges[1:]):
+        lo, hi = np.searchsorted(trajectory.stamp_ns, [a, b])
+        for i in range(lo, hi):
+            seen = _rest_on(grid, pos[i], yaw[i], wheelbase_m)
+            if seen is not None:
+                dt = (trajectory.stamp_ns[i] - trajectory.stamp_ns[i - 1]) * 1e-9 if i else 0.0
+                step = MAX_GRADE_RATE * dt
+                seen = (seen[0], float(np.clip(seen[1], last[1] - step, last[1] + step)))
+                last = seen
+            z[i], grade[i] = last
+        plo, phi = np.searchsorted(t, [a, b])
+        if phi > plo and hi > 0:
+            grid.add(xyz[plo:phi, :2], _absolute_z(xyz[plo:phi], t[plo:phi], trajectory, z[:hi], grade[:hi], hi))
+    pitch = -np.arctan(_smoothed(grade, trajectory.stamp_ns))
+    rpy = trajectory.rpy_rad.copy()
+    rpy[:, 1] = pitch
+    out = trajectory.xyz_m.copy()
+    out[:, 2] = _smoothed(z, trajectory.stamp_ns)
+    return Trajectory(trajectory.stamp_ns, out, rpy, trajectory.quality, trajectory.source + " + ground following")
+
+
+def _rest_on(grid: "_HeightGrid", p: np.ndarray, yaw: float, wheelbase_m: float) -> tuple[float, float] | None:
+    """(height at the rear axle, grade) of a line fitted to the ground along the car, or None where
+    too little of it has been seen."""
+    s = np.linspace(-AXLE_MARGIN_M, wheelbase_m + AXLE_MARGIN_M, 9)
+    pts = p[None, :] + s[:, None] * np.array([np.cos(yaw), np.sin(yaw)])[None, :]
+    h = grid.height(pts)
+    ok = np.isfinite(h)
+    if ok.sum() < 5 or not (ok[:3].any() and ok[-3:].any()):
+        return None
+    slope, z0 = np.polyfit(s[ok], h[ok], 1)
+    return float(z0), float(np.clip(slope, -MAX_GRADE, MAX_GRADE))
+
+
+def _absolute_z(xyz: np.ndarray, t: np.ndarray, trajectory: Trajectory, z: np.ndarray, grade: np.ndarray,
+                upto: int) -> np.ndarray:
+    """The points' heights as a car at height z and grade `grade` measured them (placed planar)."""
+    stamps = trajectory.stamp_ns[:upto].astype(np.float64)
+    tt = t.astype(np.float64)
+    zc, gc = np.interp(tt, stamps, z), np.interp(tt, stamps, grade)
+    pos, rpy = trajectory.interpolate(t)
+    forward = np.cos(rpy[:, 2]) * (xyz[:, 0] - pos[:, 0]) + np.sin(rpy[:, 2]) * (xyz[:, 1] - pos[:, 1])
+    alpha = np.arctan(gc)
+    z = zc + forward * np.sin(alpha) + xyz[:, 2] * np.cos(alpha)
+    return np.where(forward <= MAX_AHEAD_M, z, np.nan)
+
+
+def _smoothed(v: np.ndarray, stamp_ns: np.ndarray, window_s: float = 0.25) -> np.ndarray:
+    if len(v) < 3:
+        return v
+    dt = float(np.median(np.diff(stamp_ns))) * 1e-9 or 0.025
+    k = max(1, int(round(window_s / dt)) | 1)
+    padded = np.pad(v, k // 2, mode="edge")
+    return np.convolve(padded, np.ones(k) / k, mode="valid")
+
+
+class _HeightGrid:
+    """Mean ground height per cell, read over the 3x3 cells around a point (a cell alone is sparse)."""
+
+    def __init__(self, xy: np.ndarray, cell_m: float) -> None:
+        self.cell = cell_m
+        self.x0, self.y0 = xy.min(axis=0) - 2.0
+        nx, ny = (np.ptp(xy, axis=0) / cell_m).astype(int) + int(4.0 / cell_m) + 1
+        self.shape = (int(ny), int(nx))
+        self.sum = np.zeros(self.shape)
+        self.count = np.zeros(self.shape)
+
+    def _index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = np.floor((xy[:, 0] - self.x0) / self.cell).astype(np.int64)
+        r = np.floor((xy[:, 1] - self.y0) / self.cell).astype(np.int64)
+        ok = (r >= 1) & (r < self.shape[0] - 1) & (c >= 1) & (c < self.shape[1] - 1)
+        return r, c, ok
+
+    def add(self, xy: np.ndarray, z: np.ndarray) -> None:
+        r, c, ok = self._index(xy)
+        ok &= np.isfinite(z)
+        np.add.at(self.sum, (r[ok], c[ok]), z[ok])
+        np.add.at(self.count, (r[ok], c[ok]), 1.0)
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        r, c, ok = self._index(xy)
+        out = np.full(len(xy), np.nan)
+        for k in np.nonzero(ok)[0]:
+            s = self.sum[r[k] - 1:r[k] + 2, c[k] - 1:c[k] + 2].sum()
+            n = self.count[r[k] - 1:r[k] + 2, c[k] - 1:c[k] + 2].sum()
+            if n >= 3:
+                out[k] = s / n
+        return out
+
+
+def reposed(cloud: PointCloud, planar: Trajectory, posed: Trajectory) -> PointCloud:
+    """The cloud's points moved from where the planar trajectory placed them to where the posed one
+    (same x, y, yaw; with z and pitch) would have: p' = pos'(t) + R'(t) Rz(t)^T (p - pos(t))."""
+    if len(cloud) == 0:
+        return cloud
+    pos, rpy = planar.interpolate(cloud.stamp_ns)
+    pos3, rpy3 = posed.interpolate(cloud.stamp_ns)
+    c, s = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+    rot = rpy_matrices(rpy3[:, 0], rpy3[:, 1], rpy3[:, 2])
+
+    def move(p: np.ndarray) -> np.ndarray:
+        d = p.astype(np.float64) - pos
+        v = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+        return pos3 + np.einsum("nij,nj->ni", rot, v)
+
+    return PointCloud(move(cloud.xyz_m), cloud.stamp_ns, cloud.scan_index, move(cloud.origin_m))
