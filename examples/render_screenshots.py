@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from PySide6.QtWidgets import QApplication
 
 from navgis.gui.app import MainWindow
@@ -106,6 +108,23 @@ def web_basemap_shot(w, app, ortho: Path, out_dir: str) -> None:  # noqa: ANN001
     shot(w, app, out_dir, "gui-web-basemap.png")
 
 
+def measure_shot(w, app, out_dir: str) -> None:  # noqa: ANN001
+    """The clear width between the largest obstacle and its nearest neighbour; the largest identified."""
+    from navgis.geometry.georef import local_to_projected
+
+    obstacles = w.result.layers.obstacles
+    a = max(range(len(obstacles)), key=lambda i: obstacles[i].area_m2)
+    b = min((i for i in range(len(obstacles)) if i != a), key=lambda i: obstacles[i].polygon.distance(obstacles[a].polygon))
+    ends = [local_to_projected(np.array(obstacles[i].polygon.representative_point().coords), w.result.georef)[0]
+            for i in (a, b)]
+    w.map_clicked(float(ends[0][0]), float(ends[0][1]))           # identify
+    w.map_view.width_button.setChecked(True)
+    for e, n in ends:
+        w.map_clicked(float(e), float(n))
+    shot(w, app, out_dir, "gui-measure.png")
+    w.map_view.width_button.setChecked(False)
+
+
 def wait(app, busy, timeout_s: float) -> None:  # noqa: ANN001
     """Let the window work while `busy()`, for at most `timeout_s`."""
     start = time.time()
@@ -151,6 +170,7 @@ def main(survey: str, out_dir: str) -> None:
     print(f"wrote {out}")
     if truth.exists():
         web_basemap_shot(w, app, ortho, out_dir)
+    measure_shot(w, app, out_dir)
     # a hand edit: an area drawn on the map and marked an obstacle (a fenced-off work site)
     import numpy as np
 

@@ -29,6 +29,6 @@ def test_screenshot_script_renders_the_real_window(short_survey_file, tmp_path):
     out = subprocess.run([sys.executable, str(EXAMPLES / "render_screenshots.py"), str(short_survey_file), str(tmp_path)],
                          capture_output=True, text=True, timeout=300, env=env)
     assert out.returncode == 0, out.stderr
-    for name in ("gui-map.png", "gui-3d.png", "gui-web-basemap.png"):
+    for name in ("gui-map.png", "gui-3d.png", "gui-web-basemap.png", "gui-measure.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name

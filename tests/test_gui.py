@@ -94,12 +94,19 @@ def test_the_parameters_panel_is_generated_from_the_config_models(window):
     from navgis.config import NavgisConfig
 
     editors = window.parameters.editors
-    # every scalar key of every section has an editor; the description is its tooltip
+    # every scalar key of every section has an editor; the description is its tooltip, with the key for --set
     for section in NavgisConfig.model_fields:
         for key, field in type(getattr(window.config, section)).model_fields.items():
             if field.annotation in (bool, int, float, str) or key == "method":
                 assert f"{section}.{key}" in editors, key
-                assert editors[f"{section}.{key}"].toolTip() == field.description
+                tip = editors[f"{section}.{key}"].toolTip()
+                assert tip.startswith(field.description or "") and f"--set {section}.{key}=" in tip
+    from PySide6.QtWidgets import QFormLayout, QLabel
+
+    form = editors["vehicle.max_step_m"].parentWidget().layout()
+    label = form.labelForField(editors["vehicle.max_step_m"])
+    assert isinstance(form, QFormLayout) and isinstance(label, QLabel)
+    assert label.text() == "Max step (m)" and label.toolTip() == editors["vehicle.max_step_m"].toolTip()
     step = editors["vehicle.max_step_m"]
     assert isinstance(step, QDoubleSpinBox) and (step.minimum(), step.maximum()) == (0.0001, 2.0)  # Field(gt=0, le=2)
     assert isinstance(editors["terrain.method"], QComboBox) and editors["terrain.method"].count() == 2
@@ -211,9 +218,13 @@ def test_the_alignment_tool_moves_the_map_with_undo_and_the_cli_exports_the_same
     x, y = 10.0, 3.0
     p = nav.transform().map(x, y)
     assert (p[0], p[1]) == pytest.approx(tuple(local_to_projected(np.array([[x, y]]), g)[0]), abs=1e-6)
+    a.stack.undo()   # the east edit; what the gamma edit left (it turned the survey about the cross) stays
+    turned_e = window.result.georef.offset_e_m
+    assert turned_e != pytest.approx(start.offset_e_m + 2.0, abs=1e-3)
+    assert a.east.value() == pytest.approx(turned_e, abs=1e-4)
     a.stack.undo()
     assert window.result.georef.offset_e_m == pytest.approx(start.offset_e_m, abs=1e-4)
-    assert a.east.value() == pytest.approx(start.offset_e_m, abs=1e-4)
+    a.stack.redo()
     a.stack.redo()
     assert window.result.georef.offset_e_m == pytest.approx(start.offset_e_m + 2.0, abs=1e-4)
     window.auto_align()  # GPS fit, undoable
@@ -323,6 +334,35 @@ def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, shown_
     w.alignment.stack.undo()
     assert w.result.georef.offset_e_m == pytest.approx(start.offset_e_m, abs=1e-6)
     assert np.allclose(view.handles["move"].pos(), c0, atol=1e-6)  # the handles follow undo
+
+
+def test_typed_gamma_turns_about_the_cross_and_a_small_drag_turns_a_little(qtbot, shown_processed):
+    from navgis.geometry.georef import local_to_projected
+
+    w = shown_processed
+    view = w.map_view
+    g0 = w.result.georef
+    cross = np.array([view.pivot_local()])
+    w.alignment.east.setValue(w.alignment.east.value() + 1.0)   # another box typed: gamma keeps every digit
+    assert w.result.georef.gamma_deg == g0.gamma_deg and w.result.georef.offset_n_m == g0.offset_n_m
+    g0 = w.result.georef
+    w.alignment.gamma.setValue(g0.gamma_deg + 7.5)
+    g1 = w.result.georef
+    assert g1.gamma_deg == pytest.approx(g0.gamma_deg + 7.5, abs=1e-6)   # the box shows 6 decimals
+    # the cross stays where it was on the map (the handle turns about it too); the origin moves
+    assert np.allclose(local_to_projected(cross, g1), local_to_projected(cross, g0), atol=1e-6)
+    assert not np.allclose((g1.offset_e_m, g1.offset_n_m), (g0.offset_e_m, g0.offset_n_m), atol=1e-3)
+    assert np.allclose(view.handles["move"].pos(), local_to_projected(cross, g0)[0], atol=1e-6)
+    # a drag of 3 pixels on the circle turns the survey (Qt's ~10 px drag threshold swallowed it)
+    vb = view.plot.getPlotItem().getViewBox()
+    rot, c = view.handles["rotate"], np.array(view.handles["move"].pos())
+    r = np.array(rot.pos()) - c
+    px = abs(vb.viewPixelSize()[0])
+    normal = np.array([-r[1], r[0]]) / np.hypot(*r)
+    _drag(qtbot, view, rot, tuple(np.array(rot.pos()) + normal * 3 * px))
+    turned = w.result.georef.gamma_deg - g1.gamma_deg
+    expect = np.rad2deg(3 * px / np.hypot(*r))
+    assert 0.3 * expect < turned < 2.0 * expect and expect < 1.0   # a fraction of a degree per pixel
 
 
 def test_a_changed_parameter_reruns_only_from_the_stage_it_feeds(window, qtbot, short_survey_file):

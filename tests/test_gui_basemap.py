@@ -9,17 +9,13 @@ import pytest
 pytest.importorskip("PySide6")
 
 from navgis.geometry.basemap import _tile_xy, corners_in, load_basemap  # noqa: E402
+from gui_helpers import processed_window  # noqa: E402
 from navgis.gui.app import EXPORT_FILTER, MainWindow  # noqa: E402
 
 
 @pytest.fixture()
 def processed(qtbot, short_survey_file):
-    w = MainWindow()
-    qtbot.addWidget(w)
-    assert w.open_survey(short_survey_file)
-    w.process()
-    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
-    return w
+    return processed_window(qtbot, short_survey_file)
 
 
 def _geotiff(path, west_east_south_north, crs="EPSG:32629", size=(200, 300)):

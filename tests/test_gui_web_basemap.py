@@ -11,7 +11,7 @@ pytest.importorskip("PySide6")
 
 from map_server import HALF, MapServer  # noqa: E402
 from navgis.config import BasemapConfig  # noqa: E402
-from navgis.gui.app import MainWindow  # noqa: E402
+from gui_helpers import processed_window as _window  # noqa: E402
 
 
 @pytest.fixture()
@@ -19,18 +19,6 @@ def server():
     s = MapServer()
     yield s
     s.stop()
-
-
-def _window(qtbot, survey=None, project=None):
-    w = MainWindow()
-    qtbot.addWidget(w)
-    if project is not None:
-        assert w.open_project(project)
-    else:
-        assert w.open_survey(survey)
-        w.process()
-    qtbot.waitUntil(lambda: w.result is not None and not w.busy, timeout=60_000)
-    return w
 
 
 def _wait_basemap(qtbot, w):
@@ -140,3 +128,23 @@ def test_the_attribution_goes_into_the_exports(qtbot, server, short_survey_file,
     r = CliRunner().invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "cli.kml"), "-q"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "cli.kml").read_bytes() == kml.read_bytes()
+
+
+def test_the_add_service_dialog_checks_what_it_is_given(qtbot):
+    from navgis.gui.basemap_dialog import ServiceDialog
+
+    d = ServiceDialog()
+    qtbot.addWidget(d)
+    d.kind.setCurrentText("XYZ tiles")
+    d.url.setText("https://tiles.example.org/tiles.png")
+    d.accept()
+    assert d.value is None and "{z}, {x} and {y}" in d.problem.text()
+    d.kind.setCurrentText("WMTS")
+    d.url.setText("https://example.org/wmts/WMTSCapabilities.xml")
+    d.attribution.setText("© Example")
+    d.accept()
+    assert d.value == BasemapConfig(kind="wmts", source="https://example.org/wmts/WMTSCapabilities.xml",
+                                    attribution="© Example")
+    again = ServiceDialog(current=d.value)       # reopened on the service in use: its fields filled in
+    qtbot.addWidget(again)
+    assert again.kind.currentText() == "WMTS" and again.url.text() == d.value.source

@@ -23,6 +23,9 @@ class AlignmentPanel(QWidget):
     def __init__(self) -> None:
         super().__init__()
         self.georef: Georeference | None = None
+        # the point a typed gamma turns the survey about, in the local frame: the map's cross, the
+        # pivot the rotate handle turns it about, so typing and dragging do the same thing
+        self.pivot: tuple[float, float] = (0.0, 0.0)
         self.stack = QUndoStack(self)
         # enough decimals that reading the boxes back does not round an automatic fit (1e-6 deg, 0.1 mm)
         self.gamma = self._spin(-360.0, 360.0, 0.1, 6, " °")
@@ -102,7 +105,30 @@ class AlignmentPanel(QWidget):
     def _edited(self, *_: float) -> None:
         if self.georef is None:
             return
-        after = replace(self.georef, gamma_deg=self.gamma.value(), offset_e_m=self.east.value(),
-                        offset_n_m=self.north.value(), method="manual: aligned in the app", rmse_m=None,
-                        gamma_sigma_deg=None, position_sigma_m=None)
+        g = self.georef
+        # a box the user did not touch keeps the georeference's full precision (it shows fewer decimals)
+        gamma, east, north = (_typed(box, now) for box, now in ((self.gamma, g.gamma_deg), (self.east, g.offset_e_m),
+                                                                 (self.north, g.offset_n_m)))
+        if gamma != g.gamma_deg:  # a new gamma: the pivot stays where it is on the map
+            east, north = _turned_about(g, self.pivot, gamma)
+        after = replace(g, gamma_deg=gamma, offset_e_m=east, offset_n_m=north,
+                        method="manual: aligned in the app", rmse_m=None, gamma_sigma_deg=None, position_sigma_m=None)
         self.stack.push(Swap(self._apply, self.georef, after, "align"))
+
+
+def _turned_about(g: Georeference, pivot: tuple[float, float], gamma_deg: float) -> tuple[float, float]:
+    """The offsets that keep the local point `pivot` where `g` puts it, with the rotation `gamma_deg`."""
+    import numpy as np
+
+    def rotated(deg: float) -> np.ndarray:
+        c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+        return g.scale * np.array([c * pivot[0] - s * pivot[1], s * pivot[0] + c * pivot[1]])
+
+    fixed = rotated(g.gamma_deg) + (g.offset_e_m, g.offset_n_m)
+    e, n = fixed - rotated(gamma_deg)
+    return float(e), float(n)
+
+
+def _typed(box: QDoubleSpinBox, now: float) -> float:
+    """The box's value if it was changed, else `now` unrounded."""
+    return now if box.value() == round(now, box.decimals()) else box.value()

@@ -20,9 +20,11 @@ from ..errors import NavgisError
 from .alignment import AlignmentPanel
 from .basemap_dialog import ServiceDialog
 from .basemap_fetch import BasemapFetch
+from .settings_dialog import AppSettings, SettingsDialog
 from .capture_panel import CapturePanel
 from .calibration_panel import CalibrationPanel
 from .edits_panel import EditsPanel
+from .inspect_panel import InspectPanel
 from .map_view import MapView
 from .view3d import View3D
 from .parameters import ParametersPanel
@@ -47,6 +49,16 @@ def _same_basemap(a: BasemapConfig | None, b: BasemapConfig | None) -> bool:
     return a is not None and b is not None and a.model_copy(update={"opacity": 1.0}) == b.model_copy(update={"opacity": 1.0})
 
 
+def _profile_text(p, units: AppSettings) -> str:  # noqa: ANN001 - a geometry.inspect.SlopeProfile
+    if not np.isfinite(p.rise_m):
+        return f"slope: along {units.length(p.length_m)} the lasers saw too little ground"
+    mean = p.rise_m / p.length_m * 100 if p.length_m else float("nan")
+    steep = f", steepest {p.max_grade * 100:+.1f} % over {units.length(p.window_m)}" if np.isfinite(p.max_grade) else ""
+    rise = ("+" if p.rise_m >= 0 else "-") + units.length(abs(p.rise_m))
+    return (f"slope: along {units.length(p.length_m)} the ground rises {rise} (mean grade {mean:+.1f} %){steep}; "
+            f"ground seen on {p.seen_fraction * 100:.0f} % of it")
+
+
 def _fitting_size(width: int, height: int) -> tuple[int, int]:
     """The preferred size, shrunk to the screen it opens on (a 1366x768 laptop: every tab and the
     status line on screen), leaving room for the window manager's frame and panels."""
@@ -62,7 +74,13 @@ class MainWindow(QMainWindow):
         super().__init__()
         self.setWindowTitle("navgis")
         self.resize(*_fitting_size(1100, 800))
-        self._config = config or NavgisConfig()
+        self.app_settings = AppSettings.read(self._settings())
+        if config is None:   # a survey opened without a project exports in the user's default CRS
+            config = NavgisConfig()
+            if self.app_settings.default_crs != config.export.crs:
+                config = config.model_copy(update={"export": config.export.model_copy(
+                    update={"crs": self.app_settings.default_crs})})
+        self._config = config
         self.survey = None
         self.result = None
         self.survey_path: Path | None = None
@@ -137,12 +155,18 @@ class MainWindow(QMainWindow):
         calibration_dock = QDockWidget("Calibration", self)
         calibration_dock.setWidget(self.calibration)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, calibration_dock)
+        self.inspect = InspectPanel()
+        inspect_dock = QDockWidget("Inspect", self)
+        inspect_dock.setWidget(self.inspect)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, inspect_dock)
         self.tabifyDockWidget(align_dock, edits_dock)
         self.tabifyDockWidget(align_dock, capture_dock)
         self.tabifyDockWidget(align_dock, calibration_dock)
+        self.tabifyDockWidget(align_dock, inspect_dock)
         align_dock.raise_()
         self.project_path: Path | None = None
         self._pick = None
+        self._absolute_z = None   # the cloud's heights above the start (worker.prepare_drawing)
         self.map_view.plot.scene().sigMouseClicked.connect(self._on_scene_click)
         menu = self.menuBar().addMenu("&File")
         for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
@@ -173,6 +197,11 @@ class MainWindow(QMainWindow):
         self.redo_action.setShortcut(QKeySequence.StandardKey.Redo)
         edit.addAction(self.undo_action)
         edit.addAction(self.redo_action)
+        edit.addSeparator()
+        settings_action = QAction("&Settings…", self)
+        settings_action.triggered.connect(self._settings_dialog)
+        edit.addAction(settings_action)
+        self.map_view.units = self.app_settings
 
     @property
     def config(self) -> NavgisConfig:
@@ -277,7 +306,7 @@ class MainWindow(QMainWindow):
         if self._basemap_job is not None:
             self.status.setText("a basemap is still being fetched")
             return False
-        self._basemap_job = BasemapFetch(cfg, extent)
+        self._basemap_job = BasemapFetch(cfg, extent, self._tile_cache())
         self._basemap_job.start()
         self._basemap_poll.start()
         self.status.setText(f"basemap {cfg.name or cfg.source}: fetching…")
@@ -356,6 +385,29 @@ class MainWindow(QMainWindow):
             if self._basemap_drawn is not None:
                 self._basemap_drawn = self._basemap_drawn.model_copy(update={"opacity": value / 100.0})
 
+    def _tile_cache(self):  # noqa: ANN202 - a geometry.tile_cache.TileCache
+        from ..geometry.tile_cache import TileCache
+
+        return TileCache(max_bytes=self.app_settings.cache_mb * 2**20)
+
+    def apply_settings(self, value: AppSettings) -> None:
+        """New app settings: saved, the cache trimmed to its new size, measures shown in the new units,
+        and the default CRS taken by the open survey if it still had the old default."""
+        old, self.app_settings = self.app_settings, value
+        value.write(self._settings())
+        self.map_view.units = value
+        self._tile_cache().prune(value.cache_mb * 2**20)
+        if self.config.export.crs == old.default_crs != value.default_crs:
+            self.config = self.config.model_copy(update={"export": self.config.export.model_copy(
+                update={"crs": value.default_crs})})
+        self.status.setText(f"settings saved: cache {value.cache_mb} MB, export CRS {value.default_crs}, {value.units}")
+
+    def _settings_dialog(self) -> None:
+        cache = self._tile_cache()
+        dialog = SettingsDialog(self.app_settings, cache.size(), lambda: (cache.prune(0), cache.size())[1], self)
+        if dialog.exec() and dialog.value is not None:
+            self.apply_settings(dialog.value)
+
     def _service_dialog(self) -> None:
         dialog = ServiceDialog(self, self.config.basemap)
         if dialog.exec() and dialog.value is not None:
@@ -431,13 +483,25 @@ class MainWindow(QMainWindow):
             points = getattr(self.map_view, "measured", []) + [_to_lonlat(self.map_view.georef.projected_crs, east, north)]
             self.status.setText(self.map_view.show_measure(points))
             return
+        if self.result is not None and self.map_view.width_button.isChecked():
+            self._clear_width_click(east, north)
+            return
+        if self.result is not None and self.map_view.slope_button.isChecked():
+            self._slope_click(east, north)
+            return
+        if self.edits.move_button.isChecked() and self.map_view.georef is not None:
+            self._move_edit_click(east, north)
+            return
         if self.edits.draw_button.isChecked() and self.map_view.georef is not None:
             lon, lat = _to_lonlat(self.map_view.georef.projected_crs, east, north)
             self.edits.add_vertex(lon, lat)
             self.map_view.show_draft(self.edits.vertices)
             self.status.setText(f"{len(self.edits.vertices)} corner(s): click the next, or Finish (3 at least)")
             return
-        if not self.alignment.pick_button.isChecked() or self.result is None:
+        if self.result is None:
+            return
+        if not self.alignment.pick_button.isChecked():
+            self.identify(east, north)
             return
         from pyproj import Transformer
 
@@ -456,6 +520,107 @@ class MainWindow(QMainWindow):
         self.alignment.pick_button.setChecked(False)  # one pair per press: a next press starts a new one
         n = len(self.config.georef.control_points)
         self.status.setText(f"control point {n} added; press Add control point for another")
+
+    def _move_edit_click(self, east: float, north: float) -> None:
+        """Moving hand edits: a click where the area is, then where it goes; the corners move by
+        that shift on the map (in its projected metres), and back to lon/lat."""
+        if not self.edits.selected():
+            self.status.setText("move: select an edit in the Edits panel first")
+            return
+        start = getattr(self, "_move_from", None)
+        if start is None:
+            self._move_from = (east, north)
+            self.status.setText("move: now click where it should go")
+            return
+        self._move_from = None
+        de, dn = east - start[0], north - start[1]
+        from ..geometry.georef import from_wgs84, to_wgs84
+
+        crs = self.map_view.georef.projected_crs
+
+        def shifted(lonlat):  # noqa: ANN001, ANN202
+            e, n = from_wgs84(crs).transform(*np.asarray(lonlat, dtype=np.float64).T)
+            return np.column_stack(to_wgs84(crs).transform(np.asarray(e) + de, np.asarray(n) + dn))
+
+        self.edits.move_selected(shifted)
+        self.edits.move_button.setChecked(False)
+        self.status.setText(f"moved {len(self.edits.selected())} edit(s) by {np.hypot(de, dn):.2f} m")
+
+    # -- inspecting: identify, clear width, slope ------------------------------------------
+    def _current_result(self):  # noqa: ANN202 - a pipeline.Result
+        """The result with the config in force where no stage needs running again (edits drawn since)."""
+        if pipeline.first_affected_stage(self.result.config, self.config) is None:
+            return replace(self.result, config=self.config)
+        return self.result
+
+    def _local(self, east: float, north: float) -> tuple[float, float]:
+        from ..geometry.georef import projected_to_local
+
+        x, y = projected_to_local(np.array([[east, north]]), self.result.georef)[0]
+        return float(x), float(y)
+
+    def identify(self, east: float, north: float) -> tuple[str, dict] | None:
+        """The feature under a click, as the exports have it (hand edits applied), in the Inspect panel."""
+        from ..geometry.inspect import identify
+
+        found = identify(pipeline.edited_layers(self._current_result()), self._local(east, north),
+                         self._pick_tolerance_m())
+        self.inspect.show_feature(*(found or (None, None)))
+        self.inspect.parentWidget().raise_()
+        self.status.setText(f"{found[0]} here" if found else "nothing here")
+        return found
+
+    def _pick_tolerance_m(self) -> float:
+        """A few pixels on screen, in metres at the current zoom (at least the library's 0.3 m)."""
+        vb = self.map_view.plot.getViewBox()
+        (x0, x1), _ = vb.viewRange()
+        return max(0.3, 6 * (x1 - x0) / max(vb.width(), 1.0))
+
+    def _clear_width_click(self, east: float, north: float) -> None:
+        from ..geometry.georef import local_to_lonlat, local_to_projected
+        from ..geometry.inspect import clear_width
+        from ..geometry.measure import geodesic_length_m
+
+        picked = getattr(self.map_view, "picked", []) + [self._local(east, north)]
+        if len(picked) < 2:
+            self.map_view.picked = picked
+            self.status.setText("clear width: now click the second obstacle")
+            return
+        self.map_view.picked = []
+        layers = pipeline.edited_layers(self._current_result())
+        gap = clear_width(layers, picked[0], picked[1], max(1.0, self._pick_tolerance_m()))
+        if gap is None:
+            self.map_view.draw_path("width", [])
+            self.status.setText("clear width: click two different obstacles")
+            return
+        ends = np.array([gap.a_xy, gap.b_xy])
+        self.map_view.draw_path("width", [tuple(p) for p in local_to_projected(ends, self.result.georef)], (200, 60, 0))
+        width = geodesic_length_m(local_to_lonlat(ends, self.result.georef))
+        self.width_m = width
+        self.status.setText(f"clear width {self.app_settings.length(width)} between obstacles {gap.first + 1} "
+                            f"and {gap.second + 1}")
+
+    def _slope_click(self, east: float, north: float) -> None:
+        from ..geometry.georef import local_to_projected
+        from ..geometry.inspect import slope_profile
+        from ..model import PointCloud
+
+        points = getattr(self.map_view, "slope_points", []) + [self._local(east, north)]
+        self.map_view.slope_points = points
+        self.map_view.draw_path("slope", [tuple(p) for p in local_to_projected(np.array(points), self.result.georef)],
+                                (120, 40, 160))
+        if len(points) < 2:
+            self.status.setText("slope: click the next point along the line")
+            return
+        c = self.result.cloud
+        if self._absolute_z is not None and len(self._absolute_z) == len(c):
+            xyz = np.column_stack([c.xyz_m[:, :2], self._absolute_z])
+            c = PointCloud(xyz, c.stamp_ns, c.scan_index, c.origin_m)
+        self.profile = slope_profile(c, self.result.labels, np.array(points))
+        said = _profile_text(self.profile, self.app_settings)
+        self.status.setText(said)
+        self.inspect.show_profile(self.profile, said)
+        self.inspect.parentWidget().raise_()
 
     def add_control_point(self, x_m: float, y_m: float, lon_deg: float, lat_deg: float) -> None:
         from dataclasses import replace
@@ -604,12 +769,14 @@ class MainWindow(QMainWindow):
         again = self.result is not None  # a re-run of the survey on screen: its zoom and undo history stay
         view = self.map_view.plot.getViewBox().viewRange() if again else None
         self.survey, self.result = survey, result
+        self._absolute_z = (prepared or {}).get("absolute_z")
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef, result.cloud,
                                   result.labels, survey.rig.gps_antenna_m, prepared, defer_points=True)
         if view is not None:
             self.map_view.plot.getViewBox().setRange(xRange=view[0], yRange=view[1], padding=0)
         self._3d_drawn = False
         self._draw_3d_if_shown()
+        self.alignment.pivot = self.map_view.pivot_local()   # typed gamma turns about the cross, as the handle does
         self.alignment.set_georef(result.georef, keep_history=again)
         self._show_control_points()
         self._show_edits()

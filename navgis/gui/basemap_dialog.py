@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from pydantic import ValidationError
-from PySide6.QtWidgets import (QComboBox, QDialog, QDialogButtonBox, QFormLayout, QLabel, QLineEdit, QSpinBox,
-                               QVBoxLayout)
+from PySide6.QtWidgets import QComboBox, QDialog, QFormLayout, QLineEdit, QSpinBox
 
 from ..config import BasemapConfig
+from .dialogs import lay_out, problem_label
 
 KINDS = {"XYZ tiles": "xyz", "TMS tiles": "tms", "WMTS": "wmts", "WMS": "wms"}
 HINTS = {"xyz": "https://tile.example.org/{z}/{x}/{y}.png",
@@ -31,20 +31,12 @@ class ServiceDialog(QDialog):
         self.max_zoom.setRange(0, 24)
         self.max_zoom.setValue(19)
         self.crs = QLineEdit("EPSG:3857")
-        self.problem = QLabel("")
-        self.problem.setStyleSheet("color: #b00;")
-        self.problem.setWordWrap(True)
+        self.problem = problem_label()
         form = QFormLayout()
         for label, w in (("Kind", self.kind), ("URL", self.url), ("Layer", self.layer), ("Name", self.name),
                          ("Attribution", self.attribution), ("Deepest zoom", self.max_zoom), ("WMS CRS", self.crs)):
             form.addRow(label, w)
-        buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel)
-        buttons.accepted.connect(self.accept)
-        buttons.rejected.connect(self.reject)
-        lay = QVBoxLayout(self)
-        lay.addLayout(form)
-        lay.addWidget(self.problem)
-        lay.addWidget(buttons)
+        lay_out(self, form, self.problem)
         self.kind.currentTextChanged.connect(lambda t: self.url.setPlaceholderText(HINTS[KINDS[t]]))
         self.url.setPlaceholderText(HINTS["xyz"])
         if current is not None and current.kind in KINDS.values():

@@ -10,8 +10,8 @@ from ..config import BasemapConfig
 
 
 class BasemapFetch:
-    def __init__(self, cfg: BasemapConfig, extent_lonlat: tuple[float, float, float, float]) -> None:
-        self.cfg, self.extent = cfg, extent_lonlat
+    def __init__(self, cfg: BasemapConfig, extent_lonlat: tuple[float, float, float, float], cache=None) -> None:  # noqa: ANN001
+        self.cfg, self.extent, self.cache = cfg, extent_lonlat, cache
         self.messages: queue.Queue = queue.Queue()
         self.thread = threading.Thread(target=self._run, name="navgis-basemap", daemon=True)
 
@@ -24,7 +24,8 @@ class BasemapFetch:
 
         post = self.messages.put
         try:
-            bm = service_basemap(self.cfg, self.extent, progress=lambda done, total: post(("progress", done, total)))
+            bm = service_basemap(self.cfg, self.extent, self.cache,
+                                 progress=lambda done, total: post(("progress", done, total)))
         except NavgisError as err:
             post(("failed", str(err)))
         except Exception as err:  # a bug must not take the window down: say it  # noqa: BLE001

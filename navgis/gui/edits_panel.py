@@ -41,6 +41,9 @@ class EditsPanel(QWidget):
         self.draw_button.setToolTip("Click the corners on the map, then Finish")
         self.finish_button = QPushButton("Finish")
         self.delete_button = QPushButton("Delete selected")
+        self.move_button = QPushButton("Move selected")
+        self.move_button.setCheckable(True)
+        self.move_button.setToolTip("Select an edit, then click a place on the map and where it should go")
         self.undo_button = QPushButton("Undo")
         self.redo_button = QPushButton("Redo")
         self.draw_button.toggled.connect(self._toggled)
@@ -54,7 +57,7 @@ class EditsPanel(QWidget):
         for b in (self.draw_button, self.finish_button):
             row.addWidget(b)
         row2 = QHBoxLayout()
-        for b in (self.delete_button, self.undo_button, self.redo_button):
+        for b in (self.delete_button, self.move_button, self.undo_button, self.redo_button):
             row2.addWidget(b)
         self.table = QTableWidget(0, 4)
         self.table.setHorizontalHeaderLabels(["kind", "corners", "reason", "date"])
@@ -93,6 +96,19 @@ class EditsPanel(QWidget):
         if rows:
             after = [e for k, e in enumerate(self.edits) if k not in rows]
             self.stack.push(Swap(self._apply, list(self.edits), after, "delete edit"))
+
+    def selected(self) -> list[int]:
+        return sorted({i.row() for i in self.table.selectedIndexes()})
+
+    def move_selected(self, to_lonlat) -> bool:  # noqa: ANN001 - a function of the (n, 2) lon/lat corners
+        """Move the selected edits' corners through `to_lonlat` as one undoable edit."""
+        rows = self.selected()
+        if not rows:
+            return False
+        after = [dict(e, lonlat=[list(map(float, v)) for v in to_lonlat(e["lonlat"])]) if k in rows else e
+                 for k, e in enumerate(self.edits)]
+        self.stack.push(Swap(self._apply, list(self.edits), after, "move edit"))
+        return True
 
     def _toggled(self, on: bool) -> None:
         if not on:  # left without Finish: the corners drawn so far are dropped

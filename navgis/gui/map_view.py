@@ -7,8 +7,8 @@ import pyqtgraph as pg
 import shapely
 from PySide6.QtCore import QEvent, Qt, Signal
 from PySide6.QtGui import QBrush, QColor, QPainterPath, QPen, QTransform
-from PySide6.QtWidgets import (QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QPushButton, QSlider, QVBoxLayout,
-                               QWidget)
+from PySide6.QtWidgets import (QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel, QMenu, QPushButton, QSlider,
+                               QToolButton, QVBoxLayout, QWidget)
 
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
 from .palette import CLASS_COLOURS as MAP_COLOURS
@@ -21,6 +21,14 @@ STYLE = {  # fill, outline (RGBA); the same colours as the KML and QGIS styles
     "obstacles": ((220, 30, 30, 200), (140, 0, 0, 255)),
     "negative": ((140, 0, 140, 200), (80, 0, 80, 255)),
 }
+
+
+def _legend_html() -> str:
+    names = {"navigable": "navigable", "obstacles": "obstacle", "negative": "drop-off / pit",
+             "unknown": "never observed", "coverage": "seen"}
+    rows = "".join(f'<tr><td style="background: rgb{STYLE[k][0][:3]}">&nbsp;&nbsp;&nbsp;&nbsp;</td><td>{v}</td></tr>'
+                   for k, v in names.items())
+    return f"<table cellspacing='2'>{rows}</table>"
 
 
 def _path(geoms: list[shapely.Geometry]) -> QPainterPath:
@@ -56,6 +64,8 @@ class MapView(QWidget):
         self.plot.setLabel("left", "north (m)")
         self.plot.setMenuEnabled(False)          # pyqtgraph's raw menu, with an "Export…" that is not navgis's
         self.plot.scene().contextMenu = []
+        # a drag starts after one pixel (Qt's default, ~10 px, swallowed small turns of the handles)
+        self.plot.scene().setMoveDistance(1)
         self.items: dict[str, object] = {}
         self.toggles: dict[str, QCheckBox] = {}
         row = QHBoxLayout()
@@ -78,7 +88,24 @@ class MapView(QWidget):
         self.measure_button.setToolTip("Click points on the map: the geodesic distance along them, and the area "
                                        "they enclose from the third on")
         self.measure_button.toggled.connect(lambda on: self.show_measure([]) if not on else None)
-        row.addWidget(self.measure_button)
+        self.width_button = QPushButton("Clear width")
+        self.width_button.setToolTip("Click two obstacles: the narrowest gap between them (what has to pass through)")
+        self.slope_button = QPushButton("Slope")
+        self.slope_button.setToolTip("Click points along a line: the ground's rise and grade along it, from the "
+                                     "laser's ground returns (the Inspect panel draws the profile)")
+        self.zoom_button = QToolButton()
+        self.zoom_button.setText("Zoom to")
+        self.zoom_button.setPopupMode(QToolButton.ToolButtonPopupMode.InstantPopup)
+        zoom_menu = QMenu(self.zoom_button)
+        for name in ("coverage", "navigable", "obstacles", "trajectory", "gps", "basemap", "edits"):
+            zoom_menu.addAction("survey" if name == "coverage" else name, lambda n=name: self.zoom_to(n))
+        self.zoom_button.setMenu(zoom_menu)
+        row.addWidget(self.zoom_button)
+        self.tools = (self.measure_button, self.width_button, self.slope_button)
+        for b in self.tools:
+            b.setCheckable(True)
+            b.toggled.connect(lambda on, b=b: self._tool_toggled(b, on))
+            row.addWidget(b)
         self.cursor_label = QLabel("")
         # a fixed width: a label that grows with its text would resize the map under a drag
         self.cursor_label.setFixedWidth(self.cursor_label.fontMetrics().horizontalAdvance("0" * 44))
@@ -93,6 +120,15 @@ class MapView(QWidget):
         self.attribution.setStyleSheet("background: rgba(255, 255, 255, 190); color: #333; padding: 1px 4px;")
         self.attribution.setOpenExternalLinks(False)
         self.attribution.hide()
+        self.legend = QLabel(_legend_html(), self.plot)   # what the colours mean, as in the exports
+        self.legend.setStyleSheet("background: rgba(255, 255, 255, 200); color: #222; padding: 3px;")
+        self.north = QLabel("▲ N", self.plot)
+        self.north.setStyleSheet("background: rgba(255, 255, 255, 200); color: #222; padding: 2px 4px; font-weight: bold;")
+        self.north.setToolTip("The map's up is grid north of its projected CRS")
+        self.scale_bar = pg.ScaleBar(size=10.0, suffix="m", offset=(-70, -40), brush=(30, 30, 30), pen=(30, 30, 30))
+        self.scale_bar.text.setColor((20, 20, 20))
+        self.scale_bar.setParentItem(self.plot.getPlotItem().getViewBox())
+        self.plot.getPlotItem().getViewBox().sigRangeChanged.connect(lambda *_: self._rescale_bar())
         self.plot.installEventFilter(self)
 
     def eventFilter(self, watched, event) -> bool:  # noqa: ANN001, N802 - Qt's name
@@ -104,6 +140,37 @@ class MapView(QWidget):
         a = self.attribution
         a.adjustSize()
         a.move(self.plot.width() - a.width() - 4, self.plot.height() - a.height() - 4)
+        self.legend.adjustSize()
+        self.legend.move(60, 8)
+        self.north.adjustSize()
+        self.north.move(self.plot.width() - self.north.width() - 10, 8)
+
+    def _rescale_bar(self) -> None:
+        """A round length (1, 2 or 5 times a power of ten) near a fifth of the view's width."""
+        (x0, x1), _ = self.plot.getPlotItem().getViewBox().viewRange()
+        target = max((x1 - x0) / 5.0, 1e-3)
+        k = 10.0 ** np.floor(np.log10(target))
+        size = max(m * k for m in (1, 2, 5) if m * k <= target)
+        if size != self.scale_bar.size:
+            self.scale_bar.size = size
+            self.scale_bar.text.setText(pg.functions.siFormat(size, suffix="m"))
+        self.scale_bar.updateBar()
+
+    def _show_north(self, g: Georeference) -> None:
+        """Grid north is up; where the projection's meridians lean (UTM away from its central meridian),
+        say by how much true north differs."""
+        try:
+            from pyproj import Proj
+
+            f = Proj(g.projected_crs).get_factors(g.origin_lon_deg, g.origin_lat_deg)
+            conv = float(f.meridian_convergence)
+        except Exception:  # a CRS pyproj cannot give factors for: grid north only  # noqa: BLE001
+            self.north.setText("▲ N")
+            return
+        self.north.setText(f"▲ N  (true north {conv:+.2f}°)" if abs(conv) >= 0.01 else "▲ N")
+        self.north.setToolTip(f"Up is grid north of {g.projected_crs}; true north is {abs(conv):.2f}° "
+                              f"{'east' if conv < 0 else 'west'} of it at the survey (meridian convergence)")
+        self._place_attribution()
 
     def set_attribution(self, text: str) -> None:
         self.attribution.setText(text)
@@ -191,6 +258,35 @@ class MapView(QWidget):
         p = self.plot.plotItem.vb.mapSceneToView(pos)
         self.cursor_label.setText(self.cursor_text(p.x(), p.y()))
 
+    def zoom_to(self, name: str) -> bool:
+        """Fit the view to a layer (False if it is not drawn)."""
+        item = self.items.get(name)
+        if item is None:
+            return False
+        self.plot.getViewBox().autoRange(items=list(getattr(item, "members", [item])), padding=0.05)
+        return True
+
+    def _tool_toggled(self, button: QPushButton, on: bool) -> None:
+        """One measuring tool at a time; a tool turned off forgets its clicks."""
+        if on:
+            for b in self.tools:
+                if b is not button:
+                    b.setChecked(False)
+        elif button is self.width_button:
+            self.picked, _ = [], self.draw_path("width", [])
+        elif button is self.slope_button:
+            self.slope_points, _ = [], self.draw_path("slope", [])
+
+    def draw_path(self, name: str, en: list[tuple[float, float]], colour=(20, 20, 20)) -> None:  # noqa: ANN001
+        """A polyline of map points (east, north) drawn above every layer under `name` (none: removed)."""
+        self._replace(name)
+        if en:
+            e, n = np.asarray(en, dtype=np.float64).T
+            item = pg.PlotDataItem(e, n, pen=pg.mkPen(*colour, width=2), symbol="o", symbolSize=6,
+                                   symbolBrush=(255, 255, 255))
+            item.setZValue(96)
+            self._replace(name, item)
+
     def show_measure(self, lonlat: list[tuple[float, float]]) -> str:
         """Draw the measured path and say its geodesic length (and area, closed, from three points)."""
         from ..geometry.measure import geodesic_area_m2, geodesic_length_m
@@ -206,9 +302,11 @@ class MapView(QWidget):
                                symbolSize=6, symbolBrush=(255, 255, 255))
         item.setZValue(96)
         self._replace("measure", item)
-        text = f"distance {geodesic_length_m(np.asarray(lonlat)):.3f} m"
+        units = getattr(self, "units", None)
+        length, area = geodesic_length_m(np.asarray(lonlat)), geodesic_area_m2(np.asarray(lonlat))
+        text = f"distance {units.length(length) if units else f'{length:.3f} m'}"
         if len(lonlat) >= 3:
-            text += f", area {geodesic_area_m2(np.asarray(lonlat)):.3f} m² (closed)"
+            text += f", area {units.area(area) if units else f'{area:.3f} m²'} (closed)"
         return text
 
     def show_pick(self, en: tuple[float, float] | None) -> None:
@@ -378,6 +476,8 @@ class MapView(QWidget):
 
     def set_georef(self, g: Georeference, preview: bool = False) -> None:
         """Place the survey's layers by `g`: only their transform changes, so a preview is instant."""
+        if not preview:
+            self._show_north(g)
         c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
         t = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)  # (x, y) -> (c x - s y + e, s x + c y + n)
         base = getattr(self, "_base", {})
@@ -402,8 +502,17 @@ class MapView(QWidget):
 
     # -- drag handles: a cross moves the survey, a circle turns it about the cross -----------------
     def _local_anchor(self) -> tuple[np.ndarray, float]:
+        """The cross (the survey's middle) and the circle's distance from it: far (40 % of the survey's
+        larger side), so a pixel of drag is a fraction of a degree."""
         x0, y0, x1, y1 = self._extent
-        return np.array([(x0 + x1) / 2, (y0 + y1) / 2]), max(3.0, 0.25 * min(x1 - x0, y1 - y0))
+        return np.array([(x0 + x1) / 2, (y0 + y1) / 2]), max(3.0, 0.4 * max(x1 - x0, y1 - y0))
+
+    def pivot_local(self) -> tuple[float, float]:
+        """What the rotate handle turns the survey about (the cross), in the local frame."""
+        if not hasattr(self, "_extent"):
+            return (0.0, 0.0)
+        c = self._local_anchor()[0]
+        return float(c[0]), float(c[1])
 
     def _place_handles(self, g: Georeference) -> None:
         if not hasattr(self, "_extent"):

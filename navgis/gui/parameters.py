@@ -9,8 +9,8 @@ import typing
 from typing import Any, Literal, get_args, get_origin
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGroupBox, QLineEdit, QScrollArea,
-                               QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFormLayout, QGroupBox, QLabel, QLineEdit,
+                               QScrollArea, QSpinBox, QVBoxLayout, QWidget)
 
 from ..config import NavgisConfig, config_from_dict, merged, preset_of, preset_table
 from ..errors import ConfigError
@@ -69,15 +69,18 @@ class ParametersPanel(QScrollArea):
         lay.addLayout(top)
         for section_name in NavgisConfig.model_fields:
             section = getattr(config, section_name)
-            box = QGroupBox(section_name)
+            box = QGroupBox(readable(section_name))
             form = QFormLayout(box)
             for key, field in type(section).model_fields.items():
                 editor = self._editor(field, getattr(section, key), key)
                 if editor is None:
                     continue
-                editor.setToolTip(field.description or "")
+                tip = f"{field.description or ''}\n\n[{section_name}] {key}  (--set {section_name}.{key}=…)".strip()
+                editor.setToolTip(tip)
+                label = QLabel(readable(key))
+                label.setToolTip(tip)         # the label says what it is; hovering it says the rest
                 self.editors[f"{section_name}.{key}"] = editor
-                form.addRow(key, editor)
+                form.addRow(label, editor)
             lay.addWidget(box)
         lay.addStretch(1)
         self.setWidget(body)
@@ -200,3 +203,23 @@ class ParametersPanel(QScrollArea):
         self._show_preset()
         self.changed.emit(self._config)
 
+
+
+UNITS = (("_m2", "m²"), ("_mps", "m/s"), ("_rps", "rad/s"), ("_deg", "°"), ("_rad", "rad"), ("_hz", "Hz"),
+         ("_ms", "ms"), ("_m", "m"), ("_s", "s"))
+WORDS = {"gps": "GPS", "crs": "CRS", "ransac": "RANSAC", "utm": "UTM", "kml": "KML", "xyz": "XYZ", "lat": "latitude",
+         "lon": "longitude", "e": "east", "n": "north", "id": "ID", "imports": "reading recordings"}
+
+
+def readable(key: str) -> str:
+    """A config key as a label: words, capitalised, with its unit ('map_update_distance_m' ->
+    'Map update distance (m)'); the raw key stays in the tooltip, for --set and config files."""
+    unit = ""
+    for suffix, name in UNITS:
+        if key.endswith(suffix) and len(key) > len(suffix):
+            key, unit = key[: -len(suffix)], name
+            break
+    words = [WORDS.get(w, w) for w in key.split("_") if w]
+    text = " ".join(words)
+    text = text[:1].upper() + text[1:]
+    return f"{text} ({unit})" if unit else text
