@@ -166,7 +166,7 @@ class MainWindow(QMainWindow):
         align_dock.raise_()
         self.project_path: Path | None = None
         self._pick = None
-        self._absolute_z = None   # the cloud's heights above the start (worker.prepare_drawing)
+        self._absolute_z = None   # the cloud's heights above the start (the worker's "heights" message)
         self.map_view.plot.scene().sigMouseClicked.connect(self._on_scene_click)
         menu = self.menuBar().addMenu("&File")
         for text, slot in (("&Open survey…", self._open_dialog), ("Open &project…", self._open_project_dialog),
@@ -747,6 +747,9 @@ class MainWindow(QMainWindow):
                 self._on_progress(*args)
             elif kind == "finished":
                 self._on_finished(*args)
+            elif kind == "heights":   # the cloud's heights above the start (ground_follow.py), after the map
+                if self.result is not None and len(args[0]) == len(self.result.cloud):
+                    self._absolute_z = args[0]
             elif kind == "calibrated":
                 text, config, rows = args
                 self.calibration.show_result(text, config.rig.model_dump(), config.georef.gps_latency_s, rows)
@@ -769,7 +772,7 @@ class MainWindow(QMainWindow):
         again = self.result is not None  # a re-run of the survey on screen: its zoom and undo history stay
         view = self.map_view.plot.getViewBox().viewRange() if again else None
         self.survey, self.result = survey, result
-        self._absolute_z = (prepared or {}).get("absolute_z")
+        self._absolute_z = None   # the worker's next message brings them
         self.map_view.show_result(result.layers, result.trajectory, survey.gps, result.georef, result.cloud,
                                   result.labels, survey.rig.gps_antenna_m, prepared, defer_points=True)
         if view is not None:

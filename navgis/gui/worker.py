@@ -56,6 +56,10 @@ def _work(path: Path, config: NavgisConfig, out: Any, cancel: Any, previous: Any
     if got is not None:
         survey, result = got
         post_large(out, ("finished", survey, result, prepare_drawing(survey, result)))
+        if len(result.cloud):  # then the heights above the start, for the Slope tool: the map is not kept waiting
+            from ..pipeline import absolute_cloud
+
+            post_large(out, ("heights", absolute_cloud(result, survey).xyz_m[:, 2].copy()))
 
 
 def post_large(out: Any, msg: tuple[Any, ...]) -> None:
@@ -85,10 +89,6 @@ def prepare_drawing(survey: Any, result: Any) -> dict[str, Any]:
         out["cloud_image"] = map_cloud_image(result.cloud.xyz_m, result.labels.labels, CLASS_COLOURS, ON_TOP)
     if len(survey.gps):
         out["gps_en"] = from_wgs84(result.georef.projected_crs).transform(survey.gps.lon_deg, survey.gps.lat_deg)
-    if len(result.cloud):  # heights above the start, for the Slope tool (ground_follow.py): made here, off the UI
-        from ..pipeline import absolute_cloud
-
-        out["absolute_z"] = absolute_cloud(result, survey).xyz_m[:, 2].copy()
     return out
 
 
