@@ -73,3 +73,17 @@ def load_survey(path: Path, config=None):  # noqa: ANN001, ANN201 - a NavgisConf
     from ..formats.detect import open_survey
 
     return open_survey(path, config)
+
+
+def config_options(config_help: str = "TOML configuration."):  # noqa: ANN201 - a click decorator
+    """--config, --set, --overwrite and -q, as every command that reads a config and writes files has them."""
+    def decorate(f):  # noqa: ANN001, ANN202
+        for option in reversed((
+                click.option("--config", type=click.Path(path_type=Path), default=None, help=config_help),
+                click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+                             help="Override one config key. Repeatable."),
+                click.option("--overwrite", is_flag=True, help="Replace existing outputs."),
+                click.option("-q", "--quiet", is_flag=True))):
+            f = option(f)
+        return f
+    return decorate

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import StageBar, load_survey, report_errors
+from .common import StageBar, config_options, load_survey, report_errors
 
 SCENE_NAMES = ("plaza", "ramp", "open")
 
@@ -256,10 +256,7 @@ def _cloud_result(path: Path, cfg, bar):  # noqa: ANN001, ANN202
                    "QGIS (.png.aux.xml) and for ESRI readers (.prj). Cropped to what the laser saw.")
 @click.option("--map-cell", type=click.FloatRange(min=0.01, max=1.0), default=0.05, show_default=True,
               help="Occupancy grid cell (m).")
-@click.option("--config", type=click.Path(path_type=Path), default=None, help="TOML configuration.")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override one config key. Repeatable.")
-@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
-@click.option("-q", "--quiet", is_flag=True)
+@config_options()
 @preset_option
 @role_options
 @report_errors
@@ -419,10 +416,12 @@ def gui(survey: Path | None) -> None:
 
 from .calibrate_cmd import calibrate  # noqa: E402 - after the group it joins
 from .capture_cmds import capture, emulate  # noqa: E402 - after the group they join
+from .register_cmd import register  # noqa: E402
 
 cli.add_command(calibrate)
 cli.add_command(capture)
 cli.add_command(emulate)
+cli.add_command(register)
 
 
 def _stop_cleanly(signum: int, _frame) -> None:  # noqa: ANN001 - a signal handler

@@ -1,0 +1,145 @@
+"""One survey registered onto another where they overlap: the later survey's horizontal-laser map
+found in the earlier one's, so both are drawn in one place to centimetres instead of each where its
+own GPS put it (a consumer receiver's bias: a metre or two apart).
+
+GPS gives the start (each survey placed by its own georeference); the later survey's keyframe
+points, all of them as one rigid "scan", are searched for in an occupancy grid of the earlier
+one's (a correlative search over +-window, coarse grid first, then Gauss-Newton on the fine
+grids: the scan matcher's own kernels). The match is kept only if most of the points land on the
+earlier map's walls and it constrains all three directions. The result is a set of control points
+for the later survey (its keyframe positions, and where they belong on the earlier map), which
+`navgis export --config` applies like any others.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import ControlPointConfig
+from ..errors import InputError
+from ..model import Georeference, Survey, Trajectory
+from .scanmatch.matcher import Mapper, MatcherSettings, scan_xy, voxel_filter
+
+KEY_SPACING_M = 0.5
+SEARCH_VOXEL_M = 0.2      # the points searched on the coarse grids; the fine fit uses MATCH_VOXEL_M
+MATCH_VOXEL_M = 0.05
+MIN_HIT = 0.4             # of the points in the earlier map's extent, the share on its walls
+MIN_OVERLAP = 0.2         # of the points, the share inside the earlier map's extent
+CONTROL_POINTS = 24
+
+
+@dataclass(frozen=True)
+class Registration:
+    shift_m: tuple[float, float]       # what moved the later survey, on the earlier one's map (east, north)
+    turn_deg: float
+    hit_ratio: float
+    overlap: float
+    points: int
+    control_points: tuple[ControlPointConfig, ...]   # the later survey's local points, and where they belong
+
+
+def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings) -> tuple[list[np.ndarray], np.ndarray]:
+    """Scans every KEY_SPACING_M of path: their points in base_link and their poses (x, y, yaw, local)."""
+    scans, mount = survey.horizontal, survey.rig.horizontal
+    if scans is None or mount is None or len(trajectory) < 2:
+        raise InputError(f"{survey.provenance.get('source', 'survey')}: no horizontal laser to register by")
+    xyz, rpy = trajectory.interpolate(scans.stamp_ns)
+    inside = (scans.stamp_ns >= trajectory.stamp_ns[0]) & (scans.stamp_ns <= trajectory.stamp_ns[-1])
+    pts, poses, last = [], [], None
+    for i in np.nonzero(inside)[0]:
+        p = np.array([xyz[i, 0], xyz[i, 1], rpy[i, 2]])
+        if last is not None and math.hypot(p[0] - last[0], p[1] - last[1]) < KEY_SPACING_M:
+            continue
+        q = scan_xy(scans, mount, int(i), ms)
+        if len(q):
+            pts.append(q)
+            poses.append(p)
+            last = p
+    return pts, np.asarray(poses)
+
+
+def _world(pts: list[np.ndarray], poses: np.ndarray) -> np.ndarray:
+    out = []
+    for q, (x, y, th) in zip(pts, poses):
+        c, s = math.cos(th), math.sin(th)
+        out.append(np.column_stack([x + c * q[:, 0] - s * q[:, 1], y + s * q[:, 0] + c * q[:, 1]]))
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _to_map(xy_local: np.ndarray, g: Georeference, map_crs: str) -> np.ndarray:
+    """Local points of a survey placed by `g`, in the map's projected CRS (through lon/lat)."""
+    from ..geometry.georef import from_wgs84, local_to_lonlat
+
+    ll = local_to_lonlat(xy_local, g)
+    return np.column_stack(from_wgs84(map_crs).transform(ll[:, 0], ll[:, 1]))
+
+
+def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, Trajectory, Georeference],
+             window_m: float = 8.0, window_deg: float = 10.0) -> Registration:
+    """Where `other` lies on `ref`'s map; each is (survey, its trajectory, its georeference)."""
+    from ..geometry.georef import local_to_projected, to_wgs84
+
+    ms = MatcherSettings(max_range_m=20.0)
+    (sa, ta, ga), (sb, tb, gb) = ref, other
+    crs = ga.projected_crs
+    pts_a, poses_a = _keyframes(sa, ta, ms)
+    pts_b, poses_b = _keyframes(sb, tb, ms)
+    # the earlier survey's map, in its projected CRS (poses: position and heading on the map)
+    wa = local_to_projected(poses_a[:, :2], ga)
+    heads = poses_a[:, 2] + math.radians(ga.gamma_deg)
+    lo, hi = wa.min(axis=0) - ms.max_range_m, wa.max(axis=0) + ms.max_range_m
+    centre = (lo + hi) / 2
+    grid = Mapper(ms, sa.rig.horizontal.mount[:2, 3], centre=(float(centre[0]), float(centre[1])),
+                  half_m=float(max(hi - lo) / 2 + window_m), grow=False)
+    for q, (x, y), th in zip(pts_a, wa, heads):
+        grid.update(q.astype(np.float64), np.array([x, y, th]))
+    # the later survey's points on the same map, as one rigid scan about their centroid
+    pb = _to_map(_world(pts_b, poses_b), gb, crs)
+    pivot = pb.mean(axis=0)
+    rel = pb - pivot
+    coarse, fine = voxel_filter(rel, SEARCH_VOXEL_M), voxel_filter(rel, MATCH_VOXEL_M)
+    k = grid.k
+    x, y, th = float(pivot[0]), float(pivot[1]), 0.0
+    l0, l1 = grid.levels[0], grid.levels[1]
+    x, y, th = k.correlative_search(l0.prob, l0.ox, l0.oy, l0.res, coarse, x, y, th, window_m, l0.res,
+                                    math.radians(window_deg), math.radians(0.5))[:3]
+    x, y, th = k.correlative_search(l1.prob, l1.ox, l1.oy, l1.res, coarse, x, y, th, l0.res, l1.res / 2,
+                                    math.radians(0.5), math.radians(0.1))[:3]
+    pose, H, _ = grid.match(fine, np.array([x, y, th]))
+    hit, overlap = _landed(grid, fine, pose)
+    source = sb.provenance.get("source", "the later survey")
+    if overlap < MIN_OVERLAP or hit < MIN_HIT or not np.all(np.isfinite(H)) or np.linalg.eigvalsh(H)[0] <= 0:
+        raise InputError(f"{source}: not found on {sa.provenance.get('source', 'the earlier survey')}'s map "
+                         f"(overlap {overlap:.0%}, {hit:.0%} of it on walls; expected {MIN_OVERLAP:.0%} and "
+                         f"{MIN_HIT:.0%}): do they cover the same place, within {window_m:g} m of where their GPS puts them?")
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    # control points: the later survey's keyframe positions, moved as its points were
+    pick = np.linspace(0, len(poses_b) - 1, min(CONTROL_POINTS, len(poses_b))).astype(int)
+    at = _to_map(poses_b[pick, :2], gb, crs) - pivot
+    moved = np.column_stack([pose[0] + c * at[:, 0] - s * at[:, 1], pose[1] + s * at[:, 0] + c * at[:, 1]])
+    lon, lat = to_wgs84(crs).transform(moved[:, 0], moved[:, 1])
+    cps = tuple(ControlPointConfig(name=f"registered {k + 1}", x_m=float(poses_b[i, 0]), y_m=float(poses_b[i, 1]),
+                                   lon_deg=float(lo_), lat_deg=float(la_))
+                for k, (i, lo_, la_) in enumerate(zip(pick, lon, lat)))
+    return Registration((float(pose[0] - pivot[0]), float(pose[1] - pivot[1])), math.degrees(pose[2]), hit, overlap,
+                        len(fine), cps)
+
+
+def _landed(grid: Mapper, pts: np.ndarray, pose: np.ndarray) -> tuple[float, float]:
+    """(share of the points inside the map that land on its walls, share of the points inside it)."""
+    level = grid.levels[-1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    wx, wy = pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]
+    j = np.floor((wx - level.ox) / level.res).astype(int)
+    i = np.floor((wy - level.oy) / level.res).astype(int)
+    inside = (i >= 0) & (j >= 0) & (i < level.prob.shape[0]) & (j < level.prob.shape[1])
+    if not inside.any():
+        return 0.0, 0.0
+    known = level.prob[i[inside], j[inside]] != 0.5
+    if not known.any():
+        return 0.0, 0.0
+    hit = float(np.mean(level.prob[i[inside], j[inside]][known] > 0.6))
+    return hit, float(np.mean(inside) * np.mean(known))

@@ -1,0 +1,96 @@
+"""A later survey registered onto an earlier one's map (#20's first step): two drives of one place,
+each placed metres apart by its own GPS, drawn in one place to centimetres."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from pyproj import Geod
+
+from navgis import pipeline
+from navgis.cli.main import cli
+from navgis.config import NavgisConfig
+from navgis.errors import InputError
+from navgis.geometry.control_points import fit_control_points
+from navgis.geometry.georef import local_to_lonlat
+from navgis.process.register import register
+from navgis.sim.simulate import SimOptions, simulate
+
+GEOD = Geod(ellps="WGS84")
+
+
+def _drive(scene, seed):
+    survey, truth = simulate(SimOptions(scene=scene, seed=seed, duration_s=40.0))
+    r = pipeline.run(survey, NavgisConfig())
+    return survey, truth, r
+
+
+@pytest.fixture(scope="module")
+def drives():
+    return _drive("plaza", 3), _drive("plaza", 4)
+
+
+def _offset(r, truth, g):
+    """Where `g` draws the survey relative to where the car really was: mean (east, north) in metres."""
+    est = r.trajectory
+    true_xy, _ = truth.trajectory.interpolate(est.stamp_ns)
+    a, b = local_to_lonlat(est.xyz_m[:, :2], g), local_to_lonlat(true_xy[:, :2], truth.georef)
+    az, _, d = GEOD.inv(b[:, 0], b[:, 1], a[:, 0], a[:, 1])
+    return np.array([np.mean(d * np.sin(np.deg2rad(az))), np.mean(d * np.cos(np.deg2rad(az)))])
+
+
+def test_the_later_survey_lands_on_the_earlier_within_centimetres(drives):
+    (sa, ta, ra), (sb, tb, rb) = drives
+    reg = register((sa, ra.trajectory, ra.georef), (sb, rb.trajectory, rb.georef))
+    before = np.hypot(*(_offset(rb, tb, rb.georef) - _offset(ra, ta, ra.georef)))
+    placed = fit_control_points(list(reg.control_points), rb.georef)
+    after = np.hypot(*(_offset(rb, tb, placed) - _offset(ra, ta, ra.georef)))
+    assert before > 0.5                # their GPS put them this far apart
+    assert after < 0.05                # the issue's bound for surveys on their overlap
+    assert reg.hit_ratio > 0.5 and reg.overlap > 0.8
+    assert np.hypot(*reg.shift_m) == pytest.approx(before, abs=0.3)
+
+
+def test_a_survey_registered_onto_itself_does_not_move(drives):
+    (sa, _, ra), _ = drives
+    reg = register((sa, ra.trajectory, ra.georef), (sa, ra.trajectory, ra.georef))
+    assert np.hypot(*reg.shift_m) < 0.02 and abs(reg.turn_deg) < 0.05
+
+
+def test_surveys_of_different_places_are_refused_with_why(drives):
+    (sa, _, ra), _ = drives
+    so, _, ro = _drive("open", 3)
+    with pytest.raises(InputError, match="not found on .* map .*overlap"):
+        register((sa, ra.trajectory, ra.georef), (so, ro.trajectory, ro.georef))
+
+
+def test_register_writes_a_config_that_exports_the_later_survey_onto_the_earlier(drives, tmp_path):
+    import fiona
+    from shapely.geometry import shape
+
+    from navgis.formats.survey_mcap import write_survey
+
+    (sa, _, _), (sb, _, _) = drives
+    a, b = write_survey(sa, tmp_path / "a.mcap"), write_survey(sb, tmp_path / "b.mcap")
+    run = CliRunner().invoke(cli, ["register", str(a), str(b), "-o", str(tmp_path / "b-on-a.toml")])
+    assert run.exit_code == 0, run.output
+    assert "b.mcap on a.mcap: moved" in run.output and "wrote" in run.output
+    for args in (["export", str(a), "-o", str(tmp_path / "a.gpkg"), "-q"],
+                 ["export", str(b), "-o", str(tmp_path / "b.gpkg"), "-q"],
+                 ["export", str(b), "--config", str(tmp_path / "b-on-a.toml"), "-o", str(tmp_path / "b2.gpkg"), "-q"]):
+        r = CliRunner().invoke(cli, args)
+        assert r.exit_code == 0, r.output
+
+    def centres(path):
+        with fiona.open(path, layer="obstacles") as f:
+            return np.array([shape(ft["geometry"]).centroid.coords[0] for ft in f
+                             if shape(ft["geometry"]).area > 1e-10])   # lon/lat
+
+    ca = centres(tmp_path / "a.gpkg")
+
+    def gap_m(path):   # each obstacle of B to A's nearest, metres: the same pillar drawn twice is this far apart
+        cb = centres(path)
+        d = [np.min(GEOD.inv(np.full(len(ca), p[0]), np.full(len(ca), p[1]), ca[:, 0], ca[:, 1])[2]) for p in cb]
+        return float(np.median(d))
+
+    assert gap_m(tmp_path / "b.gpkg") > 0.5          # each by its own GPS: every pillar twice, metres apart
+    assert gap_m(tmp_path / "b2.gpkg") < 0.05        # registered: on top of each other
