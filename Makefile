@@ -31,6 +31,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/eval_calibration.py
 	$(BIN)/python tests/benchmarks/eval_random_scenes.py --readme
 	$(BIN)/python tests/benchmarks/eval_ground_follow.py
+	$(BIN)/python tests/benchmarks/eval_register.py
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py
 
 system:
