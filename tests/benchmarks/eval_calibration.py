@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from distributions import spread
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -66,11 +67,8 @@ def one(scene: str, seed: int, duration: float, tmp: Path) -> dict:
             "t_localise_s": t_loc, "t_calibrate_s": t_cal}
 
 
-def dist(values: list[float]) -> str:
-    if not values:
-        return "-"
-    a = np.abs(np.asarray(values))
-    return f"{np.median(a):.3g} / {np.percentile(a, 90):.3g} / {a.max():.3g}"
+def dist(values) -> str:  # noqa: ANN001
+    return spread(values, ".3g", absolute=True)
 
 
 def tables(runs: list[dict]) -> str:

@@ -14,6 +14,7 @@ import argparse
 import time
 
 import numpy as np
+from distributions import spread
 
 from navgis import pipeline
 from navgis.config import NavgisConfig
@@ -44,9 +45,8 @@ def one(scene: str, seed: int) -> dict:
             "rise_err_followed": abs(followed - true_rise), "seconds": took, "survey_s": 60.0}
 
 
-def dist(v: list[float]) -> str:
-    a = np.asarray(v, dtype=float)
-    return f"{np.median(a):.3f} / {np.percentile(a, 90):.3f} / {a.max():.3f}"
+def dist(values) -> str:  # noqa: ANN001
+    return spread(values, ".3f")
 
 
 def main() -> None:

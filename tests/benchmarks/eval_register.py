@@ -14,6 +14,7 @@ import argparse
 import time
 
 import numpy as np
+from distributions import spread
 from pyproj import Geod
 
 from navgis import pipeline
@@ -49,9 +50,8 @@ def pair(scene: str, seed: int, duration: float) -> dict:
     return {"scene": scene, "seed": seed, "before": before, "after": after, "seconds": took, "hit": reg.hit_ratio}
 
 
-def dist(v) -> str:
-    a = np.asarray(v, dtype=float)
-    return f"{np.median(a):.3f} / {np.percentile(a, 90):.3f} / {a.max():.3f}"
+def dist(values) -> str:  # noqa: ANN001
+    return spread(values, ".3f")
 
 
 def main() -> None:
