@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from navgis import pipeline
-from navgis.config import NavgisConfig
+from navgis.config import load_config
 from navgis.evaluate import evaluate
 from navgis.sim.simulate import SimOptions, simulate
 
@@ -27,7 +27,7 @@ def _table() -> dict[str, list[float]]:
 @pytest.mark.parametrize("scene", ["plaza", "ramp", "open"])
 def test_baseline_scores_per_scene_match_the_readme(scene, tmp_path):
     survey, truth = simulate(SimOptions(scene=scene))
-    result = pipeline.run(survey, NavgisConfig())
+    result = pipeline.run(survey, load_config(preset="thesis"))   # the table is the thesis's baseline
     pipeline.export(result, survey, [tmp_path / "r.gpkg"])
     s = evaluate(tmp_path / "r.gpkg", truth)
     got = [s.ate_m, s.georef_error_m, s.obstacle_recall, s.aligned_obstacle_recall, s.obstacle_in_navigable,
