@@ -380,6 +380,13 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
     from .geometry.georef import resolve_crs
 
     crs = resolve_crs(result.config.export.crs, result.georef)
+    heights: list[PointCloud] = []   # the cloud with heights above the start: made once, for .tif and .laz alike
+
+    def cloud() -> PointCloud:
+        if not heights:
+            heights.append(absolute_cloud(result, survey))
+        return heights[0]
+
     written = []
     for k, out in enumerate(outputs):
         suffix = out.suffix.lower()
@@ -393,18 +400,16 @@ def export(result: Result, survey: Survey, outputs: list[Path], overwrite: bool 
         elif suffix == ".tif":
             from .export.rasters import write_geotiff
 
-            written.extend(write_geotiff(out, edited_layers(result), absolute_cloud(result, survey), result.georef,
-                                         result.config.export.crs,
+            written.extend(write_geotiff(out, edited_layers(result), cloud(), result.georef, result.config.export.crs,
                                          result.config.export.raster_cell_m, ls.metadata, overwrite))
         elif suffix == ".laz":
             from .export.rasters import write_laz
 
             from .geometry.edits import edited_labels
 
-            cloud = absolute_cloud(result, survey)
             labels = edited_labels(result.labels, result.cloud.xyz_m[:, :2], list(result.config.edits.polygons),
                                    result.georef)
-            written.append(write_laz(out, cloud, labels, result.georef, result.config.export.crs, overwrite))
+            written.append(write_laz(out, cloud(), labels, result.georef, result.config.export.crs, overwrite))
         else:
             written.append(write_preview(out, edited_layers(result), result.trajectory, survey.gps, result.georef,
                                          f"{result.config.export.name}: {result.layers.method} terrain, {result.trajectory.source}",

@@ -112,13 +112,12 @@ def test_an_edit_relabels_the_exported_cloud_exactly_inside_its_polygon(short_re
     inside = shapely.contains_xy(Polygon(sq), xy[:, 0], xy[:, 1])
     assert inside.sum() > 100
     np.testing.assert_array_equal(np.asarray(laz.classification)[~inside], np.asarray(plain.classification)[~inside])
+    from navgis.export.rasters import ASPRS as code_of   # the writer's own class codes
+
     codes = np.asarray(plain.classification)
-    code_of = {c: codes[r.labels.labels == c][0] for c in TerrainClass if (r.labels.labels == c).any()}
     rule = {"obstacle": {TerrainClass.GROUND: TerrainClass.OBSTACLE},
             "navigable": {TerrainClass.OBSTACLE: TerrainClass.GROUND, TerrainClass.NEGATIVE: TerrainClass.GROUND},
             "unknown": {c: TerrainClass.UNKNOWN for c in TerrainClass}}[kind]
     want = np.array([rule.get(TerrainClass(c), TerrainClass(c)) for c in r.labels.labels[inside]])
-    if TerrainClass.UNKNOWN not in code_of:
-        code_of[TerrainClass.UNKNOWN] = np.asarray(laz.classification)[inside][0]
     np.testing.assert_array_equal(np.asarray(laz.classification)[inside], [code_of[c] for c in want])
     assert (np.asarray(laz.classification)[inside] != codes[inside]).any()   # the edit changed something

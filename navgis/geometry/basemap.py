@@ -125,8 +125,6 @@ class _TileSource:
 
 
 def _tiles(p: Path, extent: tuple[float, float, float, float]) -> Basemap:
-    from PIL import Image
-
     src = _TileSource(p)
     z, x0, y0, x1, y1 = xyz_tiles_for(extent, src.zooms)
     mosaic, size, found = mosaic_tiles(lambda tx, ty: src.get(z, tx, ty), range(x0, x1 + 1), range(y0, y1 + 1))

@@ -71,7 +71,7 @@ def edited_labels(labels: TerrainLabels, xy: np.ndarray, edits: list[HandEditCon
     if not edits or len(xy) == 0:
         return labels
     out = labels.labels.copy()
-    x, y = np.asarray(xy, dtype=np.float64)[:, 0], np.asarray(xy, dtype=np.float64)[:, 1]
+    x, y = np.asarray(xy, dtype=np.float64).T
     for edit in edits:
         area = edit_polygon(edit, g)
         if area.is_empty:

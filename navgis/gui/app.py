@@ -548,7 +548,8 @@ class MainWindow(QMainWindow):
 
     # -- inspecting: identify, clear width, slope ------------------------------------------
     def _current_result(self):  # noqa: ANN202 - a pipeline.Result
-        """The result with the config in force where no stage needs running again (edits drawn since)."""
+        """The result with the config in force where no stage needs running again (export settings,
+        edits, the basemap changed since)."""
         if pipeline.first_affected_stage(self.result.config, self.config) is None:
             return replace(self.result, config=self.config)
         return self.result
@@ -707,11 +708,7 @@ class MainWindow(QMainWindow):
         """Write exactly what `navgis export` writes for the same survey and config."""
         if self.result is None or self.survey is None:
             raise NavgisError("nothing to export: process a survey first")
-        result = self.result
-        if pipeline.first_affected_stage(result.config, self.config) is None:
-            # what changed since (export settings, edits, the basemap) needs no stage run again
-            result = replace(result, config=self.config)
-        return pipeline.export(result, self.survey, outputs)
+        return pipeline.export(self._current_result(), self.survey, outputs)
 
     def show_error(self, message: str) -> None:
         self.status.setText(f"error: {message}")

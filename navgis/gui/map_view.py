@@ -11,6 +11,7 @@ from PySide6.QtWidgets import (QCheckBox, QGraphicsPathItem, QHBoxLayout, QLabel
                                QToolButton, QVBoxLayout, QWidget)
 
 from ..model import Georeference, GpsFixes, MapLayers, Trajectory
+from .settings_dialog import AppSettings
 from .palette import CLASS_COLOURS as MAP_COLOURS
 from .palette import ON_TOP as MAP_ON_TOP
 
@@ -56,6 +57,7 @@ class MapView(QWidget):
     def __init__(self) -> None:
         super().__init__()
         self.georef: Georeference | None = None
+        self.units = AppSettings()    # how measures are written; the window gives the user's
         self.handles: dict[str, pg.TargetItem] = {}
         self.plot = pg.PlotWidget(background="w")
         self.plot.setAspectLocked(True)
@@ -273,9 +275,11 @@ class MapView(QWidget):
                 if b is not button:
                     b.setChecked(False)
         elif button is self.width_button:
-            self.picked, _ = [], self.draw_path("width", [])
+            self.picked = []
+            self.draw_path("width", [])
         elif button is self.slope_button:
-            self.slope_points, _ = [], self.draw_path("slope", [])
+            self.slope_points = []
+            self.draw_path("slope", [])
 
     def draw_path(self, name: str, en: list[tuple[float, float]], colour=(20, 20, 20)) -> None:  # noqa: ANN001
         """A polyline of map points (east, north) drawn above every layer under `name` (none: removed)."""
@@ -302,11 +306,9 @@ class MapView(QWidget):
                                symbolSize=6, symbolBrush=(255, 255, 255))
         item.setZValue(96)
         self._replace("measure", item)
-        units = getattr(self, "units", None)
-        length, area = geodesic_length_m(np.asarray(lonlat)), geodesic_area_m2(np.asarray(lonlat))
-        text = f"distance {units.length(length) if units else f'{length:.3f} m'}"
+        text = f"distance {self.units.length(geodesic_length_m(np.asarray(lonlat)))}"
         if len(lonlat) >= 3:
-            text += f", area {units.area(area) if units else f'{area:.3f} m²'} (closed)"
+            text += f", area {self.units.area(geodesic_area_m2(np.asarray(lonlat)))} (closed)"
         return text
 
     def show_pick(self, en: tuple[float, float] | None) -> None:

@@ -42,13 +42,14 @@ def ground_following(trajectory: Trajectory, cloud: PointCloud, labels: TerrainL
     last = (0.0, 0.0)
     for a, b in zip(edges[:-1], edges[1:]):
         lo, hi = np.searchsorted(trajectory.stamp_ns, [a, b])
-        for i in range(lo, hi):
-            seen = _rest_on(grid, pos[i], yaw[i], wheelbase_m)
-            if seen is not None:
+        # every pose of the chunk reads the ground of earlier chunks: their fits at once, then the rate
+        # limit in order (it is the only step that depends on the pose before)
+        z0, slope = _rest_on(grid, pos[lo:hi], yaw[lo:hi], wheelbase_m)
+        for k, i in enumerate(range(lo, hi)):
+            if np.isfinite(z0[k]):
                 dt = (trajectory.stamp_ns[i] - trajectory.stamp_ns[i - 1]) * 1e-9 if i else 0.0
                 step = MAX_GRADE_RATE * dt
-                seen = (seen[0], float(np.clip(seen[1], last[1] - step, last[1] + step)))
-                last = seen
+                last = (float(z0[k]), float(np.clip(slope[k], last[1] - step, last[1] + step)))
             z[i], grade[i] = last
         plo, phi = np.searchsorted(t, [a, b])
         if phi > plo and hi > 0:
@@ -61,17 +62,25 @@ def ground_following(trajectory: Trajectory, cloud: PointCloud, labels: TerrainL
     return Trajectory(trajectory.stamp_ns, out, rpy, trajectory.quality, trajectory.source + " + ground following")
 
 
-def _rest_on(grid: "_HeightGrid", p: np.ndarray, yaw: float, wheelbase_m: float) -> tuple[float, float] | None:
-    """(height at the rear axle, grade) of a line fitted to the ground along the car, or None where
-    too little of it has been seen."""
+def _rest_on(grid: "_HeightGrid", p: np.ndarray, yaw: np.ndarray, wheelbase_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose (rows of `p`, headings `yaw`): the height at the rear axle and the grade of a line
+    fitted to the ground along the car; NaN where too little of it has been seen."""
     s = np.linspace(-AXLE_MARGIN_M, wheelbase_m + AXLE_MARGIN_M, 9)
-    pts = p[None, :] + s[:, None] * np.array([np.cos(yaw), np.sin(yaw)])[None, :]
-    h = grid.height(pts)
+    heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
+    pts = p[:, None, :] + s[None, :, None] * heading[:, None, :]
+    h = grid.height(pts.reshape(-1, 2)).reshape(len(p), len(s))
     ok = np.isfinite(h)
-    if ok.sum() < 5 or not (ok[:3].any() and ok[-3:].any()):
-        return None
-    slope, z0 = np.polyfit(s[ok], h[ok], 1)
-    return float(z0), float(np.clip(slope, -MAX_GRADE, MAX_GRADE))
+    enough = (ok.sum(axis=1) >= 5) & ok[:, :3].any(axis=1) & ok[:, -3:].any(axis=1)
+    # least squares h = z0 + slope s over each row's seen samples (np.polyfit's line, all rows at once)
+    w = ok.astype(float)
+    hw = np.where(ok, h, 0.0)
+    n, sx, sy = w.sum(axis=1), (w * s).sum(axis=1), hw.sum(axis=1)
+    sxx, sxy = (w * s * s).sum(axis=1), (hw * s).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (n * sxy - sx * sy) / (n * sxx - sx * sx)
+        z0 = (sy - slope * sx) / n
+    slope = np.where(enough, np.clip(slope, -MAX_GRADE, MAX_GRADE), np.nan)
+    return np.where(enough, z0, np.nan), slope
 
 
 def _absolute_z(xyz: np.ndarray, t: np.ndarray, trajectory: Trajectory, z: np.ndarray, grade: np.ndarray,
@@ -121,12 +130,15 @@ class _HeightGrid:
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         r, c, ok = self._index(xy)
+        r, c = r[ok], c[ok]
+        s, n = np.zeros(len(r)), np.zeros(len(r))
+        for dr in (-1, 0, 1):      # the 3x3 block around each cell, all points at once
+            for dc in (-1, 0, 1):
+                s += self.sum[r + dr, c + dc]
+                n += self.count[r + dr, c + dc]
         out = np.full(len(xy), np.nan)
-        for k in np.nonzero(ok)[0]:
-            s = self.sum[r[k] - 1:r[k] + 2, c[k] - 1:c[k] + 2].sum()
-            n = self.count[r[k] - 1:r[k] + 2, c[k] - 1:c[k] + 2].sum()
-            if n >= 3:
-                out[k] = s / n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[ok] = np.where(n >= 3, s / n, np.nan)
         return out
 
 
