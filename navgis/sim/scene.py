@@ -238,3 +238,48 @@ def scene_named(name: str) -> Scene:
 
         return random_scene(int(name[7:]))
     raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(SCENES)} or random-SEED (e.g. random-7)")
+
+
+def rerouted(scene: Scene, start_fraction: float = 0.0, reverse: bool = False) -> Scene:
+    """The scene's loop started `start_fraction` of the way round (0..1), driven backwards if `reverse`:
+    the same place surveyed again from its other end (the paths are closed loops)."""
+    from dataclasses import replace
+
+    path = scene.path
+    if start_fraction % 1.0:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        k = int(np.searchsorted(s, (start_fraction % 1.0) * s[-1]))
+        path = np.concatenate([path[k:], path[1:k + 1]])
+    if reverse:
+        path = path[::-1]
+    return replace(scene, path=np.ascontiguousarray(path))
+
+
+def changed(scene: Scene, changes: tuple[str, ...]) -> Scene:
+    """The scene after works between two surveys, each change one of
+    `move NAME DX,DY` (metres, scene frame), `remove NAME`, `add NAME X,Y W,D H` (a box W x D, H high)."""
+    from dataclasses import replace
+
+    prisms = {p.name: p for p in scene.prisms}
+    for spec in changes:
+        words = spec.split()
+        try:
+            if words[0] == "move" and len(words) == 3:
+                dx, dy = (float(v) for v in words[2].split(","))
+                p = prisms[words[1]]
+                prisms[p.name] = replace(p, footprint=shapely.affinity.translate(p.footprint, dx, dy))
+            elif words[0] == "remove" and len(words) == 2:
+                del prisms[words[1]]
+            elif words[0] == "add" and len(words) == 5 and words[1] not in prisms:
+                x, y = (float(v) for v in words[2].split(","))
+                w, d = (float(v) for v in words[3].split(","))
+                prisms[words[1]] = Prism(words[1], _rect(x, y, w, d), float(words[4]), "box")
+            else:
+                raise ValueError
+        except KeyError:
+            raise ValueError(f"scene change {spec!r}: {scene.name} has no {words[1]!r} "
+                             f"(it has {', '.join(sorted(prisms)[:8])}, ...)") from None
+        except (ValueError, IndexError):
+            raise ValueError(f"scene change {spec!r}: expected 'move NAME DX,DY', 'remove NAME' or "
+                             "'add NAME X,Y W,D H' (metres; a new name)") from None
+    return replace(scene, prisms=tuple(prisms.values()))

@@ -21,13 +21,12 @@ from ..geometry.raster import Grid, as_multipolygon, mask_to_polygon
 from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, Trajectory, WheelOdometry, atlas_2000
 from .gnss import gps_errors, nmea_epoch
 from .raycast import HeightRaster, cast_rays, rasterise
-from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, scene_named
+from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, changed, rerouted, scene_named
 from .truth import SimTruth, TruthObstacle
 from ..model.rotation import rpy_matrices
 from .vehicle import RATE_HZ, TruePath, drive
 
 START = dt.datetime(2026, 5, 12, 10, 15, 0, tzinfo=dt.timezone.utc)
-START_NS = int(START.timestamp()) * 1_000_000_000
 OBSERVED_CELL_M = 0.25
 SCAN_CHUNK = 64
 
@@ -53,6 +52,20 @@ class SimOptions:
     # mixed pixels at depth edges, glass and dark paint with no return, foliage returning from inside.
     sensor_effects: bool = False
     knock: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # The same place surveyed again: days after the first survey, the loop started elsewhere or
+    # driven backwards, and the scene changed between them (scene.changed's specs).
+    days_later: float = 0.0
+    start_fraction: float = 0.0
+    reverse: bool = False
+    changes: tuple[str, ...] = ()
+
+    @property
+    def start(self) -> dt.datetime:
+        return START + dt.timedelta(days=self.days_later)
+
+    @property
+    def start_ns(self) -> int:
+        return int(round(self.start.timestamp() * 1e3)) * 1_000_000
 
 
 def _no_progress(stage: str, fraction: float) -> None:
@@ -141,7 +154,7 @@ def _intensities(ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress) -> tuple[Survey, SimTruth]:
-    scene = scene_named(opts.scene)
+    scene = rerouted(changed(scene_named(opts.scene), opts.changes), opts.start_fraction, opts.reverse)
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
     path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)
@@ -168,7 +181,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
         r0, h0 = _scan_laser(scene, raster, path, rig.inclined, i_t[:k], rng, opts, progress, "inclined laser")
         r1, h1 = _scan_laser(scene, raster, path, after, i_t[k:], rng, opts, progress, "inclined laser")
         i_r, i_hits = np.concatenate([r0, r1]), h0 + h1
-    to_ns = lambda t: START_NS + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
+    to_ns = lambda t: opts.start_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
     horizontal = LaserScans("horizontal", rig.horizontal.spec, to_ns(h_t), h_r, _intensities(h_r, rng))
     inclined = LaserScans("inclined", rig.inclined.spec, to_ns(i_t), i_r, None)
 
@@ -191,7 +204,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     stamps_ns: list[int] = []
     lines: list[str] = []
     for k, t in enumerate(g_t):
-        when = START + dt.timedelta(seconds=float(t))
+        when = opts.start + dt.timedelta(seconds=float(t))
         sats = int(rng.integers(6, 12))
         hdop = float(np.clip(rng.normal(1.2, 0.3), 0.6, 3.0))
         if dropout[k]:
@@ -221,7 +234,8 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
         "seed": opts.seed,
         "laps": opts.laps,
         "duration_s": round(duration, 3),
-        "start_utc": START.isoformat(),
+        "start_utc": opts.start.isoformat(),
+        **({"changes": "; ".join(opts.changes)} if opts.changes else {}),
     }
     survey = Survey(rig, horizontal, inclined, nmea, gps, odometry, provenance)
     truth = _truth(scene, path, rig, i_hits, h_hits, outlier, dropout, g_t, opts)
@@ -246,7 +260,7 @@ def _truth(scene: Scene, path: TruePath, rig: Rig, i_hits: list[np.ndarray], h_h
     sel = slice(None, None, step)
     xy = to_local(np.column_stack([path.x[sel], path.y[sel]]))
     traj = Trajectory(
-        START_NS + np.round(path.t_s[sel] * 1e9).astype(np.int64),
+        opts.start_ns + np.round(path.t_s[sel] * 1e9).astype(np.int64),
         np.column_stack([xy, path.z[sel] - path.z[0]]),
         np.column_stack([path.roll[sel], path.pitch[sel], path.yaw[sel] - yaw0]),
         np.ones(len(xy)), "simulator truth",
