@@ -35,6 +35,17 @@ LAYER_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
     "control_points": (("name", str), ("x_m", float), ("y_m", float), ("residual_m", float)),
     "edits": (("kind", str), ("reason", str), ("date", str), ("area_m2", float)),
 }
+# A map fused from several surveys (campus.py): no single trajectory, but each survey's path with its
+# date, what changed between them, and each obstacle with the survey that last saw it.
+CAMPUS_ORDER = ("coverage", "unknown", "navigable", "obstacles", "changes", "edits", "surveys", "control_points")
+CAMPUS_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
+    "obstacles": LAYER_FIELDS["obstacles"] + (("survey", str), ("last_observed", str)),
+    "changes": (("change", str), ("kind", str), ("before", str), ("after", str), ("before_survey", str),
+                ("after_survey", str), ("area_m2", float)),
+    "surveys": (("name", str), ("start", str), ("duration_s", float), ("length_m", float), ("placed_by", str),
+                ("moved_m", float), ("colour", str), ("note", str)),
+}
+LAYER_TITLES.update({"changes": "Changes between surveys", "surveys": "Surveys"})
 
 
 @dataclass(frozen=True)
@@ -49,9 +60,14 @@ class LayerSet:
     layers: dict[str, tuple[Feature, ...]]
     georef: Georeference
     metadata: dict[str, str]
+    order: tuple[str, ...] = LAYER_ORDER          # the layers written, in drawing order (every one, empty or not)
+    schema: dict[str, tuple[tuple[str, type], ...]] | None = None   # fields that differ from LAYER_FIELDS
 
     def count(self) -> int:
         return sum(len(v) for v in self.layers.values())
+
+    def fields(self, layer: str) -> tuple[tuple[str, type], ...]:
+        return (self.schema or {}).get(layer, LAYER_FIELDS.get(layer, ()))
 
 
 def _rounded(geom: shapely.Geometry, decimals: int) -> shapely.Geometry:
@@ -59,7 +75,7 @@ def _rounded(geom: shapely.Geometry, decimals: int) -> shapely.Geometry:
     return shapely.transform(geom, lambda c: np.round(c, decimals))
 
 
-def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int) -> tuple[Feature, ...]:
+def area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int) -> tuple[Feature, ...]:
     if geom.is_empty:
         return ()
     # Rounding to ~1 cm can pinch a ring; make_valid may then return a collection, of which the
@@ -68,25 +84,33 @@ def _area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int
     return (Feature(ll, {"area_m2": round(float(geom.area), 2)}, name),)
 
 
+def obstacle_features(obstacles: tuple, g: Georeference, decimals: int, extra: list[dict] | None = None
+                      ) -> tuple[Feature, ...]:
+    """Obstacles by kind, then largest first; `extra`: more attributes of each (a fused map's provenance)."""
+    feats = []
+    order = sorted(range(len(obstacles)), key=lambda k: (obstacles[k].kind, -obstacles[k].area_m2))
+    for n, k in enumerate(order):
+        ob = obstacles[k]
+        ll = shapely.orient_polygons(_rounded(geometry_to_lonlat(ob.polygon, g), decimals))
+        if not ll.is_valid:
+            ll = shapely.orient_polygons(as_multipolygon(ll))
+        label = "height_m" if ob.kind == "positive" else "depth_m"
+        title = (f"{ob.kind} obstacle {n + 1} ({label} {ob.height_m:.2f})" if ob.point_count
+                 else f"obstacle {n + 1} (drawn by hand)")
+        feats.append(Feature(ll, {"kind": ob.kind, "height_m": ob.height_m, "area_m2": round(ob.area_m2, 3),
+                                  "point_count": ob.point_count, **(extra[k] if extra else {})}, title))
+    return tuple(f for f in feats if not f.geometry.is_empty)
+
+
 def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g: Georeference,
                     metadata: dict[str, str], decimals: int = 7, pose_rate_hz: float = 2.0,
                     gps_residuals_m: np.ndarray | None = None, control_points: tuple = (),
                     control_residuals_m: np.ndarray | None = None, edits: tuple = ()) -> LayerSet:
     out: dict[str, tuple[Feature, ...]] = {}
-    out["coverage"] = _area_features("laser coverage", layers.coverage, g, decimals)
-    out["navigable"] = _area_features("navigable", layers.navigable, g, decimals)
-    out["unknown"] = _area_features("unknown (never observed)", layers.unknown, g, decimals)
-    obstacles = []
-    for k, ob in enumerate(sorted(layers.obstacles, key=lambda o: (o.kind, -o.area_m2))):
-        ll = shapely.orient_polygons(_rounded(geometry_to_lonlat(ob.polygon, g), decimals))
-        if not ll.is_valid:
-            ll = shapely.orient_polygons(as_multipolygon(ll))
-        label = "height_m" if ob.kind == "positive" else "depth_m"
-        title = (f"{ob.kind} obstacle {k + 1} ({label} {ob.height_m:.2f})" if ob.point_count
-                 else f"obstacle {k + 1} (drawn by hand)")
-        obstacles.append(Feature(ll, {"kind": ob.kind, "height_m": ob.height_m, "area_m2": round(ob.area_m2, 3),
-                                      "point_count": ob.point_count}, title))
-    out["obstacles"] = tuple(f for f in obstacles if not f.geometry.is_empty)
+    out["coverage"] = area_features("laser coverage", layers.coverage, g, decimals)
+    out["navigable"] = area_features("navigable", layers.navigable, g, decimals)
+    out["unknown"] = area_features("unknown (never observed)", layers.unknown, g, decimals)
+    out["obstacles"] = obstacle_features(layers.obstacles, g, decimals)
     if len(trajectory) >= 2:
         ll = np.round(local_to_lonlat(trajectory.xyz_m[:, :2], g), decimals)
         out["trajectory"] = (Feature(LineString(ll), {"length_m": round(trajectory.length_m(), 2),

@@ -14,12 +14,12 @@ from pathlib import Path
 import shapely
 
 from .atomic import atomic_write_text
-from .features import LAYER_ORDER, LayerSet
+from .features import LayerSet
 
 
 def write_geojson(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> Path:
     features = []
-    for layer in LAYER_ORDER:
+    for layer in layer_set.order:
         for f in layer_set.layers.get(layer, ()):
             features.append({"type": "Feature", "geometry": shapely.geometry.mapping(f.geometry),
                              "properties": {"layer": layer, "name": f.name, **f.properties}})

@@ -18,7 +18,7 @@ import shapely
 
 from ..errors import OutputError
 from .atomic import atomic_path
-from .features import LAYER_FIELDS, LAYER_ORDER, LAYER_TITLES, LayerSet
+from .features import LAYER_TITLES, LayerSet
 from .qgis_metadata import add_layer_metadata
 from .qgis_styles import add_layer_styles
 
@@ -33,6 +33,8 @@ LAYER_DESCRIPTIONS = {
     "gps_fixes": "GPS fixes, with their residual against the georeferenced trajectory",
     "control_points": "Control points and their residuals",
     "edits": "Hand edits: areas a person marked obstacle, navigable or unknown, applied on top of the computed layers",
+    "changes": "Obstacles that appeared or disappeared between two surveys of the same place, with both dates",
+    "surveys": "The surveys fused into this map: each one's path, start, length and how it was placed",
 }
 # GeoPackage 1.2: what GDAL >= 2.2 and QGIS >= 3.22 (GDAL 3.6, Debian 12) open without a warning,
 # and what Debian's validator accepts (GDAL 3.12 writes 1.4 by default, whose R-tree triggers
@@ -41,7 +43,7 @@ GPKG_VERSION = "1.2"
 
 GEOMETRY_TYPES = {"coverage": "MultiPolygon", "unknown": "MultiPolygon", "navigable": "MultiPolygon", "obstacles": "MultiPolygon",
                   "trajectory": "LineString", "trajectory_poses": "Point", "gps_fixes": "Point",
-                  "control_points": "Point", "edits": "Polygon"}
+                  "control_points": "Point", "edits": "Polygon", "changes": "MultiPolygon", "surveys": "LineString"}
 
 
 FIXED_STAMP = "2000-01-01T00:00:00.000Z"
@@ -67,9 +69,9 @@ def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, cr
     with atomic_path(target, overwrite) as tmp:
         try:
             _write_layers(layer_set, tmp, crs, to_crs)
-            add_layer_styles(tmp, list(LAYER_ORDER), stamp)
+            add_layer_styles(tmp, list(layer_set.order), stamp)
             add_layer_metadata(tmp, {layer: (f"{name}: {LAYER_TITLES[layer]}", LAYER_DESCRIPTIONS[layer])
-                                     for layer in LAYER_ORDER}, layer_set.metadata, stamp, licence)
+                                     for layer in layer_set.order}, layer_set.metadata, stamp, licence)
         except (pyogrio.errors.DataSourceError, pyogrio.errors.DataLayerError, sqlite3.Error) as err:
             # GDAL's message may carry kilobytes of SQL: its first line is what the user needs
             first = str(err).strip().splitlines()[0][:200] if str(err).strip() else type(err).__name__
@@ -79,7 +81,7 @@ def write_gpkg(layer_set: LayerSet, path: str | Path, overwrite: bool = True, cr
 
 
 def _write_layers(layer_set: LayerSet, tmp: Path, crs: str, to_crs) -> None:  # noqa: ANN001 - a pyproj Transformer
-    for k, layer in enumerate(LAYER_ORDER):
+    for k, layer in enumerate(layer_set.order):
         feats = layer_set.layers.get(layer, ())
         gtype = GEOMETRY_TYPES[layer]
         geoms = [f.geometry for f in feats]
@@ -87,7 +89,7 @@ def _write_layers(layer_set: LayerSet, tmp: Path, crs: str, to_crs) -> None:  # 
             geoms = [shapely.transform(g, lambda c: np.column_stack(to_crs.transform(c[:, 0], c[:, 1]))) for g in geoms]
         if gtype == "MultiPolygon":
             geoms = [g if g.geom_type == "MultiPolygon" else shapely.MultiPolygon([g]) for g in geoms]
-        fields = LAYER_FIELDS[layer]
+        fields = layer_set.fields(layer)
         data = [np.array([f.properties[name] for f in feats], dtype=object if kind is str else kind) for name, kind in fields]
         wkb = np.empty(len(geoms), dtype=object)
         wkb[:] = list(shapely.to_wkb(geoms)) if geoms else []

@@ -18,7 +18,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
 
 from .atomic import atomic_path
-from .features import LAYER_ORDER, LAYER_TITLES, Feature, LayerSet
+from .features import LAYER_TITLES, Feature, LayerSet
 
 KML_NS = "http://www.opengis.net/kml/2.2"
 
@@ -33,9 +33,15 @@ STYLES: dict[str, tuple[str, str, float]] = {
     "gps_fixes": ("ff00ffff", "ff00ffff", 1.0),
     "control_points": ("ffff00ff", "ffff00ff", 1.2),
     "edits": ("ff00a5ff", "00000000", 2.5),   # orange outlines over the layers they change
+    "appeared": ("ff00d7ff", "6600d7ff", 2.5),     # gold: new since the earlier survey
+    "disappeared": ("ffffff00", "33ffff00", 2.5),  # cyan outline: gone since the earlier survey
+    "surveys": ("ffff5500", "00000000", 2.5),
 }
-# every layer but the poses (a point every half second would bury the map in Google Earth)
-KML_LAYERS = tuple(name for name in LAYER_ORDER if name != "trajectory_poses")
+
+
+def kml_layers(layer_set: LayerSet) -> tuple[str, ...]:
+    """Every layer but the poses (a point every half second would bury the map in Google Earth)."""
+    return tuple(name for name in layer_set.order if name != "trajectory_poses")
 ICON = "http://maps.google.com/mapfiles/kml/shapes/placemark_circle.png"
 
 
@@ -78,8 +84,10 @@ def _geometry(parent: ET.Element, g: shapely.Geometry) -> None:
         raise TypeError(f"KML export: unsupported geometry {g.geom_type}")
 
 
-def _style(parent: ET.Element, key: str, point: bool) -> None:
+def _style(parent: ET.Element, key: str, point: bool, colour: str = "") -> None:
     line, fill, width = STYLES[key]
+    if colour.startswith("#") and len(colour) == 7:   # #rrggbb, as a feature's own colour (a survey's)
+        line = "ff" + colour[5:7] + colour[3:5] + colour[1:3]
     st = _sub(parent, "Style")
     if point:
         icon = _sub(st, "IconStyle")
@@ -129,7 +137,23 @@ def describe(layer: str, p: dict) -> str:
                 f"{' (' + p['reason'] + ')' if p.get('reason') else ''}; {_num(p.get('area_m2'), ',.1f')} m².")
     if layer == "control_points":
         return f"Control point {p.get('name', '')}: the map puts it {_num(p.get('residual_m'), '.2f')} m from here."
+    if layer == "changes":
+        what = "an obstacle" if p.get("kind") == "positive" else "a drop-off or pit"
+        if p.get("change") == "appeared":
+            return (f"Appeared: {what} of {_num(p.get('area_m2'), '.2f')} m² not there on {p.get('before', '?')} "
+                    f"({p.get('before_survey', '?')}), seen on {p.get('after', '?')} ({p.get('after_survey', '?')}).")
+        return (f"Disappeared: {what} of {_num(p.get('area_m2'), '.2f')} m² seen on {p.get('before', '?')} "
+                f"({p.get('before_survey', '?')}), gone on {p.get('after', '?')} ({p.get('after_survey', '?')}).")
+    if layer == "surveys":
+        return (f"Survey {p.get('name', '?')}: started {p.get('start', '?')}, {_num(p.get('duration_s'), '.0f')} s, "
+                f"{_num(p.get('length_m'), '.0f')} m; placed by {p.get('placed_by', '?')} "
+                f"(moved {_num(p.get('moved_m'), '.2f')} m from where its own GPS put it).")
     return ""
+
+
+def _last_seen(p: dict) -> str:
+    """What a fused map says of an obstacle beyond its size: when and by which survey it was last seen."""
+    return f" Last observed {p['last_observed']} ({p.get('survey', '?')})." if p.get("last_observed") else ""
 
 
 def _placemark(folder: ET.Element, layer: str, f: Feature) -> None:
@@ -137,11 +161,13 @@ def _placemark(folder: ET.Element, layer: str, f: Feature) -> None:
     name = f.name or (f"GPS fix at {_num(f.properties.get('time_s'), '.1f')} s" if layer == "gps_fixes" else "")
     if name:
         _sub(pm, "name", name)
-    text = describe(layer, f.properties)
+    text = describe(layer, f.properties) + (_last_seen(f.properties) if layer == "obstacles" else "")
     if text:
         _sub(pm, "description", text)
-    key = "negative" if f.properties.get("kind") == "negative" else layer
-    _style(pm, key, isinstance(f.geometry, Point))
+    key = "negative" if layer == "obstacles" and f.properties.get("kind") == "negative" else layer
+    if layer == "changes":
+        key = f.properties.get("change", "appeared")
+    _style(pm, key, isinstance(f.geometry, Point), str(f.properties.get("colour", "")) if layer == "surveys" else "")
     if f.properties:
         ed = _sub(pm, "ExtendedData")
         for k, v in f.properties.items():
@@ -169,7 +195,7 @@ def kml_document(layer_set: LayerSet, name: str) -> bytes:
             d = _sub(ed, "Data")
             d.set("name", k)
             _sub(d, "value", str(v))
-    for layer in KML_LAYERS:
+    for layer in kml_layers(layer_set):
         feats = layer_set.layers.get(layer, ())
         if not feats:
             continue
@@ -230,13 +256,14 @@ def _kmz(data: bytes) -> bytes:
 
 def _chunks(layer_set: LayerSet, size: int) -> list[LayerSet]:
     """Consecutive slices of the features, `size` at most in each, layers kept in order."""
-    flat = [(layer, f) for layer in KML_LAYERS for f in layer_set.layers.get(layer, ())]
+    flat = [(layer, f) for layer in kml_layers(layer_set) for f in layer_set.layers.get(layer, ())]
     out = []
     for k in range(0, max(len(flat), 1), size):
         part: dict[str, list[Feature]] = {}
         for layer, f in flat[k:k + size]:
             part.setdefault(layer, []).append(f)
-        out.append(LayerSet({key: tuple(v) for key, v in part.items()}, layer_set.georef, layer_set.metadata))
+        out.append(LayerSet({key: tuple(v) for key, v in part.items()}, layer_set.georef, layer_set.metadata,
+                            layer_set.order, layer_set.schema))
     return out
 
 
@@ -259,7 +286,7 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
     def fits(blob: bytes, raw_len: int) -> bool:
         return raw_len <= MAX_BYTES and (not kmz or len(blob) <= MAX_KMZ_BYTES)
 
-    count = sum(len(layer_set.layers.get(layer, ())) for layer in KML_LAYERS)
+    count = sum(len(layer_set.layers.get(layer, ())) for layer in kml_layers(layer_set))
     whole = kml_document(layer_set, name)
     if count <= MAX_FEATURES and fits(_kmz(whole) if kmz else whole, len(whole)):
         blobs = [(target, _kmz(whole) if kmz else whole)]

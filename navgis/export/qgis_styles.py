@@ -17,6 +17,8 @@ FILL = {
     "unknown": ("90,90,90,150", "60,60,60,255"),
     "obstacles_positive": ("220,30,30,200", "140,0,0,255"),
     "obstacles_negative": ("140,0,140,200", "80,0,80,255"),
+    "appeared": ("255,215,0,110", "255,215,0,255"),
+    "disappeared": ("0,255,255,50", "0,200,200,255"),
 }
 
 
@@ -56,15 +58,21 @@ def _single(symbol: str) -> str:
     return _qml(f'<renderer-v2 type="singleSymbol" symbollevels="0" enableorderby="0" forceraster="0"><symbols>{symbol}</symbols></renderer-v2>')
 
 
+def _categorised(attr: str, categories: list[tuple[str, str, str]]) -> str:
+    """A fill per value of `attr`: (value, legend label, FILL key) each."""
+    cats = "".join(f'<category value="{v}" symbol="{k}" label="{label}" render="true"/>'
+                   for k, (v, label, _) in enumerate(categories))
+    syms = "".join(_fill_symbol(str(k), *FILL[key]) for k, (_, _, key) in enumerate(categories))
+    return _qml(f'<renderer-v2 type="categorizedSymbol" attr="{attr}" symbollevels="0" enableorderby="0" forceraster="0">'
+                f'<categories>{cats}</categories><symbols>{syms}</symbols></renderer-v2>')
+
+
 def layer_qml(layer: str) -> str | None:
     if layer in ("coverage", "navigable", "unknown"):
         return _single(_fill_symbol("0", *FILL[layer]))
     if layer == "obstacles":
-        cats = ('<categories><category value="positive" symbol="0" label="positive (poles, walls, benches)" render="true"/>'
-                '<category value="negative" symbol="1" label="negative (drop-offs, pits, stairs down)" render="true"/></categories>')
-        syms = _fill_symbol("0", *FILL["obstacles_positive"]) + _fill_symbol("1", *FILL["obstacles_negative"])
-        return _qml(f'<renderer-v2 type="categorizedSymbol" attr="kind" symbollevels="0" enableorderby="0" forceraster="0">'
-                    f'{cats}<symbols>{syms}</symbols></renderer-v2>')
+        return _categorised("kind", [("positive", "positive (poles, walls, benches)", "obstacles_positive"),
+                                     ("negative", "negative (drop-offs, pits, stairs down)", "obstacles_negative")])
     if layer == "trajectory":
         return _single(_line_symbol("30,80,255,255", 0.8))
     if layer == "trajectory_poses":
@@ -75,6 +83,10 @@ def layer_qml(layer: str) -> str | None:
         return _single(_marker_symbol("255,0,255,255", 2.6))
     if layer == "edits":
         return _single(_line_symbol("255,165,0,255", 0.9))
+    if layer == "changes":
+        return _categorised("change", [("appeared", "appeared", "appeared"), ("disappeared", "disappeared", "disappeared")])
+    if layer == "surveys":
+        return _single(_line_symbol("30,80,255,255", 0.8))
     return None
 
 
