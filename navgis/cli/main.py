@@ -75,11 +75,20 @@ def cli(debug: bool) -> None:
 @click.option("--wrong-rig", "wrong_rig", type=int, default=None, metavar="SEED",
               help="Record a rig wrong by a random error from SEED (up to 3 deg, 5 cm, 50 ms, a 0.3 m lever arm), "
                    "the data as the true rig saw them: a survey to try navgis calibrate on.")
+@click.option("--days-later", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="Start this many days after the simulator's first survey (a later survey of the same place).")
+@click.option("--start-at", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Start this far round the scene's loop (0.5: from its other end).")
+@click.option("--reverse", is_flag=True, help="Drive the loop the other way round.")
+@click.option("--change", "changes", multiple=True, metavar="SPEC",
+              help="Change the scene before this survey: 'move NAME DX,DY', 'remove NAME' or 'add NAME X,Y W,D H' "
+                   "(metres, in the scene's frame). Repeatable.")
 @click.option("--overwrite", is_flag=True, help="Replace existing files.")
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
 def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, sensor_effects: bool,
-             wrong_rig: int | None, overwrite: bool, quiet: bool) -> None:
+             wrong_rig: int | None, days_later: float, start_at: float, reverse: bool, changes: tuple[str, ...],
+             overwrite: bool, quiet: bool) -> None:
     """Simulate a survey of a campus scene, with its ground truth."""
     from ..formats.survey_mcap import write_survey
     from ..sim.simulate import SimOptions
@@ -88,8 +97,16 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: 
     _check_suffix(output, ".mcap")
     _check_outputs([output, truth_path_for(output)], [], overwrite)   # the truth beside it too, before simulating
     bar = StageBar(quiet)
-    survey, truth = run_sim(SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps,
-                                       sensor_effects=sensor_effects), bar)
+    opts = SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps, sensor_effects=sensor_effects,
+                      days_later=days_later, start_fraction=start_at, reverse=reverse, changes=changes)
+    if changes:
+        from ..sim.scene import changed, scene_named
+
+        try:   # before simulating: a change that does not apply is the user's words, named
+            changed(scene_named(scene), changes)
+        except ValueError as err:
+            raise click.BadParameter(str(err), param_hint="--change") from None
+    survey, truth = run_sim(opts, bar)
     if wrong_rig is not None:
         import numpy as np
 
@@ -120,7 +137,7 @@ def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None 
 
 
 @cli.command("export")
-@click.argument("survey", required=False, type=click.Path(path_type=Path))
+@click.argument("surveys", nargs=-1, type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outputs", multiple=True, required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Output file; format from the suffix (.gpkg, .kml, .kmz, .geojson, .tif, .laz, .png). Repeatable.")
 @click.option("--project", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -135,16 +152,23 @@ def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None 
                    ".laz need metres, so they are in the survey's UTM zone unless this is a projected CRS.")
 @click.option("--save-project", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also save the survey and the configuration in force as a project file.")
+@click.option("--add", "add", multiple=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Add this survey to the campus --project (created if missing), then rebuild. Repeatable.")
+@click.option("--note", default="", help="With --add: a note kept with the added survey (what changed, who drove).")
+@click.option("--jobs", type=click.IntRange(1, 64), default=None,
+              help="Worker processes for several surveys (default: one per core).")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
 @preset_option
 @role_options
 @report_errors
-def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | None, config: Path | None,
+def export_cmd(surveys: tuple[Path, ...], outputs: tuple[Path, ...], project: Path | None, config: Path | None,
                overrides: tuple[str, ...], gamma: float | None, offset: str | None, control_csv: Path | None,
-               crs: str | None, save_project: Path | None, overwrite: bool, quiet: bool, preset: str | None,
-               **roles: str | None) -> None:
-    """Process SURVEY (any recording navgis reads) or a --project, and write maps."""
+               crs: str | None, save_project: Path | None, add: tuple[Path, ...], note: str, jobs: int | None,
+               overwrite: bool, quiet: bool, preset: str | None, **roles: str | None) -> None:
+    """Process SURVEY (any recording navgis reads) or a --project, and write maps. Several SURVEYs, or a
+    campus project, are registered together and fused into one map, the newest survey deciding where
+    the place changed, with a layer of what changed."""
     from .. import pipeline
 
     extra = list(overrides) + _role_overrides(roles)
@@ -162,6 +186,14 @@ def export_cmd(survey: Path | None, outputs: tuple[Path, ...], project: Path | N
         extra.append(f"georef.control_points={read_control_points(control_csv)}")
     if crs is not None:
         extra.append(f"export.crs={json.dumps(crs)}")
+    from ..project import is_campus_project
+
+    if len(surveys) > 1 or add or (project is not None and project.exists() and is_campus_project(project)):
+        from .campus_cmd import export_campus
+
+        return export_campus(surveys, project, add, note, outputs, config, preset, extra, save_project, jobs,
+                             overwrite, quiet)
+    survey = surveys[0] if surveys else None
     if project is not None:
         from ..project import load_project
 

@@ -48,6 +48,8 @@ class MapPanel:
     gps: GpsFixes
     georef: Georeference
     title: str
+    paths: tuple[tuple[np.ndarray, str, str], ...] = ()          # more paths: (local xy, #rrggbb, label)
+    changes: tuple[tuple[shapely.Geometry, str], ...] = ()       # (outline, "appeared" or "disappeared")
 
 
 def write_panels(path: str | Path, panels: list[MapPanel], overwrite: bool = True, reference: Reference | None = None,
@@ -86,6 +88,13 @@ def _draw(ax, panel: MapPanel, frame: Georeference, reference: Reference | None)
     if len(trajectory):
         xy = local_to_projected(trajectory.xyz_m[:, :2], g)
         ax.plot(xy[:, 0], xy[:, 1], color="#1f4fff", lw=1.2, label="trajectory")
+    for xy, colour, label in panel.paths:
+        en = local_to_projected(xy, g)
+        ax.plot(en[:, 0], en[:, 1], color=colour, lw=1.0, label=label)
+    for poly, change in panel.changes:
+        gold = change == "appeared"
+        _fill(ax, shapely.buffer(poly, 0.25), g, facecolor="none", edgecolor="#ffb000" if gold else "#00bcd4",
+              lw=2.0, ls="-" if gold else "--", label=change)
     to_en = Transformer.from_crs("EPSG:4326", frame.projected_crs, always_xy=True)
     if len(gps):
         e, n = to_en.transform(gps.lon_deg, gps.lat_deg)
@@ -102,7 +111,8 @@ def _draw(ax, panel: MapPanel, frame: Georeference, reference: Reference | None)
         ax.plot(e, n, color="black", lw=0.8, ls="--", label="true path")
     from matplotlib.patches import Patch
 
-    handles, _ = ax.get_legend_handles_labels()
+    handles, labels = ax.get_legend_handles_labels()
+    handles = list(dict(zip(labels, handles)).values())   # one entry per label (changes come many at a time)
     handles += [Patch(color="#d62728", label="obstacle"), Patch(color="#8b008b", label="negative obstacle")]
     ax.legend(handles=handles, loc="best", fontsize=8)
     ax.set_aspect("equal")

@@ -1,0 +1,134 @@
+"""Several surveys' layers, already in one frame, fused into one map where the newest observation decides.
+
+Surveys come oldest first. Each one's observed area is its laser coverage with its obstacles. An
+obstacle survives where no newer survey looked: the part of it a newer survey observed is that
+survey's to say, and if the newer survey saw an obstacle there it is drawn from the newer one (once),
+if it saw ground the obstacle is gone. What is left of an older obstacle beside a newer one is the
+same object seen from another side, so it is merged into it instead of being drawn again.
+
+Changes are found between each survey and the one before it that observed the same place: an
+obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
+"disappeared", each with the two surveys' indices (their dates are the caller's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.strtree import STRtree
+
+from ..model import MapLayers, Obstacle
+from .raster import as_multipolygon
+
+SAME_OBJECT_M = 0.15     # an older piece this close to a newer obstacle is part of it (registration is good to ~2 cm)
+SLIVER_M = 0.03          # pieces thinner than twice this are coverage-edge slivers, not objects
+MIN_PIECE_M2 = 0.02      # smaller leftovers of an older obstacle are dropped
+MIN_CHANGE_M2 = 0.1      # smaller obstacles, or ones from fewer points, are not reported as changes: a person
+MIN_CHANGE_POINTS = 100  # the transient filter left behind, a fragment at the edge of what a laser saw
+SEEN_SHARE = 0.8         # a survey "observed" an obstacle's place when it saw this much of it and around it
+SEEN_MARGIN_M = 0.2
+
+
+@dataclass(frozen=True)
+class Change:
+    polygon: Polygon
+    change: Literal["appeared", "disappeared"]
+    kind: str
+    before: int       # the survey that saw the place before (the obstacle, or the ground where one now stands)
+    after: int        # the survey that saw it after
+
+
+@dataclass(frozen=True)
+class Fused:
+    layers: MapLayers
+    last_seen: tuple[int, ...]     # per obstacle of layers.obstacles: the newest survey that observed it
+    changes: tuple[Change, ...]
+
+
+def observed_area(layers: MapLayers) -> MultiPolygon:
+    return as_multipolygon(shapely.union_all([layers.coverage] + [o.polygon for o in layers.obstacles]))
+
+
+def fuse(surveys: Sequence[MapLayers]) -> Fused:
+    """`surveys` oldest first, all in one frame."""
+    if not surveys:
+        raise ValueError("fuse: no surveys")
+    observed = [observed_area(s) for s in surveys]
+    newer: list[shapely.Geometry] = [Polygon()] * len(surveys)   # what the surveys after each one observed
+    acc: shapely.Geometry = Polygon()
+    for i in range(len(surveys) - 1, -1, -1):
+        newer[i] = acc
+        acc = shapely.union(acc, observed[i])
+    obstacles, seen = _fused_obstacles(surveys, newer)
+    blocked = shapely.union_all([o.polygon for o in obstacles])
+    navigable = shapely.union_all([shapely.difference(s.navigable, newer[i]) for i, s in enumerate(surveys)])
+    coverage = shapely.union_all([s.coverage for s in surveys])
+    unknown = shapely.difference(shapely.union_all([s.unknown for s in surveys]), acc)
+    layers = MapLayers(tuple(obstacles), as_multipolygon(shapely.difference(navigable, blocked)),
+                       as_multipolygon(coverage), as_multipolygon(unknown),
+                       " + ".join(sorted({s.method for s in surveys if s.method})))
+    return Fused(layers, tuple(seen), tuple(changes(surveys, observed)))
+
+
+def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]) -> tuple[list[Obstacle], list[int]]:
+    """Newest survey's obstacles as they are; each older one's leftovers outside what newer surveys
+    observed, merged into a newer obstacle they touch or kept with their own survey."""
+    out = list(surveys[-1].obstacles)
+    seen = [len(surveys) - 1] * len(out)
+    for i in range(len(surveys) - 2, -1, -1):
+        tree = STRtree([o.polygon for o in out]) if out else None
+        merged: dict[int, list[Polygon]] = {}
+        added: list[Obstacle] = []
+        for ob in surveys[i].obstacles:
+            piece = shapely.difference(ob.polygon, newer[i])
+            if not piece.is_empty:
+                piece = shapely.buffer(shapely.buffer(piece, -SLIVER_M, join_style="mitre"), SLIVER_M, join_style="mitre")
+                piece = shapely.intersection(piece, ob.polygon)
+            if piece.is_empty or piece.area < MIN_PIECE_M2:
+                continue
+            near = tree.query(piece, predicate="dwithin", distance=SAME_OBJECT_M) if tree is not None else []
+            if len(near):
+                merged.setdefault(int(min(near)), []).append(piece)
+            else:
+                for part in as_multipolygon(piece).geoms:
+                    added.append(Obstacle(part, ob.kind, ob.height_m, ob.point_count))
+        for k, pieces in merged.items():
+            o = out[k]
+            whole = shapely.union_all([o.polygon] + pieces)
+            out[k] = Obstacle(max(as_multipolygon(whole).geoms, key=lambda p: p.area) if whole.geom_type != "Polygon"
+                              else whole, o.kind, o.height_m, o.point_count)
+        out.extend(added)
+        seen.extend([i] * len(added))
+    return out, seen
+
+
+def _seen(area: shapely.Geometry, polygon: Polygon) -> bool:
+    around = shapely.buffer(polygon, SEEN_MARGIN_M)
+    return shapely.intersection(area, around).area >= SEEN_SHARE * around.area
+
+
+def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon]) -> list[Change]:
+    """Between consecutive observations of each place: what appeared and what disappeared."""
+    for area in observed:
+        shapely.prepare(area)
+    trees = [STRtree([o.polygon for o in s.obstacles]) for s in surveys]
+    out: list[Change] = []
+
+    def stands(j: int, polygon: Polygon) -> bool:
+        return len(trees[j].query(polygon, predicate="dwithin", distance=SAME_OBJECT_M)) > 0
+
+    for j, s in enumerate(surveys):
+        for ob in s.obstacles:
+            if ob.area_m2 < MIN_CHANGE_M2 or ob.point_count < MIN_CHANGE_POINTS:
+                continue
+            before = next((i for i in range(j - 1, -1, -1) if _seen(observed[i], ob.polygon)), None)
+            if before is not None and not stands(before, ob.polygon):
+                out.append(Change(ob.polygon, "appeared", ob.kind, before, j))
+            after = next((k for k in range(j + 1, len(surveys)) if _seen(observed[k], ob.polygon)), None)
+            if after is not None and not stands(after, ob.polygon):
+                out.append(Change(ob.polygon, "disappeared", ob.kind, j, after))
+    return out

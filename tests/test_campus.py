@@ -1,0 +1,233 @@
+"""Several surveys of one place as one map (#20): registered together, fused with the newest deciding,
+and what changed listed with its dates. The issue's case: a place surveyed twice, the same loop
+started from its other end and driven the other way three days later, a bench moved and a box
+added between them."""
+
+import zipfile
+
+import fiona
+import numpy as np
+import pytest
+import shapely
+from click.testing import CliRunner
+from shapely.geometry import MultiPolygon, box
+
+from navgis.campus import SurveyInput, build_campus
+from navgis.cli.main import cli
+from navgis.config import NavgisConfig
+from navgis.geometry.fuse import fuse
+from navgis.geometry.georef import geometry_to_local, geometry_to_lonlat, local_to_projected
+from navgis.model import MapLayers, Obstacle
+from navgis.sim.simulate import SimOptions, simulate
+from validators import validate_gpkg, validate_kml
+
+CHANGES = ("move bench1 0,-2.5", "add newbox 20,-2 0.8,0.8 0.6")
+LATER = dict(days_later=3, start_fraction=0.5, reverse=True, changes=CHANGES)
+
+
+@pytest.fixture(scope="module")
+def twice():
+    sa, ta = simulate(SimOptions(scene="plaza", seed=3, duration_s=70))
+    sb, tb = simulate(SimOptions(scene="plaza", seed=4, duration_s=70, **LATER))
+    # listed newest first: the campus orders them by their recordings' dates
+    campus = build_campus([SurveyInput("later", NavgisConfig(), survey=sb), SurveyInput("earlier", NavgisConfig(), survey=sa)])
+    return campus, ta, tb
+
+
+def _in_earlier(poly, truth, ta):
+    """A truth footprint of either drive in the earlier drive's local frame: the campus's (the reference's)."""
+    return geometry_to_local(geometry_to_lonlat(poly, truth.georef), ta.georef)
+
+
+def _hits(campus, poly):
+    return [o for o in campus.fused.layers.obstacles if o.polygon.intersects(poly.buffer(0.15))]
+
+
+def test_the_later_drive_lands_on_the_earlier_and_both_are_dated(twice):
+    campus, ta, tb = twice
+    early, late = campus.surveys
+    assert (early.name, late.name) == ("earlier", "later")
+    assert early.start == "2026-05-12T10:15:00Z" and late.start == "2026-05-15T10:15:00Z"
+    assert late.placed_by == "registered onto earlier"
+    # where each placement draws its car against where the car was: the two must agree to 5 cm
+    def offset(p, truth):
+        est = p.result.trajectory
+        true_xy, _ = truth.trajectory.interpolate(est.stamp_ns)
+        return np.mean(local_to_projected(est.xyz_m[:, :2], p.georef), axis=0) - np.mean(
+            local_to_projected(_shift(true_xy[:, :2], truth, p.georef), p.georef), axis=0)
+    assert np.hypot(*(offset(late, tb) - offset(early, ta))) < 0.05
+    assert late.moved_m() > 0.5      # their own GPS had them this far apart
+
+
+def _shift(xy, truth, g):
+    """True positions of a drive, in the local frame of placement `g` (through the Earth)."""
+    from navgis.geometry.georef import local_to_lonlat, lonlat_to_local
+
+    return lonlat_to_local(local_to_lonlat(xy, truth.georef), g)
+
+
+def test_the_moved_bench_only_where_it_stands_now_and_the_box_added(twice):
+    campus, ta, tb = twice
+    old = _in_earlier(next(o.polygon for o in ta.obstacles if o.name == "bench1"), ta, ta)
+    new = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "bench1"), tb, ta)
+    added = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "newbox"), tb, ta)
+    assert not old.intersects(new)
+    assert len(_hits(campus, new)) == 1 and len(_hits(campus, added)) == 1
+    assert not any(o.polygon.intersects(old.difference(new.buffer(0.3))) for o in campus.fused.layers.obstacles)
+    later = [k for k, o in enumerate(campus.fused.layers.obstacles) if o.polygon.intersects(new)]
+    assert [campus.fused.last_seen[k] for k in later] == [1]
+
+
+def test_each_obstacle_drawn_once(twice):
+    """The fused map doubles no obstacle that the later drive's own map does not."""
+    campus, ta, tb = twice
+    later = campus.surveys[1].result.layers
+    from navgis.campus import _in_frame
+
+    own = _in_frame(campus.surveys[1].result, campus.surveys[1].georef, campus.georef).obstacles
+    doubled, own_doubled, seen = 0, 0, 0
+    for o in tb.obstacles:
+        if not o.observed:
+            continue
+        poly = _in_earlier(o.polygon, tb, ta).buffer(0.15)
+        seen += 1
+        doubled += len(_hits(campus, poly)) > 1
+        own_doubled += sum(ob.polygon.intersects(poly) for ob in own) > 1
+    assert seen >= 15 and len(later.obstacles) >= 15
+    assert doubled <= own_doubled
+
+
+def test_every_change_found_with_its_dates(twice):
+    campus, ta, tb = twice
+    old = _in_earlier(next(o.polygon for o in ta.obstacles if o.name == "bench1"), ta, ta)
+    new = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "bench1"), tb, ta)
+    added = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "newbox"), tb, ta)
+    found = {(c.change, c.before, c.after): c.polygon for c in campus.fused.changes}
+    assert len(campus.fused.changes) == 3, [(c.change, round(c.polygon.area, 2)) for c in campus.fused.changes]
+    appeared = [c.polygon for c in campus.fused.changes if c.change == "appeared"]
+    gone = [c.polygon for c in campus.fused.changes if c.change == "disappeared"]
+    assert sorted(p.intersects(new) for p in appeared) == [False, True]
+    assert sorted(p.intersects(added) for p in appeared) == [False, True]
+    assert len(gone) == 1 and gone[0].intersection(old).area > 0.5 * old.area
+    assert set(found) == {("appeared", 0, 1), ("disappeared", 0, 1)}
+
+
+def _layers(obstacles, covered):
+    cov = MultiPolygon([covered])
+    return MapLayers(tuple(Obstacle(p, "positive", 0.5, 500) for p in obstacles), cov, cov)
+
+
+def test_fuse_rules_on_constructed_layers():
+    """The newer survey decides where it looked; older obstacles survive where it did not."""
+    pillar, bench, far = box(0, 0, 0.4, 0.4), box(3, 0, 4.8, 0.5), box(20, 0, 21, 1)
+    older = _layers([pillar, bench, far], box(-5, -5, 25, 5))
+    # the newer drive saw the pillar 2 cm off (and only its front half), the bench gone, a box new; not the far end
+    newer = _layers([box(0.02, 0.0, 0.42, 0.2), box(6, 0, 6.6, 0.6)], box(-5, -5, 10, 0.2).union(box(-5, -5, 10, 5).difference(box(-1, 0.2, 1, 1))))
+    f = fuse([older, newer])
+    polys = [o.polygon for o in f.layers.obstacles]
+    assert sum(p.intersects(pillar) for p in polys) == 1          # its back half merged into the newer front
+    assert not any(p.intersects(bench) for p in polys)            # seen through: gone
+    assert any(p.equals(far) for p in polys)                      # nobody looked again: kept, with its survey
+    assert f.last_seen[[k for k, p in enumerate(polys) if p.equals(far)][0]] == 0
+    assert sorted((c.change, round(c.polygon.area, 2)) for c in f.changes) == [("appeared", 0.36), ("disappeared", 0.9)]
+    assert not f.layers.navigable.intersects(box(6.1, 0.1, 6.5, 0.5))
+
+
+def test_the_cli_builds_a_campus_and_adds_a_survey(tmp_path):
+    run = CliRunner()
+    for name, args in (("a", ["--seed", "3"]), ("b", ["--seed", "4", "--days-later", "3", "--start-at", "0.5",
+                                                     "--reverse"] + [x for c in CHANGES for x in ("--change", c)]),
+                       ("c", ["--seed", "5", "--days-later", "9"])):
+        r = run.invoke(cli, ["simulate", "-o", str(tmp_path / f"{name}.mcap"), "--scene", "plaza", "--duration", "45",
+                             "-q"] + args)
+        assert r.exit_code == 0, r.output
+    project, gpkg, kmz = tmp_path / "campus.toml", tmp_path / "campus.gpkg", tmp_path / "campus.kmz"
+    r = run.invoke(cli, ["export", str(tmp_path / "a.mcap"), str(tmp_path / "b.mcap"), "-o", str(gpkg), "-o", str(kmz),
+                         "--save-project", str(project), "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    assert "b: 2026-05-15T10:15:00Z, placed by registered onto a" in r.output
+    assert validate_gpkg(gpkg) == ""
+    assert validate_kml(zipfile.ZipFile(kmz).read("doc.kml")) == []
+    assert {"changes", "surveys", "obstacles"} <= set(fiona.listlayers(gpkg))
+    with fiona.open(gpkg, layer="changes") as layer:
+        rows = [dict(f["properties"]) for f in layer]
+    assert rows and all(r["before"] == "2026-05-12T10:15:00Z" and r["after"] == "2026-05-15T10:15:00Z" for r in rows)
+    with fiona.open(gpkg, layer="obstacles") as layer:
+        assert {f["properties"]["survey"] for f in layer} <= {"a", "b"}
+    # one command adds a survey to the project and rebuilds
+    r = run.invoke(cli, ["export", "--project", str(project), "--add", str(tmp_path / "c.mcap"), "--note", "a new week",
+                         "-o", str(gpkg), "--overwrite"])
+    assert r.exit_code == 0, r.output
+    assert 'note = "a new week"' in project.read_text()
+    with fiona.open(gpkg, layer="surveys") as layer:
+        assert [f["properties"]["name"] for f in layer] == ["a", "b", "c"]
+    r = run.invoke(cli, ["export", "--project", str(project), "--add", str(tmp_path / "c.mcap"), "-o", str(gpkg), "--overwrite"])
+    assert r.exit_code != 0 and "listed twice" in r.output
+    r = run.invoke(cli, ["export", "--project", str(project), "-o", str(tmp_path / "campus.tif")])
+    assert r.exit_code == 1 and "campus.tif" in r.output and ".gpkg" in r.output and "Traceback" not in r.output
+
+
+def test_a_bad_scene_change_is_named(tmp_path):
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "x.mcap"), "--change", "move nosuch 1,0"])
+    assert r.exit_code == 2 and "nosuch" in r.output and "bench0" in r.output
+    assert not (tmp_path / "x.mcap").exists()
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "x.mcap"), "--change", "shift bench0"])
+    assert r.exit_code == 2 and "move NAME DX,DY" in r.output
+
+
+def test_shapely_unchanged_by_fusion_of_one_survey():
+    one = _layers([box(0, 0, 1, 1)], box(-2, -2, 2, 2))
+    f = fuse([one])
+    assert [o.polygon.equals(box(0, 0, 1, 1)) for o in f.layers.obstacles] == [True]
+    assert f.changes == () and shapely.equals(f.layers.coverage, one.coverage)
+
+
+def test_campus_project_errors_name_the_entry(tmp_path):
+    from navgis.errors import ConfigError, InputError
+    from navgis.project import load_campus_project, load_project
+
+    p = tmp_path / "campus.toml"
+    p.write_text('schema_version = 2\n[[surveys]]\npath = "gone.mcap"\n')
+    with pytest.raises(InputError, match=r"\[\[surveys\]\] 1: .*gone.mcap is not there"):
+        load_campus_project(p)
+    (tmp_path / "a.mcap").write_bytes(b"")
+    p.write_text('schema_version = 2\n[[surveys]]\npath = "a.mcap"\ndate = "monday"\n')
+    with pytest.raises(ConfigError, match=r"surveys\]\] 1: unknown key\(s\) date"):
+        load_campus_project(p)
+    p.write_text('schema_version = 2\n[[surveys]]\npath = "a.mcap"\n[surveys.config.vehicle]\nwidht_m = 1\n')
+    with pytest.raises(ConfigError, match="widht_m"):
+        load_campus_project(p)
+    p.write_text('schema_version = 2\n')
+    with pytest.raises(ConfigError, match="lists no surveys"):
+        load_campus_project(p)
+    with pytest.raises(ConfigError, match="campus project"):
+        load_project(p)
+
+
+def test_a_survey_keeps_its_own_config_over_the_campus(tmp_path):
+    from navgis.project import ProjectSurvey, load_campus_project, save_campus_project
+
+    (tmp_path / "a.mcap").write_bytes(b"")
+    (tmp_path / "b.mcap").write_bytes(b"")
+    p = save_campus_project(tmp_path / "campus.toml", {"vehicle": {"width_m": 0.6}},
+                            [ProjectSurvey(tmp_path / "a.mcap", "monday", NavgisConfig(), "first drive"),
+                             ProjectSurvey(tmp_path / "b.mcap", "thursday", NavgisConfig(), "",
+                                           {"georef": {"offset_e_m": 1.5}})])
+    proj = load_campus_project(p)
+    assert [s.name for s in proj.surveys] == ["monday", "thursday"] and proj.surveys[0].note == "first drive"
+    assert proj.surveys[1].config.georef.offset_e_m == 1.5 and proj.surveys[0].config.georef.offset_e_m == 0.0
+    assert all(s.config.vehicle.width_m == 0.6 for s in proj.surveys)
+    assert '"a.mcap"' in p.read_text()          # relative, so the folder can move
+
+
+def test_the_campus_picture(twice, tmp_path):
+    from PIL import Image
+
+    from navgis.campus_export import export_campus
+
+    campus, _, _ = twice
+    out = export_campus(campus, NavgisConfig(), [tmp_path / "campus.png"])[0]
+    img = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    gold = (np.abs(img - [255, 176, 0]).sum(axis=2) < 60).sum()      # the appeared outlines
+    cyan = (np.abs(img - [0, 188, 212]).sum(axis=2) < 60).sum()      # the disappeared one
+    assert gold > 50 and cyan > 20
