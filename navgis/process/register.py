@@ -80,7 +80,7 @@ def _to_map(xy_local: np.ndarray, g: Georeference, map_crs: str) -> np.ndarray:
 def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, Trajectory, Georeference],
              window_m: float = 8.0, window_deg: float = 10.0) -> Registration:
     """Where `other` lies on `ref`'s map; each is (survey, its trajectory, its georeference)."""
-    from ..geometry.georef import local_to_projected, to_wgs84
+    from ..geometry.georef import to_wgs84
 
     ms = MatcherSettings(max_range_m=20.0)
     (sa, ta, ga), (sb, tb, gb) = ref, other
@@ -88,16 +88,13 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     pts_a, poses_a = _keyframes(sa, ta, ms)
     pts_b, poses_b = _keyframes(sb, tb, ms)
     # the earlier survey's map, in its projected CRS (poses: position and heading on the map)
-    wa = local_to_projected(poses_a[:, :2], ga)
-    heads = poses_a[:, 2] + math.radians(ga.gamma_deg)
-    lo, hi = wa.min(axis=0) - ms.max_range_m, wa.max(axis=0) + ms.max_range_m
-    centre = (lo + hi) / 2
-    grid = Mapper(ms, sa.rig.horizontal.mount[:2, 3], centre=(float(centre[0]), float(centre[1])),
-                  half_m=float(max(hi - lo) / 2 + window_m), grow=False)
-    for q, (x, y), th in zip(pts_a, wa, heads):
-        grid.update(q.astype(np.float64), np.array([x, y, th]))
-    # the later survey's points on the same map, as one rigid scan about their centroid
-    pb = _to_map(_world(pts_b, poses_b), gb, crs)
+    grid = _map_of(sa, pts_a, poses_a, ga, ms, window_m)
+    # the later survey's points on the same map, as one rigid scan about their centroid: only those its
+    # own map confirms, as walls are. A laser tilted with the car on a ramp meets the ground a few
+    # metres ahead, at places later beams pass over, and where a drive the other way never looks.
+    own = _map_of(sb, pts_b, poses_b, gb, ms, 0.0)
+    wb = _to_map(_world(pts_b, poses_b), gb, gb.projected_crs)
+    pb = _to_map(_world(pts_b, poses_b), gb, crs)[_on_walls(own, wb)]
     pivot = pb.mean(axis=0)
     rel = pb - pivot
     coarse, fine = voxel_filter(rel, SEARCH_VOXEL_M), voxel_filter(rel, MATCH_VOXEL_M)
@@ -126,6 +123,33 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
                 for k, (i, lo_, la_) in enumerate(zip(pick, lon, lat)))
     return Registration((float(pose[0] - pivot[0]), float(pose[1] - pivot[1])), math.degrees(pose[2]), hit, overlap,
                         len(fine), cps)
+
+
+def _map_of(survey: Survey, pts: list[np.ndarray], poses: np.ndarray, g: Georeference, ms: MatcherSettings,
+            margin_m: float) -> Mapper:
+    """An occupancy grid of a survey's keyframes in its placement's projected CRS."""
+    from ..geometry.georef import local_to_projected
+
+    w = local_to_projected(poses[:, :2], g)
+    heads = poses[:, 2] + math.radians(g.gamma_deg)
+    lo, hi = w.min(axis=0) - ms.max_range_m, w.max(axis=0) + ms.max_range_m
+    centre = (lo + hi) / 2
+    grid = Mapper(ms, survey.rig.horizontal.mount[:2, 3], centre=(float(centre[0]), float(centre[1])),
+                  half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
+    for q, (x, y), th in zip(pts, w, heads):
+        grid.update(q.astype(np.float64), np.array([x, y, th]))
+    return grid
+
+
+def _on_walls(grid: Mapper, xy: np.ndarray) -> np.ndarray:
+    """Which points land where the grid's finest level says occupied."""
+    level = grid.levels[-1]
+    j = np.floor((xy[:, 0] - level.ox) / level.res).astype(int)
+    i = np.floor((xy[:, 1] - level.oy) / level.res).astype(int)
+    inside = (i >= 0) & (j >= 0) & (i < level.prob.shape[0]) & (j < level.prob.shape[1])
+    out = np.zeros(len(xy), dtype=bool)
+    out[inside] = level.prob[i[inside], j[inside]] > 0.6
+    return out
 
 
 def _landed(grid: Mapper, pts: np.ndarray, pose: np.ndarray) -> tuple[float, float]:
