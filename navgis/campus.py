@@ -1,35 +1,43 @@
 """A campus: several surveys of one place, driven on different days, as one map (#20).
 
-Each survey runs the ordinary pipeline (in worker processes when it can). They are then put in date
-order and each later one is registered onto an earlier one it overlaps (process/register.py: its
+Each survey runs the ordinary pipeline (in worker processes when it can); what the campus keeps of
+it is its trajectory, its layers and its own placement, not its cloud. The surveys are then put in
+date order and each later one is registered onto an earlier one it overlaps (process/register.py: its
 laser map found in the other's, a few centimetres where their GPS put them metres apart). Registered
 surveys share one placement, so their GPS fixes together place the whole campus: each receiver's
-bias is its own, and the mean of what they say cancels much of it. Then the layers are fused, the
-newest observation deciding (geometry/fuse.py), and what changed between surveys is listed.
+bias is its own, and the mean of what they say cancels much of it. The layers are fused tile by
+tile in the campus's UTM zone, the newest observation deciding (geometry/fuse.py), and put back
+together without seams (geometry/campus_tiles.py).
 
-The layers are fused in the frame of the oldest survey (the reference): every other survey's
-polygons are carried there through the Earth (its local frame -> lon/lat -> the reference's).
+With a store (the project's working folder), runs, placements and tiles are kept: adding a survey
+processes that survey only, places it onto the others where they already are, and fuses again only
+the tiles it touches; every other tile is left as it was, byte for byte.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import shapely
 
-from . import pipeline
+from . import __version__, pipeline
 from .config import NavgisConfig
 from .errors import InputError, NavgisError
-from .geometry.fuse import Change, Fused, fuse
+from .formats.campus_store import CampusStore, StoredRun
+from .geometry.campus_tiles import TileInput, assemble, campus_frame, fuse_tile, inputs_hash, survey_tiles
+from .geometry.fuse import Change, Fused
 from .model import Georeference, MapLayers, Obstacle, Survey
 
 Progress = Callable[[str, float], None]
 # Colours of the surveys on a map (#rrggbb): distinct and readable on a basemap.
 SURVEY_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
+DEFAULT_TILE_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -46,16 +54,20 @@ class SurveyInput:
 @dataclass(frozen=True, eq=False)
 class PlacedSurvey:
     name: str
-    survey: Survey
-    result: pipeline.Result
-    own_georef: Georeference      # where its own GPS (or its own control points) put it
+    key: str                      # its run's identity (recording and configuration)
+    run: StoredRun
     georef: Georeference          # where the campus puts it
     placed_by: str                # in words: "registered onto NAME", "its own GPS", "the reference"
     note: str = ""
+    group: int = 0                # surveys registered together share a group (each own-GPS one starts one)
+
+    @property
+    def own_georef(self) -> Georeference:
+        return self.run.own_georef
 
     @property
     def start_ns(self) -> int:
-        return self.survey.time_span_ns()[0]
+        return self.run.start_ns
 
     @property
     def start(self) -> str:
@@ -65,7 +77,7 @@ class PlacedSurvey:
 
     def moved_m(self) -> float:
         """How far the campus moved this survey from where its own placement put it (its path's mean)."""
-        xy = self.result.trajectory.xyz_m[:, :2]
+        xy = self.run.trajectory.xyz_m[:, :2]
         if not len(xy):
             return 0.0
         from .geometry.georef import local_to_projected
@@ -75,37 +87,62 @@ class PlacedSurvey:
 
 @dataclass(frozen=True, eq=False)
 class Campus:
-    surveys: tuple[PlacedSurvey, ...]   # oldest first; surveys[0] is the reference
-    fused: Fused                        # in the reference's local frame
+    surveys: tuple[PlacedSurvey, ...]   # oldest first
+    fused: Fused                        # in the campus frame
+    georef: Georeference                # the campus frame: its UTM zone, from a kilometre corner
+    tiles: tuple[dict, ...]             # the fused tiles, as stored
     gps_shift_m: tuple[float, float]    # what the campus's GPS together moved every registered survey (east, north)
     warnings: tuple[str, ...] = ()
-
-    @property
-    def georef(self) -> Georeference:
-        return self.surveys[0].georef
+    processed: tuple[str, ...] = ()     # surveys run through the pipeline this time (the rest came from the store)
+    rebuilt: tuple[str, ...] = ()       # tiles fused this time
 
 
-def _process(path: Path, config: NavgisConfig) -> tuple[Survey, pipeline.Result]:
-    """One survey through the pipeline (a worker process's job: top level, so it pickles)."""
+def run_key(item: SurveyInput) -> str:
+    """A run's identity: the recording (path, size, modification time) or the survey's content, and the config."""
+    h = hashlib.sha256(__version__.encode())
+    h.update(json.dumps(item.config.model_dump(mode="json"), sort_keys=True).encode())
+    if item.survey is not None:
+        h.update(pipeline.survey_hash(item.survey).encode())
+    else:
+        st = Path(item.path).stat()
+        h.update(f"{Path(item.path).resolve()}|{st.st_size}|{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:20]
+
+
+def stored_run(survey: Survey, config: NavgisConfig) -> StoredRun:
+    """One survey through the pipeline, kept as the campus needs it."""
+    r = pipeline.run(survey, config)
+    t0, t1 = survey.time_span_ns()
+    fixes = int(np.count_nonzero(survey.gps.quality >= config.georef.min_fix_quality)) if len(survey.gps) else 0
+    return StoredRun(r.survey_hash, r.trajectory, pipeline.edited_layers(r), r.georef, config.model_dump(mode="json"),
+                     t0, t1, fixes, r.warnings)
+
+
+def _process(path: Path, config: NavgisConfig) -> StoredRun:
+    """A worker process's job (top level, so it pickles): only the small result comes back."""
     from .formats.detect import open_survey
 
-    survey = open_survey(path, config)
-    return survey, pipeline.run(survey, config)
+    return stored_run(open_survey(path, config), config)
 
 
-def process_all(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress | None = None
-                ) -> list[tuple[Survey, pipeline.Result]]:
-    """Every survey through the pipeline; recordings on disk in `jobs` worker processes (spawned:
-    the parent's numba and thread pools do not survive a fork)."""
-    out: list[tuple[Survey, pipeline.Result] | None] = [None] * len(items)
-    on_disk = [k for k, it in enumerate(items) if it.survey is None]
-    done = 0
+def process_all(items: Sequence[SurveyInput], keys: Sequence[str], store: CampusStore | None, jobs: int = 1,
+                progress: Progress | None = None) -> tuple[list[StoredRun], list[str]]:
+    """Every survey's run: from the store when it has it, else through the pipeline (recordings on disk
+    in `jobs` spawned workers: the parent's numba and thread pools do not survive a fork)."""
+    out: list[StoredRun | None] = [store.load_run(k) if store is not None else None for k in keys]
+    todo = [k for k, r in enumerate(out) if r is None]
+    on_disk = [k for k in todo if items[k].survey is None]
+    done = len(items) - len(todo)
 
-    def tick() -> None:
+    def finish(k: int, run: StoredRun) -> None:
+        nonlocal done
+        out[k] = run
+        if store is not None:
+            store.save_run(keys[k], run)
+        done += 1
         if progress is not None:
             progress("surveys", done / len(items))
 
-    tick()
     if jobs > 1 and len(on_disk) > 1:
         import multiprocessing as mp
 
@@ -113,83 +150,118 @@ def process_all(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress 
             futures = {k: pool.submit(_process, items[k].path, items[k].config) for k in on_disk}
             for k, fut in futures.items():
                 try:
-                    out[k] = fut.result()
+                    finish(k, fut.result())
                 except NavgisError as err:
                     raise type(err)(f"{items[k].path}: {err}") from None
-                done += 1
-                tick()
     else:
         for k in on_disk:
             try:
-                out[k] = _process(items[k].path, items[k].config)
+                finish(k, _process(items[k].path, items[k].config))
             except NavgisError as err:
                 raise type(err)(f"{items[k].path}: {err}") from None
-            done += 1
-            tick()
-    for k, it in enumerate(items):
-        if it.survey is not None:
-            out[k] = (it.survey, pipeline.run(it.survey, it.config))
-            done += 1
-            tick()
-    return out  # type: ignore[return-value]
+    for k in todo:
+        if items[k].survey is not None:
+            finish(k, stored_run(items[k].survey, items[k].config))
+    return out, [items[k].name for k in todo]  # type: ignore[return-value]
 
 
-def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress | None = None,
-                 window_m: float = 8.0) -> Campus:
+def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress | None = None, window_m: float = 8.0,
+                 store: CampusStore | None = None, rebuild: bool = False, tile_m: float = DEFAULT_TILE_M) -> Campus:
     if not items:
         raise InputError("a campus needs at least one survey")
-    runs = process_all(items, jobs, progress)
-    order = sorted(range(len(items)), key=lambda k: (runs[k][0].time_span_ns()[0], k))
+    names = [it.name for it in items]
+    if len(set(names)) != len(names):
+        raise InputError(f"two surveys are both named {next(n for n in names if names.count(n) > 1)!r}: give each its own name")
+    keys = [run_key(it) for it in items]
+    runs, processed = process_all(items, keys, store, jobs, progress)
+    state = None if (rebuild or store is None) else store.load_state()
+    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress)
+    frame = campus_frame(placed[0].georef) if state is None else Georeference(**state["frame"])
+    if state is not None and state.get("tile_m") != tile_m:
+        frame = campus_frame(placed[0].georef)
+    docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
+    fused = assemble(docs, [p.name for p in placed])
+    if store is not None:
+        store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift),
+                          "surveys": {p.key: {"name": p.name, "georef": asdict(p.georef), "placed_by": p.placed_by,
+                                              "group": p.group} for p in placed}})
+    return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), tuple(processed), tuple(rebuilt))
+
+
+def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[StoredRun], state: dict | None,
+           window_m: float, progress: Progress | None) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
+    """Oldest first. Surveys the store has placed stay where they are (so the tiles they alone touch stay
+    as they were); the others are registered onto the placed surveys they overlap."""
+    order = sorted(range(len(items)), key=lambda k: (runs[k].start_ns, k))
+    kept = (state or {}).get("surveys", {})
     warnings: list[str] = []
-    placed: list[PlacedSurvey] = []
+    placed: dict[int, PlacedSurvey] = {}
+    for k in order:
+        if keys[k] in kept:
+            s = kept[keys[k]]
+            placed[k] = PlacedSurvey(items[k].name, keys[k], runs[k], Georeference(**s["georef"]), s["placed_by"],
+                                     items[k].note, int(s["group"]))
+    fresh = not placed
+    surveys: dict[int, Survey] = {}
     for n, k in enumerate(order):
-        survey, result = runs[k]
-        it = items[k]
+        if k in placed:
+            continue
         if progress is not None:
             progress("register", n / len(order))
+        it, run = items[k], runs[k]
         if not placed:
-            placed.append(PlacedSurvey(it.name, survey, result, result.georef, result.georef, "the reference", it.note))
+            placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
             continue
-        georef, by = _register(survey, result, placed, window_m, warnings, it.name)
-        placed.append(PlacedSurvey(it.name, survey, result, result.georef, georef, by, it.note))
-    placed, shift = _campus_gps(placed)
-    if progress is not None:
-        progress("fuse", 0.0)
-    ref = placed[0].georef
-    fused = fuse([_in_frame(p.result, p.georef, ref) for p in placed])
-    if progress is not None:
-        progress("fuse", 1.0)
-    return Campus(tuple(placed), fused, shift, tuple(warnings))
+        georef, onto = _register(k, items, runs, placed, surveys, window_m, warnings)
+        group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
+        by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
+        placed[k] = PlacedSurvey(it.name, keys[k], run, georef, by, it.note, group)
+    out = [placed[k] for k in order]
+    if fresh:
+        out, shift = _campus_gps(out)
+    else:
+        shift = tuple((state or {}).get("gps_shift_m", (0.0, 0.0)))
+    return out, (float(shift[0]), float(shift[1])), warnings
 
 
-def _register(survey: Survey, result: pipeline.Result, placed: list[PlacedSurvey], window_m: float,
-              warnings: list[str], name: str) -> tuple[Georeference, str]:
+def _survey(k: int, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> Survey:
+    """The recording itself, for registration (its horizontal laser); read once, when first needed."""
+    if k not in cache:
+        from .formats.detect import open_survey
+
+        cache[k] = items[k].survey if items[k].survey is not None else open_survey(items[k].path, items[k].config)
+    return cache[k]
+
+
+def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], placed: dict[int, PlacedSurvey],
+              cache: dict[int, Survey], window_m: float, warnings: list[str]) -> tuple[Georeference, PlacedSurvey | None]:
     """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it."""
     from .geometry.control_points import fit_control_points
     from .process.register import register
 
-    tried = []
-    for other in sorted(placed, key=lambda p: -_overlap(p, result)):
-        if _overlap(other, result) <= 0:
+    run, tried = runs[k], []
+    for j, other in sorted(placed.items(), key=lambda kv: -_overlap(kv[1], run)):
+        if _overlap(other, run) <= 0:
             break
         try:
-            reg = register((other.survey, other.result.trajectory, other.georef),
-                           (survey, result.trajectory, result.georef), window_m=window_m)
+            reg = register((_survey(j, items, cache), other.run.trajectory, other.georef),
+                           (_survey(k, items, cache), run.trajectory, run.own_georef), window_m=window_m)
         except InputError as err:
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue
-        return fit_control_points(list(reg.control_points), result.georef), f"registered onto {other.name}"
+        return fit_control_points(list(reg.control_points), run.own_georef), other
     why = "; ".join(tried) if tried else "it overlaps no other survey where their GPS put them"
-    warnings.append(f"{name}: placed by its own GPS only ({why})")
-    return result.georef, "its own GPS"
+    warnings.append(f"{items[k].name}: placed by its own GPS only, so where it overlaps others their obstacles may be "
+                    f"drawn twice and no changes are looked for ({why})")
+    return run.own_georef, None
 
 
-def _overlap(p: PlacedSurvey, result: pipeline.Result) -> float:
+def _overlap(p: PlacedSurvey, run: StoredRun) -> float:
     """Area (m²) shared by the two surveys' coverage where their placements put them (convex hulls)."""
     from .geometry.georef import geometry_to_lonlat, geometry_to_local
 
-    a = p.result.layers.coverage.convex_hull
-    b = geometry_to_local(geometry_to_lonlat(result.layers.coverage.convex_hull, result.georef), p.georef)
+    a = p.run.layers.coverage.convex_hull
+    b = geometry_to_local(geometry_to_lonlat(run.layers.coverage.convex_hull, run.own_georef), p.georef)
     return float(shapely.intersection(a, b).area)
 
 
@@ -198,15 +270,15 @@ def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[f
     says of where it is: independent receiver biases average out over many drives."""
     from .geometry.georef import local_to_projected
 
-    joined = [k for k, p in enumerate(placed) if k == 0 or p.placed_by.startswith("registered")]
+    joined = [k for k, p in enumerate(placed) if p.group == 0]
     if len(joined) < 2 or any(_hand_placed(placed[k]) for k in joined):
         return placed, (0.0, 0.0)
     d, w = [], []
     for k in joined:
         p = placed[k]
-        xy = p.result.trajectory.xyz_m[:, :2]
+        xy = p.run.trajectory.xyz_m[:, :2]
         d.append(np.mean(local_to_projected(xy, p.own_georef) - local_to_projected(xy, p.georef), axis=0))
-        w.append(max(1, int(np.count_nonzero(p.survey.gps.quality >= p.result.config.georef.min_fix_quality))))
+        w.append(max(1, p.run.usable_fixes))
     shift = np.average(np.asarray(d), axis=0, weights=np.asarray(w, float))
     out = list(placed)
     for k in joined:
@@ -219,23 +291,50 @@ def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[f
 
 def _hand_placed(p: PlacedSurvey) -> bool:
     """A survey placed by control points or by hand: its placement is the user's, not GPS's to average."""
-    g = p.result.config.georef
-    return bool(g.control_points) or g.method == "manual"
+    g = p.run.config.get("georef", {})
+    return bool(g.get("control_points")) or g.get("method") == "manual"
 
 
-def _in_frame(result: pipeline.Result, g: Georeference, ref: Georeference) -> MapLayers:
-    """A survey's edited layers carried into the reference's local frame."""
+def in_frame(layers: MapLayers, g: Georeference, frame: Georeference) -> MapLayers:
+    """A survey's layers carried into another frame through the Earth (its local -> lon/lat -> `frame`)."""
     from .geometry.georef import geometry_to_lonlat, geometry_to_local
 
-    layers = pipeline.edited_layers(replace(result, georef=g))
-    if g == ref:
+    if g == frame:
         return layers
 
     def move(geom):  # noqa: ANN001, ANN202 - any shapely geometry
-        return geometry_to_local(geometry_to_lonlat(geom, g), ref)
+        return geometry_to_local(geometry_to_lonlat(geom, g), frame)
 
     obstacles = tuple(Obstacle(move(o.polygon), o.kind, o.height_m, o.point_count) for o in layers.obstacles)
     return MapLayers(obstacles, move(layers.navigable), move(layers.coverage), move(layers.unknown), layers.method)
+
+
+def _fused_tiles(placed: list[PlacedSurvey], frame: Georeference, tile_m: float, store: CampusStore | None,
+                 progress: Progress | None) -> tuple[list[dict], list[str]]:
+    """Every tile a survey touches: from the store when its inputs are unchanged, else fused again."""
+    moved = [in_frame(p.run.layers, p.georef, frame) for p in placed]
+    touching: dict[str, list[int]] = {}
+    for k, layers in enumerate(moved):
+        for name in survey_tiles(layers, frame, tile_m):
+            touching.setdefault(name, []).append(k)
+    docs, rebuilt = [], []
+    names = sorted(touching)
+    for n, name in enumerate(names):
+        inputs = [TileInput(k, placed[k].name, placed[k].start, placed[k].group,
+                            f"{placed[k].key}|{json.dumps(asdict(placed[k].georef), sort_keys=True)}", moved[k])
+                  for k in touching[name]]
+        doc = store.load_tile(name) if store is not None else None
+        if doc is None or doc.get("inputs") != inputs_hash(name, inputs, tile_m):
+            doc = fuse_tile(name, inputs, frame, tile_m)
+            rebuilt.append(name)
+            if store is not None:
+                store.save_tile(name, doc)
+        docs.append(doc)
+        if progress is not None:
+            progress("fuse", (n + 1) / len(names))
+    if store is not None:
+        store.drop_tiles_except(set(names))
+    return docs, rebuilt
 
 
 def colour(k: int) -> str:
@@ -247,10 +346,8 @@ def change_dates(campus: Campus, change: Change) -> tuple[str, str]:
 
 
 def path_length_m(p: PlacedSurvey) -> float:
-    return p.result.trajectory.length_m() if len(p.result.trajectory) >= 2 else 0.0
+    return p.run.trajectory.length_m() if len(p.run.trajectory) >= 2 else 0.0
 
 
 def duration_s(p: PlacedSurvey) -> float:
-    t0, t1 = p.survey.time_span_ns()
-    return max(0.0, (t1 - t0) * 1e-9)
-
+    return max(0.0, (p.run.end_ns - p.run.start_ns) * 1e-9)

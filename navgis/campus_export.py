@@ -15,9 +15,12 @@ from . import __version__, pipeline
 from .campus import Campus, change_dates, colour, duration_s, path_length_m
 from .config import NavgisConfig
 from .errors import InputError
-from .export.features import CAMPUS_FIELDS, CAMPUS_ORDER, Feature, LayerSet, area_features, obstacle_features
+from .export.features import (CAMPUS_FIELDS, CAMPUS_ORDER, Feature, LayerSet, area_features, build_layer_set,
+                               obstacle_features)
 from .geometry.georef import geometry_to_lonlat, local_to_lonlat
-from .model import MapLayers
+from .model import GpsFixes, MapLayers, Trajectory
+
+_NO_PATH = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none")
 
 CAMPUS_SUFFIXES = (".gpkg", ".kmz", ".kml", ".geojson", ".png")
 
@@ -63,9 +66,10 @@ def campus_layer_set(campus: Campus, config: NavgisConfig) -> LayerSet:
                                f"{c.change} {n + 1} ({before[:10]} → {after[:10]})"))
     out["changes"] = tuple(changes)
     out["surveys"] = tuple(_survey_feature(campus, k, d) for k in range(len(campus.surveys))
-                           if len(campus.surveys[k].result.trajectory) >= 2)
-    base = pipeline.layer_set(replace(campus.surveys[0].result, georef=g, config=config), campus.surveys[0].survey)
-    out["edits"], out["control_points"] = base.layers["edits"], base.layers["control_points"]
+                           if len(campus.surveys[k].run.trajectory) >= 2)
+    out["edits"] = build_layer_set(MapLayers((), MultiPolygon(), MultiPolygon()), _NO_PATH, GpsFixes.empty(), g, {}, d,
+                                   edits=tuple(config.edits.polygons)).layers["edits"]
+    out["control_points"] = ()
     return LayerSet(out, g, _metadata(campus, config), CAMPUS_ORDER, CAMPUS_FIELDS)
 
 
@@ -80,7 +84,7 @@ def as_lonlat(polygon, g, decimals: int):  # noqa: ANN001, ANN201 - shapely in a
 
 def _survey_feature(campus: Campus, k: int, decimals: int) -> Feature:
     p = campus.surveys[k]
-    ll = np.round(local_to_lonlat(p.result.trajectory.xyz_m[:, :2], p.georef), decimals)
+    ll = np.round(local_to_lonlat(p.run.trajectory.xyz_m[:, :2], p.georef), decimals)
     return Feature(LineString(ll), {"name": p.name, "start": p.start, "duration_s": round(duration_s(p), 1),
                                     "length_m": round(path_length_m(p), 1), "placed_by": p.placed_by,
                                     "moved_m": round(p.moved_m(), 3), "colour": colour(k), "note": p.note},
@@ -92,7 +96,7 @@ def _metadata(campus: Campus, config: NavgisConfig) -> dict[str, str]:
     first, last = campus.surveys[0], campus.surveys[-1]
     return {
         "navgis_version": __version__,
-        "campus_surveys": json.dumps([{"name": p.name, "start": p.start, "hash": p.result.survey_hash,
+        "campus_surveys": json.dumps([{"name": p.name, "start": p.start, "hash": p.run.survey_hash,
                                        "placed_by": p.placed_by} for p in campus.surveys]),
         "survey_start_utc": first.start.replace("T", " ").rstrip("Z"),
         "survey_duration_s": f"{sum(duration_s(p) for p in campus.surveys):.1f}",
@@ -112,30 +116,62 @@ def _preview(campus: Campus, config: NavgisConfig, out: Path, overwrite: bool) -
     """The fused map with every survey's path in its colour and the changes outlined."""
     from .export.preview import MapPanel, write_panels
     from .geometry.georef import lonlat_to_local
-    from .model import GpsFixes, Trajectory
 
     g = campus.georef
     layers, _ = campus_layers(campus, config)
-    paths = tuple((lonlat_to_local(local_to_lonlat(p.result.trajectory.xyz_m[:, :2], p.georef), g), colour(k),
-                   f"{p.name} ({p.start[:10]})") for k, p in enumerate(campus.surveys) if len(p.result.trajectory))
-    none = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none")
+    paths = tuple((lonlat_to_local(local_to_lonlat(p.run.trajectory.xyz_m[:, :2], p.georef), g), colour(k),
+                   f"{p.name} ({p.start[:10]})") for k, p in enumerate(campus.surveys) if len(p.run.trajectory))
     first, last = campus.surveys[0].start[:10], campus.surveys[-1].start[:10]
     title = (f"{config.export.name}: {len(campus.surveys)} surveys, {first} to {last}; "
              f"{len(campus.fused.changes)} changes")
-    panel = MapPanel(layers, none, GpsFixes.empty(), g, title, paths, tuple((c.polygon, c.change) for c in campus.fused.changes))
+    panel = MapPanel(layers, _NO_PATH, GpsFixes.empty(), g, title, paths, tuple((c.polygon, c.change) for c in campus.fused.changes))
     return write_panels(out, [panel], overwrite)
+
+
+TILE_LAYERS = ("coverage", "unknown", "navigable", "obstacles")
+
+
+def ls_root(ls: LayerSet) -> LayerSet:
+    """What a super-overlay's root document draws itself: every layer but the tiled ones."""
+    return LayerSet({k: v for k, v in ls.layers.items() if k not in TILE_LAYERS}, ls.georef, ls.metadata,
+                    tuple(k for k in ls.order if k not in TILE_LAYERS), ls.schema)
+
+
+def tile_layer_sets(campus: Campus, config: NavgisConfig) -> list[tuple[str, tuple[float, float, float, float], LayerSet]]:
+    """Each tile's own features (cut at its edges), from its stored document alone."""
+    import shapely
+
+    from .geometry.campus_tiles import tile_bounds
+    from .model import Obstacle
+    from .geometry.raster import as_multipolygon
+
+    g, d, out = campus.georef, config.export.decimals, []
+    for doc in campus.tiles:
+        name = doc["tile"]
+        obs = [Obstacle(shapely.from_wkb(o["wkb"]), o["kind"], math.nan if o["height_m"] is None else o["height_m"],
+                        o["points"]) for o in doc["obstacles"]]
+        about = [{"survey": o["survey"], "last_observed": o["start"]} for o in doc["obstacles"]]
+        layers = {"obstacles": obstacle_features(tuple(obs), g, d, about)}
+        for k, title in (("coverage", "laser coverage"), ("navigable", "navigable"), ("unknown", "unknown (never observed)")):
+            layers[k] = area_features(title, as_multipolygon(shapely.from_wkb(doc[k])), g, d)
+        x0, y0, x1, y1 = tile_bounds(name, g, config.export.tile_m)
+        corners = local_to_lonlat(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), g)
+        bbox = (float(corners[:, 0].min()), float(corners[:, 1].min()), float(corners[:, 0].max()), float(corners[:, 1].max()))
+        out.append((name, bbox, LayerSet(layers, g, {}, TILE_LAYERS, CAMPUS_FIELDS)))
+    return out
 
 
 def campus_stamp(campus: Campus) -> str | None:
     """When the newest survey ended (ISO 8601 UTC): the file's date, fixed by its inputs."""
-    return pipeline.survey_stamp(campus.surveys[-1].survey)
+    end = pipeline._calendar(max(p.run.end_ns for p in campus.surveys))
+    return None if end is None else end.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
 
 
 def export_campus(campus: Campus, config: NavgisConfig, outputs: list[Path], overwrite: bool = True,
                   progress: pipeline.Progress | None = None) -> list[Path]:
     from .export.geojson import write_geojson
     from .export.gpkg import write_gpkg
-    from .export.kml import write_kml
+    from .export.kml import write_my_maps_kml, write_super_overlay
     from .geometry.georef import resolve_crs
 
     for out in outputs:
@@ -147,8 +183,10 @@ def export_campus(campus: Campus, config: NavgisConfig, outputs: list[Path], ove
     written: list[Path] = []
     for k, out in enumerate(outputs):
         suffix = out.suffix.lower()
-        if suffix in (".kml", ".kmz"):
-            written.extend(write_kml(ls, out, name, overwrite))
+        if suffix == ".kmz":
+            written.append(write_super_overlay(ls_root(ls), tile_layer_sets(campus, config), out, name, overwrite))
+        elif suffix == ".kml":   # one file Google My Maps imports whole (the KMZ is for Google Earth)
+            written.append(write_my_maps_kml(ls, out, name, overwrite)[0])
         elif suffix == ".png":
             written.append(_preview(campus, config, out, overwrite))
         elif suffix == ".gpkg":

@@ -180,6 +180,8 @@ class ExportConfig(_Section):
     licence: str = Field("", max_length=200, description="Licence of the exported map (e.g. 'CC-BY-4.0'), written "
                                                           "into each GeoPackage layer's metadata, which QGIS shows.")
     raster_cell_m: float = Field(0.1, ge=0.01, le=10, description="Cell size of GeoTIFF exports (NAME.tif the classes, NAME-height.tif the height and slope).")
+    tile_m: float = Field(100.0, ge=20, le=1000, description="Side (m) of the squares of the UTM zone a map of several "
+                                                              "surveys is fused, kept and written in (KMZ regions).")
 
 
 class ImportConfig(_Section):

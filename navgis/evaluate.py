@@ -147,6 +147,21 @@ def se2_ate(est: np.ndarray, ref: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((_apply(est, _se2(est, ref)) - ref) ** 2, axis=1))))
 
 
+def placement_error(trajectory, g: Georeference, truth: SimTruth, frame: Georeference):  # noqa: ANN001, ANN201
+    """How placement `g` of an estimated trajectory misplaces the world, as the rigid map (R, t) from
+    where things truly are to where the map draws them, both in `frame`'s local frame. Apply it with
+    `placement_shift`: two surveys on one campus are aligned where their maps move a point alike."""
+    true_xy, _ = truth.trajectory.interpolate(trajectory.stamp_ns)
+    drawn = lonlat_to_local(local_to_lonlat(trajectory.xyz_m[:, :2], g), frame)
+    real = lonlat_to_local(local_to_lonlat(true_xy[:, :2], truth.georef), frame)
+    return _se2(real, drawn)
+
+
+def placement_shift(xy: np.ndarray, error) -> np.ndarray:  # noqa: ANN001 - placement_error's (R, t)
+    """Where a placement draws the true points `xy` (local frame), minus where they are."""
+    return _apply(np.asarray(xy, dtype=np.float64), error) - xy
+
+
 def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
     path = Path(result_gpkg)
     if not path.exists():

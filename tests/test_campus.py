@@ -3,6 +3,7 @@ and what changed listed with its dates. The issue's case: a place surveyed twice
 started from its other end and driven the other way three days later, a bench moved and a box
 added between them."""
 
+import json
 import zipfile
 
 import fiona
@@ -16,7 +17,8 @@ from navgis.campus import SurveyInput, build_campus
 from navgis.cli.main import cli
 from navgis.config import NavgisConfig
 from navgis.geometry.fuse import fuse
-from navgis.geometry.georef import geometry_to_local, geometry_to_lonlat, local_to_projected
+from navgis.evaluate import placement_error, placement_shift
+from navgis.geometry.georef import geometry_to_local, geometry_to_lonlat, local_to_lonlat, lonlat_to_local
 from navgis.model import MapLayers, Obstacle
 from navgis.sim.simulate import SimOptions, simulate
 from validators import validate_gpkg, validate_kml
@@ -39,8 +41,17 @@ def _in_earlier(poly, truth, ta):
     return geometry_to_local(geometry_to_lonlat(poly, truth.georef), ta.georef)
 
 
+def _ref(campus, geom):
+    """A fused geometry (campus frame) in the earlier drive's local frame, where its truth is."""
+    return geometry_to_local(geometry_to_lonlat(geom, campus.georef), campus.surveys[0].georef)
+
+
+def _fused(campus):
+    return [_ref(campus, o.polygon) for o in campus.fused.layers.obstacles]
+
+
 def _hits(campus, poly):
-    return [o for o in campus.fused.layers.obstacles if o.polygon.intersects(poly.buffer(0.15))]
+    return [p for p in _fused(campus) if p.intersects(poly.buffer(0.15))]
 
 
 def test_the_later_drive_lands_on_the_earlier_and_both_are_dated(twice):
@@ -49,21 +60,13 @@ def test_the_later_drive_lands_on_the_earlier_and_both_are_dated(twice):
     assert (early.name, late.name) == ("earlier", "later")
     assert early.start == "2026-05-12T10:15:00Z" and late.start == "2026-05-15T10:15:00Z"
     assert late.placed_by == "registered onto earlier"
-    # where each placement draws its car against where the car was: the two must agree to 5 cm
-    def offset(p, truth):
-        est = p.result.trajectory
-        true_xy, _ = truth.trajectory.interpolate(est.stamp_ns)
-        return np.mean(local_to_projected(est.xyz_m[:, :2], p.georef), axis=0) - np.mean(
-            local_to_projected(_shift(true_xy[:, :2], truth, p.georef), p.georef), axis=0)
-    assert np.hypot(*(offset(late, tb) - offset(early, ta))) < 0.05
+    # the two placements must draw every true point of the earlier path alike, to 5 cm
+    g = campus.georef
+    at = lonlat_to_local(local_to_lonlat(ta.trajectory.xyz_m[::50, :2], ta.georef), g)
+    a = placement_shift(at, placement_error(early.run.trajectory, early.georef, ta, g))
+    b = placement_shift(at, placement_error(late.run.trajectory, late.georef, tb, g))
+    assert np.sqrt(np.mean(np.sum((b - a) ** 2, axis=1))) < 0.05
     assert late.moved_m() > 0.5      # their own GPS had them this far apart
-
-
-def _shift(xy, truth, g):
-    """True positions of a drive, in the local frame of placement `g` (through the Earth)."""
-    from navgis.geometry.georef import local_to_lonlat, lonlat_to_local
-
-    return lonlat_to_local(local_to_lonlat(xy, truth.georef), g)
 
 
 def test_the_moved_bench_only_where_it_stands_now_and_the_box_added(twice):
@@ -73,18 +76,18 @@ def test_the_moved_bench_only_where_it_stands_now_and_the_box_added(twice):
     added = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "newbox"), tb, ta)
     assert not old.intersects(new)
     assert len(_hits(campus, new)) == 1 and len(_hits(campus, added)) == 1
-    assert not any(o.polygon.intersects(old.difference(new.buffer(0.3))) for o in campus.fused.layers.obstacles)
-    later = [k for k, o in enumerate(campus.fused.layers.obstacles) if o.polygon.intersects(new)]
+    assert not any(p.intersects(old.difference(new.buffer(0.3))) for p in _fused(campus))
+    later = [k for k, p in enumerate(_fused(campus)) if p.intersects(new)]
     assert [campus.fused.last_seen[k] for k in later] == [1]
 
 
 def test_each_obstacle_drawn_once(twice):
     """The fused map doubles no obstacle that the later drive's own map does not."""
     campus, ta, tb = twice
-    later = campus.surveys[1].result.layers
-    from navgis.campus import _in_frame
+    later = campus.surveys[1].run.layers
+    from navgis.campus import in_frame
 
-    own = _in_frame(campus.surveys[1].result, campus.surveys[1].georef, campus.georef).obstacles
+    own = in_frame(later, campus.surveys[1].georef, campus.surveys[0].georef).obstacles
     doubled, own_doubled, seen = 0, 0, 0
     for o in tb.obstacles:
         if not o.observed:
@@ -102,14 +105,14 @@ def test_every_change_found_with_its_dates(twice):
     old = _in_earlier(next(o.polygon for o in ta.obstacles if o.name == "bench1"), ta, ta)
     new = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "bench1"), tb, ta)
     added = _in_earlier(next(o.polygon for o in tb.obstacles if o.name == "newbox"), tb, ta)
-    found = {(c.change, c.before, c.after): c.polygon for c in campus.fused.changes}
+    found = {(c.change, c.before, c.after) for c in campus.fused.changes}
     assert len(campus.fused.changes) == 3, [(c.change, round(c.polygon.area, 2)) for c in campus.fused.changes]
-    appeared = [c.polygon for c in campus.fused.changes if c.change == "appeared"]
-    gone = [c.polygon for c in campus.fused.changes if c.change == "disappeared"]
+    appeared = [_ref(campus, c.polygon) for c in campus.fused.changes if c.change == "appeared"]
+    gone = [_ref(campus, c.polygon) for c in campus.fused.changes if c.change == "disappeared"]
     assert sorted(p.intersects(new) for p in appeared) == [False, True]
     assert sorted(p.intersects(added) for p in appeared) == [False, True]
     assert len(gone) == 1 and gone[0].intersection(old).area > 0.5 * old.area
-    assert set(found) == {("appeared", 0, 1), ("disappeared", 0, 1)}
+    assert found == {("appeared", 0, 1), ("disappeared", 0, 1)}
 
 
 def _layers(obstacles, covered):
@@ -145,7 +148,7 @@ def test_the_cli_builds_a_campus_and_adds_a_survey(tmp_path):
     r = run.invoke(cli, ["export", str(tmp_path / "a.mcap"), str(tmp_path / "b.mcap"), "-o", str(gpkg), "-o", str(kmz),
                          "--save-project", str(project), "--jobs", "2"])
     assert r.exit_code == 0, r.output
-    assert "b: 2026-05-15T10:15:00Z, placed by registered onto a" in r.output
+    assert "b: 2026-05-15T10:15:00Z, processed, placed by registered onto a" in r.output
     assert validate_gpkg(gpkg) == ""
     assert validate_kml(zipfile.ZipFile(kmz).read("doc.kml")) == []
     assert {"changes", "surveys", "obstacles"} <= set(fiona.listlayers(gpkg))
@@ -159,6 +162,7 @@ def test_the_cli_builds_a_campus_and_adds_a_survey(tmp_path):
                          "-o", str(gpkg), "--overwrite"])
     assert r.exit_code == 0, r.output
     assert 'note = "a new week"' in project.read_text()
+    assert "a: 2026-05-12T10:15:00Z, from the store" in r.output and "c: 2026-05-21T10:15:00Z, processed" in r.output
     with fiona.open(gpkg, layer="surveys") as layer:
         assert [f["properties"]["name"] for f in layer] == ["a", "b", "c"]
     r = run.invoke(cli, ["export", "--project", str(project), "--add", str(tmp_path / "c.mcap"), "-o", str(gpkg), "--overwrite"])
@@ -231,3 +235,37 @@ def test_the_campus_picture(twice, tmp_path):
     gold = (np.abs(img - [255, 176, 0]).sum(axis=2) < 60).sum()      # the appeared outlines
     cyan = (np.abs(img - [0, 188, 212]).sum(axis=2) < 60).sum()      # the disappeared one
     assert gold > 50 and cyan > 20
+
+
+def test_adding_a_survey_rebuilds_only_the_tiles_it_touches(tmp_path):
+    """Two places 70 m apart in 50 m tiles; a new drive of one of them leaves the other's tiles as they
+    were, in the store and inside the KMZ, byte for byte, and is the only survey processed."""
+    run = CliRunner()
+    for name, args in (("plaza", ["--scene", "plaza", "--seed", "1"]), ("open", ["--scene", "open", "--seed", "2"]),
+                       ("again", ["--scene", "plaza", "--seed", "5", "--days-later", "2"])):
+        r = run.invoke(cli, ["simulate", "-o", str(tmp_path / f"{name}.mcap"), "--duration", "40", "-q"] + args)
+        assert r.exit_code == 0, r.output
+    project, kmz = tmp_path / "campus.toml", tmp_path / "campus.kmz"
+    r = run.invoke(cli, ["export", "--project", str(project), "--add", str(tmp_path / "plaza.mcap"), "--add",
+                         str(tmp_path / "open.mcap"), "--set", "export.tile_m=50", "-o", str(kmz), "-q"])
+    assert r.exit_code == 0, r.output
+    tiles = tmp_path / "campus.navgis-campus" / "tiles"
+    before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in tiles.glob("*.json")}
+    entries = {n: zipfile.ZipFile(kmz).read(n) for n in zipfile.ZipFile(kmz).namelist()}
+    r = run.invoke(cli, ["export", "--project", str(project), "--add", str(tmp_path / "again.mcap"),
+                         "-o", str(kmz), "--overwrite"])
+    assert r.exit_code == 0, r.output
+    assert "again: 2026-05-14T10:15:00Z, processed, placed by registered onto plaza" in r.output
+    assert "plaza: 2026-05-12T10:15:00Z, from the store" in r.output and "open: 2026-05-12T10:15:00Z, from the store" in r.output
+    after = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in tiles.glob("*.json")}
+    kept = [n for n in before if after.get(n) == before[n]]
+    changed = [n for n in after if after[n] != before.get(n)]
+    assert kept and changed and len(kept) + len(changed) == len(after)
+    for n in kept:      # the new drive is not among their surveys, and the KMZ's copy of each is the same bytes
+        assert "again" not in json.loads(after[n][0])["surveys"]
+        key = f"tiles/{n.removesuffix('.json')}.kml"
+        assert zipfile.ZipFile(kmz).read(key) == entries[key]
+    for n in changed:   # and it is among the surveys of every tile fused again
+        assert "again" in json.loads(after[n][0])["surveys"]
+    assert any("open" in json.loads(after[n][0])["surveys"] for n in kept)
+    assert validate_kml(zipfile.ZipFile(kmz).read("doc.kml")) == []

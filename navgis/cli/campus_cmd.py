@@ -11,9 +11,16 @@ import click
 from .common import StageBar
 
 
+def store_for(project: Path):  # noqa: ANN201 - a CampusStore
+    """The project's working folder: NAME.navgis-campus beside NAME.toml."""
+    from ..formats.campus_store import CampusStore
+
+    return CampusStore(project.with_name(project.stem + ".navgis-campus"))
+
+
 def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Path, ...], note: str,
                   outputs: tuple[Path, ...], config: Path | None, preset: str | None, extra: list[str],
-                  save_project: Path | None, jobs: int | None, overwrite: bool, quiet: bool) -> None:
+                  save_project: Path | None, jobs: int | None, rebuild: bool, overwrite: bool, quiet: bool) -> None:
     from ..campus import SurveyInput, build_campus
     from ..campus_export import export_campus as write
     from ..config import load_config
@@ -43,7 +50,9 @@ def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Pa
                    [s.path for s in listed] + [project], overwrite)
     bar = StageBar(quiet)
     items = [SurveyInput(s.name, s.config, path=s.path, note=s.note) for s in listed]
-    campus = build_campus(items, jobs=jobs or min(len(items), os.cpu_count() or 1), progress=bar)
+    store = store_for(target or project) if (target or project) is not None else None
+    campus = build_campus(items, jobs=jobs or min(len(items), os.cpu_count() or 1), progress=bar, store=store,
+                          rebuild=rebuild, tile_m=campus_cfg.export.tile_m)
     written = write(campus, campus_cfg, list(outputs), overwrite=True, progress=bar)
     bar.close()
     _warn_all(campus.warnings)
@@ -51,7 +60,9 @@ def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Pa
         written.append(save_campus_project(target, table, listed, overwrite=True))
     if not quiet:
         for p in campus.surveys:
-            click.echo(f"{p.name}: {p.start}, placed by {p.placed_by} (moved {p.moved_m():.2f} m from its own GPS)")
+            how = "processed" if p.name in campus.processed else "from the store"
+            click.echo(f"{p.name}: {p.start}, {how}, placed by {p.placed_by} (moved {p.moved_m():.2f} m from its own GPS)")
+        click.echo(f"{len(campus.tiles)} tiles of {campus_cfg.export.tile_m:g} m, {len(campus.rebuilt)} fused this time")
         appeared = sum(c.change == "appeared" for c in campus.fused.changes)
         click.echo(f"{len(campus.fused.layers.obstacles)} obstacles; {appeared} appeared and "
                    f"{len(campus.fused.changes) - appeared} disappeared between surveys")

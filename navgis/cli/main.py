@@ -157,6 +157,8 @@ def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None 
 @click.option("--note", default="", help="With --add: a note kept with the added survey (what changed, who drove).")
 @click.option("--jobs", type=click.IntRange(1, 64), default=None,
               help="Worker processes for several surveys (default: one per core).")
+@click.option("--rebuild", is_flag=True, help="Campus project: place every survey again (the GPS of all of them "
+              "moves the campus), instead of keeping the placed ones where they are.")
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 @click.option("-q", "--quiet", is_flag=True)
 @preset_option
@@ -165,7 +167,7 @@ def _config(config: Path | None, overrides: tuple[str, ...], preset: str | None 
 def export_cmd(surveys: tuple[Path, ...], outputs: tuple[Path, ...], project: Path | None, config: Path | None,
                overrides: tuple[str, ...], gamma: float | None, offset: str | None, control_csv: Path | None,
                crs: str | None, save_project: Path | None, add: tuple[Path, ...], note: str, jobs: int | None,
-               overwrite: bool, quiet: bool, preset: str | None, **roles: str | None) -> None:
+               rebuild: bool, overwrite: bool, quiet: bool, preset: str | None, **roles: str | None) -> None:
     """Process SURVEY (any recording navgis reads) or a --project, and write maps. Several SURVEYs, or a
     campus project, are registered together and fused into one map, the newest survey deciding where
     the place changed, with a layer of what changed."""
@@ -192,7 +194,7 @@ def export_cmd(surveys: tuple[Path, ...], outputs: tuple[Path, ...], project: Pa
         from .campus_cmd import export_campus
 
         return export_campus(surveys, project, add, note, outputs, config, preset, extra, save_project, jobs,
-                             overwrite, quiet)
+                             rebuild, overwrite, quiet)
     survey = surveys[0] if surveys else None
     if project is not None:
         from ..project import load_project

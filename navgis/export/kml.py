@@ -14,8 +14,11 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPolygon, Point, Polygon
+
+from ..errors import OutputError
 
 from .atomic import atomic_path
 from .features import LAYER_TITLES, Feature, LayerSet
@@ -304,8 +307,6 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
         blobs.append((target, _kmz(master) if kmz else master))
     for out, _blob in blobs:
         if out.exists() and not overwrite:
-            from ..errors import OutputError
-
             raise OutputError(f"{out}: exists and won't be overwritten without --overwrite")
     written = []
     for out, blob in blobs:
@@ -313,3 +314,115 @@ def write_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool 
             tmp.write_bytes(blob)
         written.append(out)
     return written
+
+
+# A super-overlay's tile is drawn once its square is this many pixels across on screen, so Google
+# Earth opens a campus at a glance and loads the features of what is in view as one zooms in.
+TILE_MIN_LOD_PIXELS = 256
+
+
+def _region(parent: ET.Element, bbox: tuple[float, float, float, float]) -> None:
+    west, south, east, north = bbox
+    region = _sub(parent, "Region")
+    box = _sub(region, "LatLonAltBox")
+    for tag, v in (("north", north), ("south", south), ("east", east), ("west", west)):
+        _sub(box, tag, repr(float(v)))
+    lod = _sub(region, "Lod")
+    _sub(lod, "minLodPixels", str(TILE_MIN_LOD_PIXELS))
+    _sub(lod, "maxLodPixels", "-1")
+
+
+def super_overlay_root(root: LayerSet, tiles: list[tuple[str, tuple[float, float, float, float]]], name: str) -> bytes:
+    """doc.kml of a super-overlay: `root`'s layers, then a NetworkLink per tile loaded on its Region."""
+    doc = ET.fromstring(kml_document(root, name))
+    document = doc.find(f"{{{KML_NS}}}Document")
+    assert document is not None
+    folder = _sub(document, "Folder")
+    _sub(folder, "name", f"Map tiles ({len(tiles)})")
+    for tile, bbox in tiles:
+        link = _sub(folder, "NetworkLink")
+        _sub(link, "name", f"tile {tile}")
+        _region(link, bbox)
+        ln = _sub(link, "Link")
+        _sub(ln, "href", f"tiles/{tile}.kml")
+        _sub(ln, "viewRefreshMode", "onRegion")
+    buf = io.BytesIO()
+    ET.ElementTree(doc).write(buf, encoding="UTF-8", xml_declaration=True)
+    return buf.getvalue()
+
+
+def write_super_overlay(root: LayerSet, tiles: list[tuple[str, tuple[float, float, float, float], LayerSet]],
+                        path: str | Path, name: str, overwrite: bool = True) -> Path:
+    """A KMZ whose doc.kml holds `root`'s layers (the surveys, the changes) and a NetworkLink per tile
+    with its Region (west, south, east, north), each tile's features in tiles/NAME.kml inside the
+    KMZ. A tile's file depends on its own features only, so a tile nothing touched keeps its bytes."""
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for entry, data in [("doc.kml", super_overlay_root(root, [(t, b) for t, b, _ in tiles], name))] + [
+                (f"tiles/{t}.kml", kml_document(ls, f"{name}: tile {t}")) for t, _, ls in tiles]:
+            info = zipfile.ZipInfo(entry, date_time=(2000, 1, 1, 0, 0, 0))   # fixed date: byte-identical files
+            info.compress_type = zipfile.ZIP_DEFLATED
+            z.writestr(info, data)
+    target = Path(path)
+    with atomic_path(target, overwrite) as tmp:
+        tmp.write_bytes(buf.getvalue())
+    return target
+
+
+# Google My Maps' import limits (support.google.com/mymaps/answer/3024836): 2,000 features a layer, 5 MB a file.
+MY_MAPS_FEATURES = 2000
+MY_MAPS_BYTES = 5 * 1024 * 1024
+M_PER_DEG = 111_320.0
+
+
+def _grouped(feats: tuple[Feature, ...], limit: int) -> tuple[Feature, ...]:
+    """At most `limit` features: neighbours (in a grid, its cells doubled until few enough) as one
+    multi-part feature each, with their count and summed area. Nothing is dropped."""
+    if len(feats) <= limit:
+        return feats
+    xy = np.array([[f.geometry.centroid.x, f.geometry.centroid.y] for f in feats])
+    cell = 10.0 / M_PER_DEG
+    while True:
+        keys = np.floor(xy / cell).astype(np.int64)
+        _, which = np.unique(keys, axis=0, return_inverse=True)
+        if which.max() + 1 <= limit:
+            break
+        cell *= 2
+    out = []
+    for g in range(int(which.max()) + 1):
+        members = [feats[k] for k in np.flatnonzero(which == g)]
+        geom = shapely.union_all([m.geometry for m in members])
+        kinds = {m.properties.get("kind") for m in members}
+        props = {"kind": kinds.pop() if len(kinds) == 1 else "mixed", "count": len(members),
+                 "area_m2": round(sum(float(m.properties.get("area_m2", 0.0)) for m in members), 3)}
+        out.append(Feature(shapely.orient_polygons(geom), props, f"{len(members)} features"))
+    return tuple(out)
+
+
+def my_maps_sized(layer_set: LayerSet, name: str) -> tuple[LayerSet, float]:
+    """The layers within My Maps' limits, by simplification, never by dropping a feature: a layer of more
+    features than it takes is grouped (_grouped), then outlines are simplified (Douglas-Peucker, from
+    5 cm, doubling) until the document fits. Returns the layers and the tolerance used (m; 0 = none)."""
+    layers = {k: _grouped(v, MY_MAPS_FEATURES) for k, v in layer_set.layers.items()}
+    ls = LayerSet(layers, layer_set.georef, layer_set.metadata, layer_set.order, layer_set.schema)
+    tol = 0.0
+    while len(kml_document(ls, name)) > MY_MAPS_BYTES:
+        tol = 0.05 if tol == 0 else tol * 2
+        if tol > 50:
+            raise OutputError(f"{name}: does not fit Google My Maps' 5 MB even with outlines simplified by 50 m")
+        simpler = {k: tuple(Feature(shapely.simplify(f.geometry, tol / M_PER_DEG, preserve_topology=True)
+                                    if not isinstance(f.geometry, Point) else f.geometry, f.properties, f.name)
+                            for f in v) for k, v in layers.items()}
+        ls = LayerSet(simpler, layer_set.georef, layer_set.metadata, layer_set.order, layer_set.schema)
+    return ls, tol
+
+
+def write_my_maps_kml(layer_set: LayerSet, path: str | Path, name: str, overwrite: bool = True) -> tuple[Path, float]:
+    """One .kml Google My Maps imports (≤ 2,000 features a layer, ≤ 5 MB); the tolerance used is returned."""
+    ls, tol = my_maps_sized(layer_set, name)
+    target = Path(path)
+    with atomic_path(target, overwrite) as tmp:
+        tmp.write_bytes(kml_document(ls, name))
+    return target, tol

@@ -117,8 +117,13 @@ def _draw(ax, panel: MapPanel, frame: Georeference, reference: Reference | None)
     ax.legend(handles=handles, loc="best", fontsize=8)
     ax.set_aspect("equal")
     ax.autoscale_view()
-    ax.set_xlabel(f"east of {frame.origin_lat_deg:.5f}, {frame.origin_lon_deg:.5f} (m)")
-    ax.set_ylabel("north (m)")
+    if frame.crs is not None:   # a projected CRS of its own (a campus's UTM zone): its eastings and northings
+        ax.ticklabel_format(useOffset=False, style="plain")
+        ax.set_xlabel(f"easting, {frame.crs} (m)")
+        ax.set_ylabel("northing (m)")
+    else:
+        ax.set_xlabel(f"east of {frame.origin_lat_deg:.5f}, {frame.origin_lon_deg:.5f} (m)")
+        ax.set_ylabel("north (m)")
     ax.set_title(panel.title)
     ax.grid(True, lw=0.3, alpha=0.5)
 

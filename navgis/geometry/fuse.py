@@ -53,8 +53,10 @@ def observed_area(layers: MapLayers) -> MultiPolygon:
     return as_multipolygon(shapely.union_all([layers.coverage] + [o.polygon for o in layers.obstacles]))
 
 
-def fuse(surveys: Sequence[MapLayers]) -> Fused:
-    """`surveys` oldest first, all in one frame."""
+def fuse(surveys: Sequence[MapLayers], groups: Sequence[int] | None = None) -> Fused:
+    """`surveys` oldest first, all in one frame. `groups`: which surveys were registered together;
+    changes are only looked for within a group (between surveys placed apart by their own GPS, every
+    obstacle would look moved)."""
     if not surveys:
         raise ValueError("fuse: no surveys")
     observed = [observed_area(s) for s in surveys]
@@ -71,7 +73,7 @@ def fuse(surveys: Sequence[MapLayers]) -> Fused:
     layers = MapLayers(tuple(obstacles), as_multipolygon(shapely.difference(navigable, blocked)),
                        as_multipolygon(coverage), as_multipolygon(unknown),
                        " + ".join(sorted({s.method for s in surveys if s.method})))
-    return Fused(layers, tuple(seen), tuple(changes(surveys, observed)))
+    return Fused(layers, tuple(seen), tuple(changes(surveys, observed, groups)))
 
 
 def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]) -> tuple[list[Obstacle], list[int]]:
@@ -111,8 +113,10 @@ def _seen(area: shapely.Geometry, polygon: Polygon) -> bool:
     return shapely.intersection(area, around).area >= SEEN_SHARE * around.area
 
 
-def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon]) -> list[Change]:
+def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon], groups: Sequence[int] | None = None
+            ) -> list[Change]:
     """Between consecutive observations of each place: what appeared and what disappeared."""
+    group = list(groups) if groups is not None else [0] * len(surveys)
     for area in observed:
         shapely.prepare(area)
     trees = [STRtree([o.polygon for o in s.obstacles]) for s in surveys]
@@ -125,10 +129,12 @@ def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon]) -> list[
         for ob in s.obstacles:
             if ob.area_m2 < MIN_CHANGE_M2 or ob.point_count < MIN_CHANGE_POINTS:
                 continue
-            before = next((i for i in range(j - 1, -1, -1) if _seen(observed[i], ob.polygon)), None)
+            before = next((i for i in range(j - 1, -1, -1) if group[i] == group[j] and _seen(observed[i], ob.polygon)),
+                          None)
             if before is not None and not stands(before, ob.polygon):
                 out.append(Change(ob.polygon, "appeared", ob.kind, before, j))
-            after = next((k for k in range(j + 1, len(surveys)) if _seen(observed[k], ob.polygon)), None)
+            after = next((k for k in range(j + 1, len(surveys)) if group[k] == group[j] and _seen(observed[k], ob.polygon)),
+                         None)
             if after is not None and not stands(after, ob.polygon):
                 out.append(Change(ob.polygon, "disappeared", ob.kind, j, after))
     return out
