@@ -59,7 +59,8 @@ def test_a_survey_registered_onto_itself_does_not_move(drives):
 def test_surveys_of_different_places_are_refused_with_why(drives):
     (sa, _, ra), _ = drives
     so, _, ro = _drive("open", 3)
-    with pytest.raises(InputError, match="not found on .* map .*overlap"):
+    # the best place the window holds is at its edge, or too little of it lands on walls: said either way
+    with pytest.raises(InputError, match="(not found on .* map .*overlap|at the edge of the search .* widen --window)"):
         register((sa, ra.trajectory, ra.georef), (so, ro.trajectory, ro.georef))
 
 

@@ -29,6 +29,9 @@ MATCH_VOXEL_M = 0.05
 MIN_HIT = 0.4             # of the points in the earlier map's extent, the share on its walls
 MIN_OVERLAP = 0.2         # of the points, the share inside the earlier map's extent
 CONTROL_POINTS = 24
+# The horizontal laser's whole reach (UTM-30LX): in an open square the far facades are all there is
+# to match against (the open scene's building is 22-28 m from the path; at 20 m it was not used).
+REGISTER_RANGE_M = 30.0
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,7 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     """Where `other` lies on `ref`'s map; each is (survey, its trajectory, its georeference)."""
     from ..geometry.georef import to_wgs84
 
-    ms = MatcherSettings(max_range_m=20.0)
+    ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
     (sa, ta, ga), (sb, tb, gb) = ref, other
     crs = ga.projected_crs
     pts_a, poses_a = _keyframes(sa, ta, ms)
@@ -103,11 +106,17 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     l0, l1 = grid.levels[0], grid.levels[1]
     x, y, th = k.correlative_search(l0.prob, l0.ox, l0.oy, l0.res, coarse, x, y, th, window_m, l0.res,
                                     math.radians(window_deg), math.radians(0.5))[:3]
+    # the best the window holds at its edge: the answer may lie beyond, and this is not it
+    edge = max(abs(x - pivot[0]), abs(y - pivot[1])) > window_m - l0.res or abs(th) > math.radians(window_deg - 0.5)
     x, y, th = k.correlative_search(l1.prob, l1.ox, l1.oy, l1.res, coarse, x, y, th, l0.res, l1.res / 2,
                                     math.radians(0.5), math.radians(0.1))[:3]
     pose, H, _ = grid.match(fine, np.array([x, y, th]))
     hit, overlap = _landed(grid, fine, pose)
     source = sb.provenance.get("source", "the later survey")
+    if edge:
+        raise InputError(f"{sb.provenance.get('source', 'the later survey')}: its best place on "
+                         f"{sa.provenance.get('source', 'the earlier survey')}'s map is at the edge of the search "
+                         f"(±{window_m:g} m, ±{window_deg:g}°): their GPS put them further apart than that; widen --window")
     if overlap < MIN_OVERLAP or hit < MIN_HIT or not np.all(np.isfinite(H)) or np.linalg.eigvalsh(H)[0] <= 0:
         raise InputError(f"{source}: not found on {sa.provenance.get('source', 'the earlier survey')}'s map "
                          f"(overlap {overlap:.0%}, {hit:.0%} of it on walls; expected {MIN_OVERLAP:.0%} and "
