@@ -8,7 +8,9 @@ same object seen from another side, so it is merged into it instead of being dra
 
 Changes are found between each survey and the one before it that observed the same place: an
 obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
-"disappeared", each with the two surveys' indices (their dates are the caller's).
+"disappeared", each with the two surveys' indices (their dates are the caller's). One seen by a
+single survey between two that saw the ground there is a passer-by, not a change; small, low or
+thinly observed obstacles are not reported (see the thresholds).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ SLIVER_M = 0.03          # pieces thinner than twice this are coverage-edge sliv
 MIN_PIECE_M2 = 0.02      # smaller leftovers of an older obstacle are dropped
 MIN_CHANGE_M2 = 0.1      # smaller obstacles, or ones from fewer points, are not reported as changes: a person
 MIN_CHANGE_POINTS = 100  # the transient filter left behind, a fragment at the edge of what a laser saw
+MIN_CHANGE_HEIGHT_M = 0.2   # nor lower ones: a survey's terrain noise on a slope (10 cm "steps" on a grass bank)
 SEEN_SHARE = 0.8         # a survey "observed" an obstacle's place when it saw this much of it and around it
 SEEN_MARGIN_M = 0.2
 
@@ -127,14 +130,18 @@ def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon], groups: 
 
     for j, s in enumerate(surveys):
         for ob in s.obstacles:
-            if ob.area_m2 < MIN_CHANGE_M2 or ob.point_count < MIN_CHANGE_POINTS:
+            if ob.area_m2 < MIN_CHANGE_M2 or ob.point_count < MIN_CHANGE_POINTS or not abs(ob.height_m) >= MIN_CHANGE_HEIGHT_M:
                 continue
             before = next((i for i in range(j - 1, -1, -1) if group[i] == group[j] and _seen(observed[i], ob.polygon)),
                           None)
-            if before is not None and not stands(before, ob.polygon):
-                out.append(Change(ob.polygon, "appeared", ob.kind, before, j))
             after = next((k for k in range(j + 1, len(surveys)) if group[k] == group[j] and _seen(observed[k], ob.polygon)),
                          None)
-            if after is not None and not stands(after, ob.polygon):
+            came = before is not None and not stands(before, ob.polygon)
+            went = after is not None and not stands(after, ob.polygon)
+            if came and went:
+                continue   # seen by this survey alone, between two that saw the ground there: a passer-by
+            if came:
+                out.append(Change(ob.polygon, "appeared", ob.kind, before, j))
+            if went:
                 out.append(Change(ob.polygon, "disappeared", ob.kind, j, after))
     return out
