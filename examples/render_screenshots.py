@@ -1,8 +1,9 @@
 """Render the README's screenshots from the real app, offscreen.
 
-    QT_QPA_PLATFORM=offscreen python examples/render_screenshots.py SURVEY.mcap resources/ [WRONG_RIG.mcap]
+    QT_QPA_PLATFORM=offscreen python examples/render_screenshots.py SURVEY.mcap resources/ [WRONG_RIG.mcap] [CAMPUS.toml]
 
-WRONG_RIG.mcap (`navgis simulate --wrong-rig SEED`) adds the Calibration panel's screenshot.
+WRONG_RIG.mcap (`navgis simulate --wrong-rig SEED`) adds the Calibration panel's screenshot, a
+campus project (`navgis export A B --save-project CAMPUS.toml`) the Campus panel's.
 
 With the simulator's truth beside the survey (SURVEY.truth.json, as `navgis demo` writes it),
 a stand-in orthophoto is drawn from the scene (paving, the obstacles' footprints, the drops)
@@ -223,9 +224,28 @@ def calibration_shot(survey: str, out_dir: str) -> None:
     shot(w, app, out_dir, "gui-calibration.png")
 
 
+def campus_shot(project: str, out_dir: str) -> None:
+    """A campus project opened: its surveys in the Campus panel, each one's path in its colour."""
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    w = MainWindow()
+    w.resize(1400, 800)
+    w.show()
+    w.campus_panel.parentWidget().raise_()
+    if not w.open_project(Path(project)):
+        sys.exit(w.status.text())
+    wait(app, lambda: w._run is not None or w.campus is None, 300)
+    shot(w, app, out_dir, "gui-campus.png")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) not in (3, 4):
+    if len(sys.argv) not in (3, 4, 5):
         sys.exit(__doc__)
+    extra = sys.argv[3:]
+    for arg in extra:
+        if arg.endswith(".toml"):
+            campus_shot(arg, sys.argv[2])
+    extra = [a for a in extra if not a.endswith(".toml")]
+    sys.argv = sys.argv[:3] + extra
     main(sys.argv[1], sys.argv[2])
     if len(sys.argv) == 4:
         calibration_shot(sys.argv[3], sys.argv[2])

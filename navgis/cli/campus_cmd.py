@@ -11,13 +11,6 @@ import click
 from .common import StageBar
 
 
-def store_for(project: Path):  # noqa: ANN201 - a CampusStore
-    """The project's working folder: NAME.navgis-campus beside NAME.toml."""
-    from ..formats.campus_store import CampusStore
-
-    return CampusStore(project.with_name(project.stem + ".navgis-campus"))
-
-
 def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Path, ...], note: str,
                   outputs: tuple[Path, ...], config: Path | None, preset: str | None, extra: list[str],
                   save_project: Path | None, jobs: int | None, rebuild: bool, overwrite: bool, quiet: bool) -> None:
@@ -50,7 +43,9 @@ def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Pa
                    [s.path for s in listed] + [project], overwrite)
     bar = StageBar(quiet)
     items = [SurveyInput(s.name, s.config, path=s.path, note=s.note) for s in listed]
-    store = store_for(target or project) if (target or project) is not None else None
+    from ..formats.campus_store import CampusStore
+
+    store = CampusStore.beside(target or project) if (target or project) is not None else None
     campus = build_campus(items, jobs=jobs or min(len(items), os.cpu_count() or 1), progress=bar, store=store,
                           rebuild=rebuild, tile_m=campus_cfg.export.tile_m)
     written = write(campus, campus_cfg, list(outputs), overwrite=True, progress=bar)

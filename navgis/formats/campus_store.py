@@ -67,6 +67,12 @@ class CampusStore:
     def __init__(self, root: Path) -> None:
         self.root = Path(root)
 
+    @classmethod
+    def beside(cls, project: Path) -> "CampusStore":
+        """A project's working folder: NAME.navgis-campus beside NAME.toml."""
+        project = Path(project)
+        return cls(project.with_name(project.stem + ".navgis-campus"))
+
     def _dir(self, name: str) -> Path:
         d = self.root / name
         d.mkdir(parents=True, exist_ok=True)

@@ -23,6 +23,7 @@ from .basemap_fetch import BasemapFetch
 from .settings_dialog import AppSettings, SettingsDialog
 from .capture_panel import CapturePanel
 from .calibration_panel import CalibrationPanel
+from .campus_panel import CampusPanel, add_to_project
 from .edits_panel import EditsPanel
 from .inspect_panel import InspectPanel
 from .map_view import MapView
@@ -159,6 +160,16 @@ class MainWindow(QMainWindow):
         inspect_dock = QDockWidget("Inspect", self)
         inspect_dock.setWidget(self.inspect)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, inspect_dock)
+        self.campus_panel = CampusPanel()
+        self.campus_panel.visibility_changed.connect(lambda name, on: self.map_view.set_visible(f"survey:{name}", on))
+        self.campus_panel.add_requested.connect(self.add_campus_survey)
+        self.campus_panel.rebuild_requested.connect(lambda: self.build_campus(rebuild=True))
+        campus_dock = QDockWidget("Campus", self)
+        campus_dock.setWidget(self.campus_panel)
+        self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, campus_dock)
+        self.campus = None           # a campus project's fused map (navgis.campus.Campus), when one is open
+        self.campus_path: Path | None = None
+        self.tabifyDockWidget(align_dock, campus_dock)
         self.tabifyDockWidget(align_dock, edits_dock)
         self.tabifyDockWidget(align_dock, capture_dock)
         self.tabifyDockWidget(align_dock, calibration_dock)
@@ -237,6 +248,7 @@ class MainWindow(QMainWindow):
                 self._basemap_drawn = None  # a web basemap is fetched again for where this survey is
         self.survey_path = path
         self.survey = self.result = None
+        self.campus = self.campus_path = None     # one survey now, not a campus
         self._set_calibration_current()
         self.add_recent(path)
         self.status.setText(f"survey: {path}")
@@ -247,9 +259,11 @@ class MainWindow(QMainWindow):
 
     def open_project(self, path: Path) -> bool:
         """Load a project (survey + config); a bad one leaves the open project as it was."""
-        from ..project import load_project
+        from ..project import is_campus_project, load_project
 
         try:
+            if is_campus_project(path):
+                return self.open_campus(Path(path))
             proj = load_project(path)
         except NavgisError as err:
             self.show_error(str(err))
@@ -264,6 +278,76 @@ class MainWindow(QMainWindow):
         self.status.setText(f"project: {path} (survey {proj.survey})")
         self.process()  # a project is a map to look at: it is processed as it opens, and Export follows
         return True
+
+    def open_campus(self, path: Path) -> bool:
+        """A campus project: its surveys built (from its store where it can) and fused, in the worker."""
+        from ..project import load_campus_project
+
+        try:
+            proj = load_campus_project(path)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return False
+        self.config = proj.config
+        self.project_path = self.campus_path = Path(path)
+        self.survey_path, self.survey, self.result, self.campus = None, None, None, None
+        self.map_view.clear()
+        self.add_recent(Path(path))
+        self.status.setText(f"campus project: {path} ({len(proj.surveys)} surveys)")
+        self.build_campus()
+        return True
+
+    def build_campus(self, rebuild: bool = False) -> None:
+        """Build the open campus as `navgis export --project` does; `rebuild` places every survey again."""
+        if self.campus_path is None or self._run is not None:
+            return
+        self._run = PipelineRun(self.campus_path, None, campus=True, rebuild=rebuild)
+        self.stages_seen = []
+        self.process_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self._run.start()
+        self._poll.start()
+
+    def add_campus_survey(self, survey: Path) -> None:
+        """Add a recording to the open campus project and build again: only it is processed."""
+        if self.campus_path is None:
+            return
+        try:
+            add_to_project(self.campus_path, survey)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return
+        self.status.setText(f"added {survey.name} to {self.campus_path.name}")
+        self.build_campus()
+
+    def _on_campus(self, campus, paths: dict) -> None:  # noqa: ANN001 - a navgis.campus.Campus; worker.campus_paths
+        from ..campus import colour
+        from ..model import GpsFixes, Trajectory
+
+        self.campus = campus
+        none = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none")
+        self.map_view.show_result(campus.fused.layers, none, GpsFixes.empty(), campus.georef)
+        for handle in self.map_view.handles.values():   # the campus is placed by its surveys, not dragged as one
+            handle.setVisible(False)
+        shown = self.campus_panel.shown()
+        for k, p in enumerate(campus.surveys):
+            rgb = tuple(int(colour(k)[i:i + 2], 16) for i in (1, 3, 5))
+            self.map_view.draw_path(f"survey:{p.name}", paths["paths"].get(p.name, []), rgb, symbols=False)
+            self.map_view.set_visible(f"survey:{p.name}", shown.get(p.name, True))
+        for k, (change, ring) in enumerate(paths["changes"]):   # gold: appeared; cyan: disappeared
+            self.map_view.draw_path(f"change:{k}", ring, (255, 176, 0) if change == "appeared" else (0, 188, 212),
+                                    symbols=False)
+        self.map_view.zoom_to("coverage")
+        self.campus_panel.set_campus(campus, self.campus_path)
+        for name, on in shown.items():
+            self.campus_panel.set_shown(name, on)
+        self.progress.setValue(100)
+        for w in campus.warnings:
+            self.status.setText(f"warning: {w}")
+        self.status.setText(f"campus: {len(campus.surveys)} surveys, {len(campus.fused.layers.obstacles)} obstacles, "
+                            f"{len(campus.fused.changes)} changes ({len(campus.processed)} surveys processed, "
+                            f"{len(campus.rebuilt)} tiles fused)")
+        self.export_button.setEnabled(True)
 
     def save_project(self, path: Path) -> Path | None:
         """What `navgis export --project` reads: the survey and the configuration in force."""
@@ -669,6 +753,9 @@ class MainWindow(QMainWindow):
 
     def process(self) -> None:
         """Run the pipeline; after a result, only from the first stage the changed parameters feed."""
+        if self.campus_path is not None and self.survey_path is None:
+            self.build_campus()
+            return
         if self.survey_path is None or self._run is not None:
             return
         previous, stage = None, "localise"
@@ -706,6 +793,11 @@ class MainWindow(QMainWindow):
 
     def export(self, outputs: list[Path]) -> list[Path]:
         """Write exactly what `navgis export` writes for the same survey and config."""
+        if self.campus is not None and self.survey_path is None:   # what `navgis export --project` writes
+            from ..campus_export import export_campus
+            from ..project import load_campus_project
+
+            return export_campus(self.campus, load_campus_project(self.campus_path).config, outputs)
         if self.result is None or self.survey is None:
             raise NavgisError("nothing to export: process a survey first")
         return pipeline.export(self._current_result(), self.survey, outputs)
@@ -744,6 +836,8 @@ class MainWindow(QMainWindow):
                 self._on_progress(*args)
             elif kind == "finished":
                 self._on_finished(*args)
+            elif kind == "campus":
+                self._on_campus(*args)
             elif kind == "heights":   # the cloud's heights above the start (ground_follow.py), after the map
                 if self.result is not None and len(args[0]) == len(self.result.cloud):
                     self._absolute_z = args[0]

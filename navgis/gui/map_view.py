@@ -281,13 +281,14 @@ class MapView(QWidget):
             self.slope_points = []
             self.draw_path("slope", [])
 
-    def draw_path(self, name: str, en: list[tuple[float, float]], colour=(20, 20, 20)) -> None:  # noqa: ANN001
-        """A polyline of map points (east, north) drawn above every layer under `name` (none: removed)."""
+    def draw_path(self, name: str, en: list[tuple[float, float]], colour=(20, 20, 20), symbols: bool = True) -> None:  # noqa: ANN001
+        """A polyline of map points (east, north) drawn above every layer under `name` (none: removed);
+        `symbols` marks each point (a measured line's clicks; a survey's path has none)."""
         self._replace(name)
         if en:
             e, n = np.asarray(en, dtype=np.float64).T
-            item = pg.PlotDataItem(e, n, pen=pg.mkPen(*colour, width=2), symbol="o", symbolSize=6,
-                                   symbolBrush=(255, 255, 255))
+            marks = dict(symbol="o", symbolSize=6, symbolBrush=(255, 255, 255)) if symbols else {}
+            item = pg.PlotDataItem(e, n, pen=pg.mkPen(*colour, width=2), **marks)
             item.setZValue(96)
             self._replace(name, item)
 

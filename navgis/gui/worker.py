@@ -142,19 +142,26 @@ class _Messages:
         return self._done.is_set() and self._local.empty()
 
 
-def _calibrate(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
-    """`navgis calibrate` in the worker: posts ("calibrated", report text, calibrated config, rows)."""
-    from ..formats.detect import open_survey
+def _reporter(post: Any, cancel: Any) -> Any:
+    """A progress callback that posts each stage's fraction and stops the job once cancelled."""
     from ..pipeline import Cancelled
-    from ..process.calibrate.report import format_calibration
-    from ..process.calibrate.run import calibrate
-
-    post = out.put
 
     def report(stage: str, fraction: float) -> None:
         post(("progress", stage, fraction))
         if cancel.is_set():
             raise Cancelled(f"cancelled during {stage}")
+
+    return report
+
+
+def _calibrate(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
+    """`navgis calibrate` in the worker: posts ("calibrated", report text, calibrated config, rows)."""
+    from ..formats.detect import open_survey
+    from ..process.calibrate.report import format_calibration
+    from ..process.calibrate.run import calibrate
+
+    post = out.put
+    report = _reporter(post, cancel)
 
     def job() -> Any:
         report("read", 0.0)
@@ -165,17 +172,65 @@ def _calibrate(path: Path, config: NavgisConfig, out: Any, cancel: Any) -> None:
         post(("calibrated", format_calibration(cal), cal.config, [p.row() for p in cal.parameters]))
 
 
+def _campus(project: Path, out: Any, cancel: Any, rebuild: bool = False) -> None:
+    """A campus project built as `navgis export --project` builds it (its store included): posts
+    ("campus", campus, drawing) with each survey's path in the map's CRS."""
+    from ..campus import SurveyInput, build_campus
+    from ..formats.campus_store import CampusStore
+    from ..project import load_campus_project
+
+    post = out.put
+    report = _reporter(post, cancel)
+
+    def job() -> Any:
+        import os
+
+        report("read", 0.0)
+        proj = load_campus_project(project)
+        items = [SurveyInput(s.name, s.config, path=s.path, note=s.note) for s in proj.surveys]
+        return build_campus(items, jobs=min(len(items), os.cpu_count() or 1), progress=report,
+                            store=CampusStore.beside(project), rebuild=rebuild, tile_m=proj.config.export.tile_m)
+
+    campus = _guarded(post, job)
+    if campus is not None:
+        post_large(out, ("campus", campus, campus_paths(campus)))
+
+
+def campus_paths(campus: Any) -> dict[str, Any]:
+    """Each survey's path in the campus map's CRS (east, north), made off the UI thread."""
+    from ..geometry.georef import from_wgs84, local_to_lonlat
+
+    import numpy as np
+    import shapely
+
+    to_map = from_wgs84(campus.georef.projected_crs)
+    out: dict[str, Any] = {}
+    for p in campus.surveys:
+        if len(p.run.trajectory) >= 2:
+            ll = local_to_lonlat(p.run.trajectory.xyz_m[::10, :2], p.georef)
+            out[p.name] = list(zip(*to_map.transform(ll[:, 0], ll[:, 1])))
+    rings = []   # each change's outline, a little outside it so that it reads over the obstacle
+    for c in campus.fused.changes:
+        ring = np.asarray(shapely.buffer(c.polygon, 0.25).exterior.coords)
+        ll = local_to_lonlat(ring, campus.georef)
+        rings.append((c.change, list(zip(*to_map.transform(ll[:, 0], ll[:, 1])))))
+    return {"paths": out, "changes": rings}
+
+
 class PipelineRun:
     """One processing run. Messages: ("progress", stage, fraction), ("finished", survey, result, prepare_drawing(...)),
     ("cancelled",), ("failed", text); a calibration run posts ("calibrated", ...) instead of "finished"."""
 
-    def __init__(self, survey_path: Path, config: NavgisConfig, previous: Any = None, from_stage: str = "localise",
-                 calibrate: bool = False) -> None:
-        """`previous` (a Result of the same survey) is reused up to `from_stage` (pipeline.rerun)."""
+    def __init__(self, survey_path: Path, config: NavgisConfig | None, previous: Any = None, from_stage: str = "localise",
+                 calibrate: bool = False, campus: bool = False, rebuild: bool = False) -> None:
+        """`previous` (a Result of the same survey) is reused up to `from_stage` (pipeline.rerun). With
+        `campus`, `survey_path` is a campus project, built with its store (posts ("campus", ...))."""
         self._cancel = _CTX.Event()
         q = _CTX.Queue()
         self.from_stage = from_stage if previous is not None else "localise"
-        if calibrate:
+        if campus:
+            target, args = _campus, (Path(survey_path), q, self._cancel, rebuild)
+        elif calibrate:
             target, args = _calibrate, (Path(survey_path), config, q, self._cancel)
         else:
             target, args = _work, (Path(survey_path), config, q, self._cancel, previous, self.from_stage)

@@ -1,0 +1,107 @@
+"""The app's campus: a campus project's surveys listed (date, length, how each was placed, its colour
+on the map, shown or hidden), a survey added, the campus rebuilt, and the fused map drawn and exported
+exactly as `navgis export --project` builds and writes it (the same store, the same functions)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtGui import QBrush, QColor
+from PySide6.QtWidgets import (QFileDialog, QHBoxLayout, QLabel, QPushButton, QTableWidget, QTableWidgetItem,
+                               QVBoxLayout, QWidget)
+
+COLUMNS = ("", "survey", "started (UTC)", "length (m)", "placed by")
+
+
+def _rgb(colour: str) -> tuple[int, int, int]:
+    return int(colour[1:3], 16), int(colour[3:5], 16), int(colour[5:7], 16)
+
+
+class CampusPanel(QWidget):
+    visibility_changed = Signal(str, bool)      # a survey's name, shown
+    add_requested = Signal(Path)
+    rebuild_requested = Signal()
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.title = QLabel("Open a campus project (File > Open project) to list its surveys.")
+        self.title.setWordWrap(True)
+        self.table = QTableWidget(0, len(COLUMNS))
+        self.table.setHorizontalHeaderLabels(COLUMNS)
+        self.table.verticalHeader().hide()
+        self.table.itemChanged.connect(self._on_item)
+        self.add_button = QPushButton("Add survey…")
+        self.rebuild_button = QPushButton("Rebuild")
+        self.add_button.clicked.connect(self._add_dialog)
+        self.rebuild_button.clicked.connect(self.rebuild_requested.emit)
+        row = QHBoxLayout()
+        row.addWidget(self.add_button)
+        row.addWidget(self.rebuild_button)
+        lay = QVBoxLayout(self)
+        lay.addWidget(self.title)
+        lay.addWidget(self.table, 1)
+        lay.addLayout(row)
+        self.setEnabled(False)
+
+    def set_campus(self, campus, project: Path) -> None:  # noqa: ANN001 - a navgis.campus.Campus
+        from ..campus import colour, path_length_m
+
+        self.table.blockSignals(True)
+        self.table.setRowCount(len(campus.surveys))
+        for k, p in enumerate(campus.surveys):
+            show = QTableWidgetItem()
+            show.setFlags(Qt.ItemFlag.ItemIsUserCheckable | Qt.ItemFlag.ItemIsEnabled)
+            show.setCheckState(Qt.CheckState.Checked)
+            show.setBackground(QBrush(QColor(*_rgb(colour(k)))))
+            show.setData(Qt.ItemDataRole.UserRole, p.name)
+            show.setToolTip("show or hide this survey's path and the obstacles it saw last")
+            self.table.setItem(k, 0, show)
+            for c, text in enumerate((p.name, p.start.replace("T", " ").rstrip("Z"), f"{path_length_m(p):,.0f}",
+                                      p.placed_by), start=1):
+                item = QTableWidgetItem(text)
+                item.setFlags(Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable)
+                if c == 1 and p.note:
+                    item.setToolTip(p.note)
+                self.table.setItem(k, c, item)
+        self.table.resizeColumnsToContents()
+        self.table.blockSignals(False)
+        changes = len(campus.fused.changes)
+        self.title.setText(f"{project.name}: {len(campus.surveys)} surveys, {len(campus.fused.layers.obstacles)} "
+                           f"obstacles, {changes} change{'s' if changes != 1 else ''}, {len(campus.tiles)} tiles")
+        self.setEnabled(True)
+
+    def shown(self) -> dict[str, bool]:
+        out = {}
+        for k in range(self.table.rowCount()):
+            item = self.table.item(k, 0)
+            out[item.data(Qt.ItemDataRole.UserRole)] = item.checkState() == Qt.CheckState.Checked
+        return out
+
+    def set_shown(self, name: str, on: bool) -> None:
+        for k in range(self.table.rowCount()):
+            item = self.table.item(k, 0)
+            if item.data(Qt.ItemDataRole.UserRole) == name:
+                item.setCheckState(Qt.CheckState.Checked if on else Qt.CheckState.Unchecked)
+
+    def _on_item(self, item: QTableWidgetItem) -> None:
+        if item.column() == 0:
+            self.visibility_changed.emit(item.data(Qt.ItemDataRole.UserRole), item.checkState() == Qt.CheckState.Checked)
+
+    def _add_dialog(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(self, "Add a survey to the campus", "",
+                                              "Surveys (*.mcap *.bag *.db3 *.clf *.log *.gz *.bz2);;All files (*)")
+        if path:
+            self.add_requested.emit(Path(path))
+
+
+def add_to_project(project: Path, survey: Path, note: str = "") -> None:
+    """The project with `survey` appended (its store then processes it alone on the next build)."""
+    from ..errors import InputError
+    from ..project import ProjectSurvey, load_campus_project, save_campus_project
+
+    proj = load_campus_project(project)
+    if any(s.path.resolve() == Path(survey).resolve() for s in proj.surveys):
+        raise InputError(f"{survey} is in {project.name} already")
+    listed = list(proj.surveys) + [ProjectSurvey(Path(survey).resolve(), Path(survey).stem, proj.config, note)]
+    save_campus_project(project, proj.table or {}, listed)
