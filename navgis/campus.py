@@ -38,6 +38,7 @@ Progress = Callable[[str, float], None]
 # Colours of the surveys on a map (#rrggbb): distinct and readable on a basemap.
 SURVEY_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 DEFAULT_TILE_M = 100.0
+BEND_M = 0.05   # a survey the piecewise registration bends by more than this is mapped again along its bent path
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class PlacedSurvey:
     placed_by: str                # in words: "registered onto NAME", "its own GPS", "the reference"
     note: str = ""
     group: int = 0                # surveys registered together share a group (each own-GPS one starts one)
+    bent: bool = False            # its run is its trajectory bent onto the survey it was registered on, mapped again
 
     @property
     def own_georef(self) -> Georeference:
@@ -114,7 +116,7 @@ def stored_run(survey: Survey, config: NavgisConfig) -> StoredRun:
     r = pipeline.run(survey, config)
     t0, t1 = survey.time_span_ns()
     fixes = int(np.count_nonzero(survey.gps.quality >= config.georef.min_fix_quality)) if len(survey.gps) else 0
-    return StoredRun(r.survey_hash, r.trajectory, pipeline.edited_layers(r), r.georef, config.model_dump(mode="json"),
+    return StoredRun(r.survey_hash, r.trajectory, r.layers, r.georef, config.model_dump(mode="json"),
                      t0, t1, fixes, r.warnings)
 
 
@@ -175,7 +177,7 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     keys = [run_key(it) for it in items]
     runs, processed = process_all(items, keys, store, jobs, progress)
     state = None if (rebuild or store is None) else store.load_state()
-    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress)
+    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store)
     frame = campus_frame(placed[0].georef) if state is None else Georeference(**state["frame"])
     if state is not None and state.get("tile_m") != tile_m:
         frame = campus_frame(placed[0].georef)
@@ -184,12 +186,13 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     if store is not None:
         store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift),
                           "surveys": {p.key: {"name": p.name, "georef": asdict(p.georef), "placed_by": p.placed_by,
-                                              "group": p.group} for p in placed}})
+                                              "group": p.group, "bent": p.bent} for p in placed}})
     return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), tuple(processed), tuple(rebuilt))
 
 
 def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[StoredRun], state: dict | None,
-           window_m: float, progress: Progress | None) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
+           window_m: float, progress: Progress | None, store: CampusStore | None
+           ) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
     """Oldest first. Surveys the store has placed stay where they are (so the tiles they alone touch stay
     as they were); the others are registered onto the placed surveys they overlap."""
     order = sorted(range(len(items)), key=lambda k: (runs[k].start_ns, k))
@@ -199,8 +202,9 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
     for k in order:
         if keys[k] in kept:
             s = kept[keys[k]]
-            placed[k] = PlacedSurvey(items[k].name, keys[k], runs[k], Georeference(**s["georef"]), s["placed_by"],
-                                     items[k].note, int(s["group"]))
+            run = (store.load_run(bent_key(keys[k])) if s.get("bent") and store is not None else None) or runs[k]
+            placed[k] = PlacedSurvey(items[k].name, keys[k], run, Georeference(**s["georef"]), s["placed_by"],
+                                     items[k].note, int(s["group"]), bool(s.get("bent")) and run is not runs[k])
     fresh = not placed
     surveys: dict[int, Survey] = {}
     for n, k in enumerate(order):
@@ -212,10 +216,13 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
         if not placed:
             placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
             continue
-        georef, onto = _register(k, items, runs, placed, surveys, window_m, warnings)
+        georef, onto, bent = _register(k, items, runs, placed, surveys, window_m, warnings)
         group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
         by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
-        placed[k] = PlacedSurvey(it.name, keys[k], run, georef, by, it.note, group)
+        if bent is not None and store is not None:
+            store.save_run(bent_key(keys[k]), bent)
+        placed[k] = PlacedSurvey(it.name, keys[k], bent or run, georef, by + (", bent onto it" if bent else ""),
+                                 it.note, group, bent is not None)
     out = [placed[k] for k in order]
     if fresh:
         out, shift = _campus_gps(out)
@@ -233,11 +240,18 @@ def _survey(k: int, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> S
     return cache[k]
 
 
+def bent_key(key: str) -> str:
+    return f"{key}-bent"
+
+
 def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], placed: dict[int, PlacedSurvey],
-              cache: dict[int, Survey], window_m: float, warnings: list[str]) -> tuple[Georeference, PlacedSurvey | None]:
-    """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it."""
+              cache: dict[int, Survey], window_m: float, warnings: list[str]
+              ) -> tuple[Georeference, PlacedSurvey | None, StoredRun | None]:
+    """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it. A
+    survey whose own trajectory drifted is bent onto the other's map piece by piece and mapped again
+    along its bent path (the third value; None when it did not need it)."""
     from .geometry.control_points import fit_control_points
-    from .process.register import register
+    from .process.register import bent_trajectory, register
 
     run, tried = runs[k], []
     for j, other in sorted(placed.items(), key=lambda kv: -_overlap(kv[1], run)):
@@ -249,11 +263,17 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
         except InputError as err:
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue
-        return fit_control_points(list(reg.control_points), run.own_georef), other
+        g = fit_control_points(list(reg.control_points), run.own_georef)
+        if reg.bent_m <= BEND_M:
+            return g, other, None
+        survey = _survey(k, items, cache)
+        trajectory = bent_trajectory(reg, run.trajectory, g)
+        _, _, layers = pipeline.map_terrain(survey, trajectory, items[k].config)
+        return g, other, replace(run, trajectory=trajectory, layers=layers)
     why = "; ".join(tried) if tried else "it overlaps no other survey where their GPS put them"
     warnings.append(f"{items[k].name}: placed by its own GPS only, so where it overlaps others their obstacles may be "
                     f"drawn twice and no changes are looked for ({why})")
-    return run.own_georef, None
+    return run.own_georef, None, None
 
 
 def _overlap(p: PlacedSurvey, run: StoredRun) -> float:
@@ -309,10 +329,21 @@ def in_frame(layers: MapLayers, g: Georeference, frame: Georeference) -> MapLaye
     return MapLayers(obstacles, move(layers.navigable), move(layers.coverage), move(layers.unknown), layers.method)
 
 
+def _edited(p: PlacedSurvey) -> MapLayers:
+    """A survey's layers with its own hand edits (lon/lat), placed where the campus puts it."""
+    edits = p.run.config.get("edits", {}).get("polygons", [])
+    if not edits:
+        return p.run.layers
+    from .config import HandEditConfig
+    from .geometry.edits import apply_edits
+
+    return apply_edits(p.run.layers, [HandEditConfig.model_validate(e) for e in edits], p.georef)
+
+
 def _fused_tiles(placed: list[PlacedSurvey], frame: Georeference, tile_m: float, store: CampusStore | None,
                  progress: Progress | None) -> tuple[list[dict], list[str]]:
     """Every tile a survey touches: from the store when its inputs are unchanged, else fused again."""
-    moved = [in_frame(p.run.layers, p.georef, frame) for p in placed]
+    moved = [in_frame(_edited(p), p.georef, frame) for p in placed]
     touching: dict[str, list[int]] = {}
     for k, layers in enumerate(moved):
         for name in survey_tiles(layers, frame, tile_m):
@@ -321,7 +352,8 @@ def _fused_tiles(placed: list[PlacedSurvey], frame: Georeference, tile_m: float,
     names = sorted(touching)
     for n, name in enumerate(names):
         inputs = [TileInput(k, placed[k].name, placed[k].start, placed[k].group,
-                            f"{placed[k].key}|{json.dumps(asdict(placed[k].georef), sort_keys=True)}", moved[k])
+                            f"{placed[k].key}|{placed[k].bent}|{json.dumps(asdict(placed[k].georef), sort_keys=True)}",
+                            moved[k])
                   for k in touching[name]]
         doc = store.load_tile(name) if store is not None else None
         if doc is None or doc.get("inputs") != inputs_hash(name, inputs, tile_m):

@@ -95,3 +95,51 @@ def test_register_writes_a_config_that_exports_the_later_survey_onto_the_earlier
 
     assert gap_m(tmp_path / "b.gpkg") > 0.5          # each by its own GPS: every pillar twice, metres apart
     assert gap_m(tmp_path / "b2.gpkg") < 0.05        # registered: on top of each other
+
+
+def _bent(trajectory, deg):
+    """The trajectory turned by `deg` about its middle pose from the middle on: a drift a rigid placement cannot undo."""
+    from dataclasses import replace
+
+    k = len(trajectory) // 2
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    xyz, rpy = trajectory.xyz_m.copy(), trajectory.rpy_rad.copy()
+    d = xyz[k:, :2] - xyz[k, :2]
+    xyz[k:, 0] = xyz[k, 0] + c * d[:, 0] - s * d[:, 1]
+    xyz[k:, 1] = xyz[k, 1] + s * d[:, 0] + c * d[:, 1]
+    rpy[k:, 2] += np.deg2rad(deg)
+    return replace(trajectory, xyz_m=xyz, rpy_rad=rpy)
+
+
+def _misplaced_m(reg, ta, tb, ga):
+    """How far the registration puts the later survey's keyframes from where they truly are on the earlier map."""
+    from navgis.geometry.georef import local_to_projected, lonlat_to_local
+
+    true_xy, _ = tb.trajectory.interpolate(reg.keyframes_ns)
+    on_a = lonlat_to_local(local_to_lonlat(true_xy[:, :2], tb.georef), ta.georef)   # A's local frame is its truth's
+    return np.hypot(*(reg.keyframes_map[:, :2] - local_to_projected(on_a, ga)).T)
+
+
+def test_a_drifted_survey_is_bent_onto_the_earlier_map(drives):
+    from navgis.process.register import bent_trajectory
+
+    (sa, ta, ra), (sb, tb, rb) = drives
+    bent = _bent(rb.trajectory, 3.0)                 # 3 degrees of drift halfway: 1 m at the far end
+    reg = register((sa, ra.trajectory, ra.georef), (sb, bent, rb.georef))
+    err = _misplaced_m(reg, ta, tb, ra.georef)
+    assert reg.bent_m > 0.3 and reg.pieces[0] >= 2
+    # (a rigid placement leaves p90 0.82 m; the kink itself, smoothed over a 15 m piece, is the worst: 0.11 m)
+    assert np.percentile(err, 90) < 0.06 and np.median(err) < 0.02 and err.max() < 0.15
+    # and the trajectory it gives is where the car was (against the truth, in the fitted placement)
+    g = fit_control_points(list(reg.control_points), rb.georef)
+    tr = bent_trajectory(reg, bent, g)
+    straight = register((sa, ra.trajectory, ra.georef), (sb, rb.trajectory, rb.georef))
+    assert np.median(_misplaced_m(straight, ta, tb, ra.georef)) < 0.04 and straight.bent_m < 0.1
+    assert len(tr) == len(bent) and "bent onto" in tr.source
+    from navgis.geometry.georef import lonlat_to_local
+
+    true_xy, _ = tb.trajectory.interpolate(tr.stamp_ns)
+    truth = local_to_lonlat(lonlat_to_local(local_to_lonlat(true_xy[:, :2], tb.georef), ta.georef), ra.georef)
+    est = local_to_lonlat(tr.xyz_m[:, :2], g)
+    d = GEOD.inv(est[:, 0], est[:, 1], truth[:, 0], truth[:, 1])[2]
+    assert np.percentile(d, 90) < 0.06 and np.median(d) < 0.03

@@ -23,7 +23,7 @@ from ..errors import FormatError
 from ..export.atomic import atomic_path, atomic_write_text
 from ..model import Georeference, MapLayers, Obstacle, Trajectory
 
-STORE_FORMAT = "navgis-campus-store/1"
+STORE_FORMAT = "navgis-campus-store/2"
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +32,7 @@ class StoredRun:
 
     survey_hash: str
     trajectory: Trajectory
-    layers: MapLayers             # its own hand edits applied, in its local frame
+    layers: MapLayers             # in its local frame (its own hand edits are applied where the campus places it)
     own_georef: Georeference      # where its own GPS (or its own control points) put it
     config: dict[str, Any]        # the configuration it ran with (JSON)
     start_ns: int

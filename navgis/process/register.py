@@ -34,7 +34,7 @@ CONTROL_POINTS = 24
 REGISTER_RANGE_M = 30.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Registration:
     shift_m: tuple[float, float]       # what moved the later survey, on the earlier one's map (east, north)
     turn_deg: float
@@ -42,16 +42,23 @@ class Registration:
     overlap: float
     points: int
     control_points: tuple[ControlPointConfig, ...]   # the later survey's local points, and where they belong
+    keyframes_ns: np.ndarray | None = None   # the later survey's keyframes: when,
+    keyframes_local: np.ndarray | None = None   # where its own trajectory has them (x, y, yaw),
+    keyframes_map: np.ndarray | None = None     # and where they belong on the earlier map, piece by piece
+    map_crs: str = ""
+    pieces: tuple[int, int] = (0, 0)            # pieces anchored on the earlier map, of all
+    bent_m: float = 0.0                         # the most a keyframe moved from the rigid placement
 
 
-def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings) -> tuple[list[np.ndarray], np.ndarray]:
-    """Scans every KEY_SPACING_M of path: their points in base_link and their poses (x, y, yaw, local)."""
+def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings
+               ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Scans every KEY_SPACING_M of path: their points in base_link, their poses (x, y, yaw, local), stamps."""
     scans, mount = survey.horizontal, survey.rig.horizontal
     if scans is None or mount is None or len(trajectory) < 2:
         raise InputError(f"{survey.provenance.get('source', 'survey')}: no horizontal laser to register by")
     xyz, rpy = trajectory.interpolate(scans.stamp_ns)
     inside = (scans.stamp_ns >= trajectory.stamp_ns[0]) & (scans.stamp_ns <= trajectory.stamp_ns[-1])
-    pts, poses, last = [], [], None
+    pts, poses, stamps, last = [], [], [], None
     for i in np.nonzero(inside)[0]:
         p = np.array([xyz[i, 0], xyz[i, 1], rpy[i, 2]])
         if last is not None and math.hypot(p[0] - last[0], p[1] - last[1]) < KEY_SPACING_M:
@@ -60,8 +67,9 @@ def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings) -> t
         if len(q):
             pts.append(q)
             poses.append(p)
+            stamps.append(int(scans.stamp_ns[i]))
             last = p
-    return pts, np.asarray(poses)
+    return pts, np.asarray(poses), np.asarray(stamps, dtype=np.int64)
 
 
 def _world(pts: list[np.ndarray], poses: np.ndarray) -> np.ndarray:
@@ -88,8 +96,8 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
     (sa, ta, ga), (sb, tb, gb) = ref, other
     crs = ga.projected_crs
-    pts_a, poses_a = _keyframes(sa, ta, ms)
-    pts_b, poses_b = _keyframes(sb, tb, ms)
+    pts_a, poses_a, _ = _keyframes(sa, ta, ms)
+    pts_b, poses_b, stamps_b = _keyframes(sb, tb, ms)
     # the earlier survey's map, in its projected CRS (poses: position and heading on the map)
     grid = _map_of(sa, pts_a, poses_a, ga, ms, window_m)
     # the later survey's points on the same map, as one rigid scan about their centroid: only those its
@@ -97,7 +105,8 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     # metres ahead, at places later beams pass over, and where a drive the other way never looks.
     own = _map_of(sb, pts_b, poses_b, gb, ms, 0.0)
     wb = _to_map(_world(pts_b, poses_b), gb, gb.projected_crs)
-    pb = _to_map(_world(pts_b, poses_b), gb, crs)[_on_walls(own, wb)]
+    walls = _on_walls(own, wb)
+    pb = _to_map(_world(pts_b, poses_b), gb, crs)[walls]
     pivot = pb.mean(axis=0)
     rel = pb - pivot
     coarse, fine = voxel_filter(rel, SEARCH_VOXEL_M), voxel_filter(rel, MATCH_VOXEL_M)
@@ -121,17 +130,53 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
         raise InputError(f"{source}: not found on {sa.provenance.get('source', 'the earlier survey')}'s map "
                          f"(overlap {overlap:.0%}, {hit:.0%} of it on walls; expected {MIN_OVERLAP:.0%} and "
                          f"{MIN_HIT:.0%}): do they cover the same place, within {window_m:g} m of where their GPS puts them?")
+    # the keyframes on the map as the rigid placement puts them, then bent piece by piece (register_piecewise)
+    from .register_piecewise import refine
+
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    # control points: the later survey's keyframe positions, moved as its points were
+    at = _to_map(poses_b[:, :2], gb, crs) - pivot
+    rigid = np.column_stack([pose[0] + c * at[:, 0] - s * at[:, 1], pose[1] + s * at[:, 0] + c * at[:, 1],
+                             poses_b[:, 2] + math.radians(gb.gamma_deg) + pose[2]])
+    split = np.cumsum([len(q) for q in pts_b])[:-1]
+    scans = [q[m] for q, m in zip(pts_b, np.split(walls, split))]
+    bent = refine(grid, scans, rigid, lambda rel, p: _landed(grid, rel, p))
+    # control points: the later survey's keyframe positions, and where they belong on the earlier map
     pick = np.linspace(0, len(poses_b) - 1, min(CONTROL_POINTS, len(poses_b))).astype(int)
-    at = _to_map(poses_b[pick, :2], gb, crs) - pivot
-    moved = np.column_stack([pose[0] + c * at[:, 0] - s * at[:, 1], pose[1] + s * at[:, 0] + c * at[:, 1]])
-    lon, lat = to_wgs84(crs).transform(moved[:, 0], moved[:, 1])
+    lon, lat = to_wgs84(crs).transform(bent.poses[pick, 0], bent.poses[pick, 1])
     cps = tuple(ControlPointConfig(name=f"registered {k + 1}", x_m=float(poses_b[i, 0]), y_m=float(poses_b[i, 1]),
                                    lon_deg=float(lo_), lat_deg=float(la_))
                 for k, (i, lo_, la_) in enumerate(zip(pick, lon, lat)))
     return Registration((float(pose[0] - pivot[0]), float(pose[1] - pivot[1])), math.degrees(pose[2]), hit, overlap,
-                        len(fine), cps)
+                        len(fine), cps, stamps_b, poses_b, bent.poses, crs, (bent.anchored, bent.pieces), bent.moved_m)
+
+
+def bent_trajectory(reg: Registration, trajectory: Trajectory, g: Georeference) -> Trajectory:
+    """The later survey's trajectory as the piecewise registration puts it, in its local frame under
+    placement `g` (its control points' fit): each pose moved as its neighbouring keyframes were."""
+    from dataclasses import replace
+
+    from ..geometry.georef import lonlat_to_local, to_wgs84
+
+    assert reg.keyframes_map is not None and reg.keyframes_local is not None and reg.keyframes_ns is not None
+    lon, lat = to_wgs84(reg.map_crs).transform(reg.keyframes_map[:, 0], reg.keyframes_map[:, 1])
+    xy = lonlat_to_local(np.column_stack([lon, lat]), g)
+    target = np.column_stack([xy, reg.keyframes_map[:, 2] - math.radians(g.gamma_deg)])
+    # each keyframe's correction, as the rigid transform from its own pose to its target, then interpolated
+    own = reg.keyframes_local
+    dth = np.unwrap(target[:, 2] - own[:, 2])
+    c, s = np.cos(dth), np.sin(dth)
+    tx = target[:, 0] - (c * own[:, 0] - s * own[:, 1])
+    ty = target[:, 1] - (s * own[:, 0] + c * own[:, 1])
+    t = trajectory.stamp_ns.astype(np.float64)
+    k = reg.keyframes_ns.astype(np.float64)
+    a, bx, by = np.interp(t, k, dth), np.interp(t, k, tx), np.interp(t, k, ty)
+    x, y = trajectory.xyz_m[:, 0], trajectory.xyz_m[:, 1]
+    xyz = trajectory.xyz_m.copy()
+    xyz[:, 0] = np.cos(a) * x - np.sin(a) * y + bx
+    xyz[:, 1] = np.sin(a) * x + np.cos(a) * y + by
+    rpy = trajectory.rpy_rad.copy()
+    rpy[:, 2] = rpy[:, 2] + a
+    return replace(trajectory, xyz_m=xyz, rpy_rad=rpy, source=f"{trajectory.source}; bent onto another survey's map")
 
 
 def _map_of(survey: Survey, pts: list[np.ndarray], poses: np.ndarray, g: Georeference, ms: MatcherSettings,

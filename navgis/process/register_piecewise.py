@@ -1,0 +1,127 @@
+"""A registered survey bent onto the earlier map where its own trajectory drifted: the rigid placement
+(register.py) is refined piece by piece, then made one path again by a pose graph.
+
+The later survey's keyframes are cut into pieces of SEGMENT_M of path. Each piece, as one rigid scan,
+is searched for in the earlier map near where the rigid placement put it; a piece that lands on the
+earlier map's walls (the same test as the whole survey's) anchors its keyframes there. A pose graph
+over all keyframes then joins the anchors with the survey's own relative motion (robust: a place
+where its own trajectory jumped may break, a piece matched wrongly is outvoted). Pieces that did
+not land (ground the earlier survey never saw) follow their neighbours.
+
+Solved with scipy's least_squares (trust region, soft-L1 loss) on a sparse Jacobian: the graph is a
+chain with unary anchors, a few thousand variables for an hour of driving.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+
+from .scanmatch.matcher import Mapper, voxel_filter
+
+SEGMENT_M = 10.0
+SEGMENT_WINDOW_M = 3.0
+SEGMENT_WINDOW_DEG = 3.0
+ANCHOR_SIGMA = (0.05, 0.05, math.radians(0.5))     # a piece's place on the earlier map
+STEP_SIGMA_M, STEP_SIGMA_RAD = 0.01, math.radians(0.2)   # the survey's own motion between keyframes, per step
+MIN_SEGMENT_HIT = 0.5
+
+
+@dataclass(frozen=True)
+class Piecewise:
+    poses: np.ndarray          # (n, 3) keyframe poses on the earlier map, refined
+    anchored: int              # pieces that landed on the earlier map's walls
+    pieces: int
+    moved_m: float             # the most the refinement moved a keyframe from the rigid placement
+
+
+def _se2(p: np.ndarray) -> tuple[float, float, float, float]:
+    return math.cos(p[2]), math.sin(p[2]), p[0], p[1]
+
+
+def _apply(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    c, s, x, y = _se2(pose)
+    return np.column_stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]])
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """b in a's frame, for arrays of poses (n, 3)."""
+    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
+    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, np.angle(np.exp(1j * (b[:, 2] - a[:, 2])))])
+
+
+def refine(grid: Mapper, scans: list[np.ndarray], rigid: np.ndarray, landed) -> Piecewise:  # noqa: ANN001 - register._landed
+    """`scans`: each keyframe's wall points in base_link; `rigid`: the keyframes' poses on the map by the
+    rigid registration; `landed(points_on_map_frame_rel, pose)` -> (hit, overlap) as register uses it."""
+    n = len(rigid)
+    step = np.hypot(*np.diff(rigid[:, :2], axis=0).T) if n > 1 else np.zeros(0)
+    along = np.concatenate([[0.0], np.cumsum(step)])
+    piece = np.floor(along / SEGMENT_M).astype(int)
+    level = grid.levels[1] if len(grid.levels) > 1 else grid.levels[0]
+    targets = np.full((n, 3), np.nan)
+    anchored = 0
+    for s in range(int(piece.max()) + 1 if n else 0):
+        idx = np.flatnonzero(piece == s)
+        world = [_apply(rigid[i], scans[i]) for i in idx if len(scans[i])]
+        if not world:
+            continue
+        pts = np.concatenate(world)
+        centre = pts.mean(axis=0)
+        rel = voxel_filter(pts - centre, 0.05)
+        if len(rel) < 50:
+            continue
+        l0 = grid.levels[0]   # coarse first over the whole window (a piece after a jump may be metres off), then finer
+        x, y, th = grid.k.correlative_search(l0.prob, l0.ox, l0.oy, l0.res, rel, float(centre[0]), float(centre[1]), 0.0,
+                                             SEGMENT_WINDOW_M, l0.res, math.radians(SEGMENT_WINDOW_DEG),
+                                             math.radians(0.5))[:3]
+        x, y, th = grid.k.correlative_search(level.prob, level.ox, level.oy, level.res, rel, x, y, th, l0.res,
+                                             level.res / 2, math.radians(0.5), math.radians(0.1))[:3]
+        pose, H, _ = grid.match(rel, np.array([x, y, th]))
+        hit, overlap = landed(rel, pose)
+        if hit < MIN_SEGMENT_HIT or overlap < 0.3 or not np.all(np.isfinite(H)) or np.linalg.eigvalsh(H)[0] <= 0:
+            continue
+        # the piece's correction: about its centre, turned by pose[2] and moved to pose[:2]
+        c, sn = math.cos(pose[2]), math.sin(pose[2])
+        d = rigid[idx, :2] - centre
+        targets[idx, 0] = pose[0] + c * d[:, 0] - sn * d[:, 1]
+        targets[idx, 1] = pose[1] + sn * d[:, 0] + c * d[:, 1]
+        targets[idx, 2] = rigid[idx, 2] + pose[2]
+        anchored += 1
+    pieces = int(piece.max()) + 1 if n else 0
+    if anchored == 0 or n < 2:
+        return Piecewise(rigid.copy(), anchored, pieces, 0.0)
+    poses = _solve(rigid, targets)
+    return Piecewise(poses, anchored, pieces, float(np.max(np.hypot(*(poses[:, :2] - rigid[:, :2]).T))))
+
+
+def _solve(rigid: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    n = len(rigid)
+    meas = _relative(rigid[:-1], rigid[1:])
+    dist = np.hypot(meas[:, 0], meas[:, 1])
+    sig_step = np.column_stack([STEP_SIGMA_M * (1 + dist), STEP_SIGMA_M * (1 + dist), STEP_SIGMA_RAD * (1 + dist)])
+    has = np.flatnonzero(np.isfinite(targets[:, 0]))
+    sig_anchor = np.asarray(ANCHOR_SIGMA)
+
+    def residuals(v: np.ndarray) -> np.ndarray:
+        p = v.reshape(n, 3)
+        r_step = (_relative(p[:-1], p[1:]) - meas)
+        r_step[:, 2] = np.angle(np.exp(1j * r_step[:, 2]))
+        r_anchor = p[has] - targets[has]
+        r_anchor[:, 2] = np.angle(np.exp(1j * r_anchor[:, 2]))
+        return np.concatenate([(r_step / sig_step).ravel(), (r_anchor / sig_anchor).ravel()])
+
+    # each step residual touches two keyframes, each anchor one: a chain's sparsity
+    rows = 3 * (n - 1) + 3 * len(has)
+    sparsity = lil_matrix((rows, 3 * n), dtype=np.int8)
+    for k in range(n - 1):
+        sparsity[3 * k:3 * k + 3, 3 * k:3 * k + 6] = 1
+    for j, i in enumerate(has):
+        sparsity[3 * (n - 1) + 3 * j:3 * (n - 1) + 3 * j + 3, 3 * i:3 * i + 3] = 1
+    fit = least_squares(residuals, rigid.ravel(), jac_sparsity=sparsity, loss="soft_l1", f_scale=2.0, x_scale="jac",
+                        max_nfev=50)
+    return fit.x.reshape(n, 3)
