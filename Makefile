@@ -32,6 +32,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/eval_random_scenes.py --readme
 	$(BIN)/python tests/benchmarks/eval_ground_follow.py
 	$(BIN)/python tests/benchmarks/eval_register.py
+	$(BIN)/python tests/benchmarks/eval_campus.py
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py
 
 system:

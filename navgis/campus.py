@@ -286,13 +286,28 @@ def _overlap(p: PlacedSurvey, run: StoredRun) -> float:
 
 
 def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[float, float]]:
-    """The registered surveys (and the reference) moved together by the mean of what each one's GPS
-    says of where it is: independent receiver biases average out over many drives."""
+    """Each group of surveys registered together moved as one by the mean of what each one's GPS says of
+    where it is: independent receiver biases average out over many drives. Returns the first group's shift."""
+    out, first = list(placed), (0.0, 0.0)
+    for group in sorted({p.group for p in placed}):
+        joined = [k for k, p in enumerate(placed) if p.group == group]
+        if len(joined) < 2 or any(_hand_placed(placed[k]) for k in joined):
+            continue
+        shift = _gps_mean(placed, joined)
+        for k in joined:
+            g = placed[k].georef
+            out[k] = replace(placed[k], georef=replace(g, offset_e_m=g.offset_e_m + shift[0],
+                                                          offset_n_m=g.offset_n_m + shift[1],
+                                                          method=f"{g.method}; GPS of {len(joined)} surveys"))
+        if group == placed[0].group:
+            first = shift
+    return out, first
+
+
+def _gps_mean(placed: list[PlacedSurvey], joined: list[int]) -> tuple[float, float]:
+    """The mean, weighted by usable fixes, of how far each survey's own GPS puts it from where it is placed."""
     from .geometry.georef import local_to_projected
 
-    joined = [k for k, p in enumerate(placed) if p.group == 0]
-    if len(joined) < 2 or any(_hand_placed(placed[k]) for k in joined):
-        return placed, (0.0, 0.0)
     d, w = [], []
     for k in joined:
         p = placed[k]
@@ -300,13 +315,7 @@ def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[f
         d.append(np.mean(local_to_projected(xy, p.own_georef) - local_to_projected(xy, p.georef), axis=0))
         w.append(max(1, p.run.usable_fixes))
     shift = np.average(np.asarray(d), axis=0, weights=np.asarray(w, float))
-    out = list(placed)
-    for k in joined:
-        g = placed[k].georef
-        out[k] = replace(placed[k], georef=replace(g, offset_e_m=g.offset_e_m + float(shift[0]),
-                                                      offset_n_m=g.offset_n_m + float(shift[1]),
-                                                      method=f"{g.method}; campus GPS over {len(joined)} surveys"))
-    return out, (float(shift[0]), float(shift[1]))
+    return float(shift[0]), float(shift[1])
 
 
 def _hand_placed(p: PlacedSurvey) -> bool:

@@ -5,10 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def spread(values, fmt: str = ".3f", absolute: bool = False) -> str:  # noqa: ANN001
-    """'median / p90 / worst' of `values` ('-' for none); `absolute` for signed errors."""
+def spread(values, fmt: str = ".3f", absolute: bool = False, higher_better: bool = False) -> str:  # noqa: ANN001
+    """'median / p90 / worst' of `values` ('-' for none); `absolute` for signed errors; `higher_better`
+    for scores such as recall, whose 90th-percentile case and worst are the low ones (p10, minimum)."""
     if len(values) == 0:
         return "-"
     a = np.asarray(values, dtype=float)
     a = np.abs(a) if absolute else a
+    if higher_better:
+        return f"{np.median(a):{fmt}} / {np.percentile(a, 10):{fmt}} / {a.min():{fmt}}"
     return f"{np.median(a):{fmt}} / {np.percentile(a, 90):{fmt}} / {a.max():{fmt}}"
