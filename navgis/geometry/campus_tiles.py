@@ -24,7 +24,7 @@ from .fuse import Change, Fused, fuse, observed_area
 from .raster import as_multipolygon
 
 MARGIN_M = 3.0          # each tile is fused with this much of its neighbours, then cut to its square
-FUSION_VERSION = 2      # part of every tile's inputs: a change to the fusion rules rebuilds every tile
+FUSION_VERSION = 3      # part of every tile's inputs: a change to the fusion rules rebuilds every tile
 ROUND_M = 0.001
 
 

@@ -1,10 +1,11 @@
 """Several surveys' layers, already in one frame, fused into one map where the newest observation decides.
 
 Surveys come oldest first. Each one's observed area is its laser coverage with its obstacles. An
-obstacle survives where no newer survey looked: the part of it a newer survey observed is that
-survey's to say, and if the newer survey saw an obstacle there it is drawn from the newer one (once),
-if it saw ground the obstacle is gone. What is left of an older obstacle beside a newer one is the
-same object seen from another side, so it is merged into it instead of being drawn again.
+older obstacle beside a newer one is the same object: it is drawn from the newer survey, with what
+of it no newer survey looked at merged in (the same object seen from another side), so it is drawn
+once. An older obstacle whose place a newer survey saw (most of it, and around it) with nothing
+there is gone. Any other older obstacle is kept whole, with the date of the survey that saw it:
+a newer survey's glimpse of part of it does not cut it in pieces.
 
 Changes are found between each survey and the one before it that observed the same place: an
 obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
@@ -68,7 +69,7 @@ def fuse(surveys: Sequence[MapLayers], groups: Sequence[int] | None = None) -> F
     for i in range(len(surveys) - 1, -1, -1):
         newer[i] = acc
         acc = shapely.union(acc, observed[i])
-    obstacles, seen = _fused_obstacles(surveys, newer)
+    obstacles, seen = _fused_obstacles(surveys, newer, observed)
     blocked = shapely.union_all([o.polygon for o in obstacles])
     navigable = shapely.union_all([shapely.difference(s.navigable, newer[i]) for i, s in enumerate(surveys)])
     coverage = shapely.union_all([s.coverage for s in surveys])
@@ -79,9 +80,12 @@ def fuse(surveys: Sequence[MapLayers], groups: Sequence[int] | None = None) -> F
     return Fused(layers, tuple(seen), tuple(changes(surveys, observed, groups)))
 
 
-def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]) -> tuple[list[Obstacle], list[int]]:
-    """Newest survey's obstacles as they are; each older one's leftovers outside what newer surveys
-    observed, merged into a newer obstacle they touch or kept with their own survey."""
+def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry], observed: list[MultiPolygon]
+                     ) -> tuple[list[Obstacle], list[int]]:
+    """Newest survey's obstacles as they are. Each older one, newest first: beside an obstacle already
+    drawn it is the same object (what of it no newer survey looked at is merged into that one); where a
+    newer survey saw its place (most of it and around it) and nothing there, it is gone; else it is kept
+    whole, with its own survey: a newer survey's glimpse of part of it does not cut it in pieces."""
     out = list(surveys[-1].obstacles)
     seen = [len(surveys) - 1] * len(out)
     for i in range(len(surveys) - 2, -1, -1):
@@ -89,18 +93,13 @@ def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]
         merged: dict[int, list[Polygon]] = {}
         added: list[Obstacle] = []
         for ob in surveys[i].obstacles:
-            piece = shapely.difference(ob.polygon, newer[i])
-            if not piece.is_empty:
-                piece = shapely.buffer(shapely.buffer(piece, -SLIVER_M, join_style="mitre"), SLIVER_M, join_style="mitre")
-                piece = shapely.intersection(piece, ob.polygon)
-            if piece.is_empty or piece.area < MIN_PIECE_M2:
-                continue
-            near = tree.query(piece, predicate="dwithin", distance=SAME_OBJECT_M) if tree is not None else []
+            near = tree.query(ob.polygon, predicate="dwithin", distance=SAME_OBJECT_M) if tree is not None else []
             if len(near):
-                merged.setdefault(int(min(near)), []).append(piece)
-            else:
-                for part in as_multipolygon(piece).geoms:
-                    added.append(Obstacle(part, ob.kind, ob.height_m, ob.point_count))
+                piece = _leftover(ob.polygon, newer[i])
+                if piece is not None:
+                    merged.setdefault(int(min(near)), []).append(piece)
+            elif not any(_seen(observed[j], ob.polygon) for j in range(i + 1, len(surveys))):
+                added.append(ob)
         for k, pieces in merged.items():
             o = out[k]
             whole = shapely.union_all([o.polygon] + pieces)
@@ -109,6 +108,15 @@ def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]
         out.extend(added)
         seen.extend([i] * len(added))
     return out, seen
+
+
+def _leftover(polygon: Polygon, looked: shapely.Geometry) -> shapely.Geometry | None:
+    """What of an older obstacle no newer survey looked at, without coverage-edge slivers (None: nothing)."""
+    piece = shapely.difference(polygon, looked)
+    if not piece.is_empty:
+        piece = shapely.buffer(shapely.buffer(piece, -SLIVER_M, join_style="mitre"), SLIVER_M, join_style="mitre")
+        piece = shapely.intersection(piece, polygon)
+    return None if piece.is_empty or piece.area < MIN_PIECE_M2 else piece
 
 
 def _seen(area: shapely.Geometry, polygon: Polygon) -> bool:
