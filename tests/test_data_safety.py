@@ -292,3 +292,21 @@ def test_a_cell_size_that_would_not_fit_in_memory_is_refused():
         load_config(None, ["polygons.cluster_cell_m=1e-4"])
     with pytest.raises(InputError, match="too large to hold"):
         Grid.covering(np.array([[0.0, 0.0], [600.0, 400.0]]), 1e-3)
+
+
+def test_what_a_killed_writer_left_beside_its_temporary_file_goes_too(tmp_path):
+    """kill -9 in the middle of a GeoPackage leaves SQLite's journal beside the temporary file: the next
+    write of that output removes both (the process is gone), and keeps a live writer's."""
+    from navgis.export.atomic import atomic_path
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = int(gone.stdout)
+    left = [tmp_path / f".m.{dead}.abc123.part.gpkg", tmp_path / f".m.{dead}.abc123.part.gpkg-journal",
+            tmp_path / f".m.{dead}.abc123.part.gpkg-wal"]
+    live = tmp_path / f".m.{os.getppid()}.xyz.part.gpkg-journal"
+    for p in left + [live]:
+        p.write_bytes(b"x")
+    with atomic_path(tmp_path / "m.gpkg") as tmp:
+        tmp.write_bytes(b"new")
+    assert (tmp_path / "m.gpkg").read_bytes() == b"new"
+    assert not any(p.exists() for p in left) and live.exists()

@@ -41,9 +41,13 @@ def atomic_path(target: Path, overwrite: bool = True) -> Iterator[Path]:
             kept = "; the previous file is kept" if target.exists() else ""
             raise OutputError(f"{target}: write failed: {err.strerror or err}{kept}") from None
     except BaseException:
-        with contextlib.suppress(OSError):
-            tmp_path.unlink()
+        for side in SIDECARS:
+            with contextlib.suppress(OSError):
+                Path(f"{tmp_path}{side}").unlink()
         raise
+
+
+SIDECARS = ("", "-journal", "-wal", "-shm", ".aux.xml")
 
 
 def _remove_stale_parts(folder: Path, target: Path) -> None:
@@ -51,7 +55,9 @@ def _remove_stale_parts(folder: Path, target: Path) -> None:
     process is gone are removed, so that they never pile up beside the user's files."""
     prefix, suffix = f".{target.stem}.", f".part{target.suffix}"
     try:
-        names = [n for n in os.listdir(folder) if n.startswith(prefix) and n.endswith(suffix)]
+        # with their writers' sidecars: SQLite's -journal/-wal/-shm beside a GeoPackage, GDAL's .aux.xml
+        names = [n for n in os.listdir(folder) if n.startswith(prefix) and suffix in n
+                 and n.split(suffix, 1)[1] in SIDECARS]
     except OSError:
         return
     for name in names:
