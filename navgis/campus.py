@@ -37,7 +37,7 @@ from .model import Georeference, MapLayers, Obstacle, Survey
 Progress = Callable[[str, float], None]
 # Colours of the surveys on a map (#rrggbb): distinct and readable on a basemap.
 SURVEY_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
-DEFAULT_TILE_M = 100.0
+DEFAULT_TILE_M = NavgisConfig().export.tile_m
 BEND_M = 0.05   # a survey the piecewise registration bends by more than this is mapped again along its bent path
 
 
@@ -74,7 +74,7 @@ class PlacedSurvey:
     @property
     def start(self) -> str:
         """ISO 8601 UTC to the second, or the recording's own clock when it is not a calendar."""
-        when = pipeline._calendar(self.start_ns)
+        when = pipeline.calendar(self.start_ns)
         return when.strftime("%Y-%m-%dT%H:%M:%SZ") if when is not None else f"t={self.start_ns * 1e-9:.0f} s"
 
     def moved_m(self) -> float:
@@ -93,7 +93,7 @@ class Campus:
     fused: Fused                        # in the campus frame
     georef: Georeference                # the campus frame: its UTM zone, from a kilometre corner
     tiles: tuple[dict, ...]             # the fused tiles, as stored
-    gps_shift_m: tuple[float, float]    # what the campus's GPS together moved every registered survey (east, north)
+    gps_shift_m: tuple[float, float]    # what the GPS of the reference's group moved each survey of it (east, north)
     warnings: tuple[str, ...] = ()
     processed: tuple[str, ...] = ()     # surveys run through the pipeline this time (the rest came from the store)
     rebuilt: tuple[str, ...] = ()       # tiles fused this time
@@ -145,22 +145,22 @@ def process_all(items: Sequence[SurveyInput], keys: Sequence[str], store: Campus
         if progress is not None:
             progress("surveys", done / len(items))
 
+    def named(k: int, job: Callable[[], StoredRun]) -> None:   # a survey's error names its recording
+        try:
+            finish(k, job())
+        except NavgisError as err:
+            raise type(err)(f"{items[k].path}: {err}") from None
+
     if jobs > 1 and len(on_disk) > 1:
         import multiprocessing as mp
 
         with ProcessPoolExecutor(min(jobs, len(on_disk)), mp_context=mp.get_context("spawn")) as pool:
             futures = {k: pool.submit(_process, items[k].path, items[k].config) for k in on_disk}
             for k, fut in futures.items():
-                try:
-                    finish(k, fut.result())
-                except NavgisError as err:
-                    raise type(err)(f"{items[k].path}: {err}") from None
+                named(k, fut.result)
     else:
         for k in on_disk:
-            try:
-                finish(k, _process(items[k].path, items[k].config))
-            except NavgisError as err:
-                raise type(err)(f"{items[k].path}: {err}") from None
+            named(k, lambda k=k: _process(items[k].path, items[k].config))
     for k in todo:
         if items[k].survey is not None:
             finish(k, stored_run(items[k].survey, items[k].config))
@@ -178,9 +178,8 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     runs, processed = process_all(items, keys, store, jobs, progress)
     state = None if (rebuild or store is None) else store.load_state()
     placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store)
-    frame = campus_frame(placed[0].georef) if state is None else Georeference(**state["frame"])
-    if state is not None and state.get("tile_m") != tile_m:
-        frame = campus_frame(placed[0].georef)
+    kept_frame = state is not None and state.get("tile_m") == tile_m
+    frame = Georeference(**state["frame"]) if kept_frame else campus_frame(placed[0].georef)
     docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
     fused = assemble(docs, [p.name for p in placed])
     if store is not None:
@@ -254,8 +253,9 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
     from .process.register import bent_trajectory, register
 
     run, tried = runs[k], []
-    for j, other in sorted(placed.items(), key=lambda kv: -_overlap(kv[1], run)):
-        if _overlap(other, run) <= 0:
+    overlaps = {j: _overlap(other, run) for j, other in placed.items()}
+    for j, other in sorted(placed.items(), key=lambda kv: -overlaps[kv[0]]):
+        if overlaps[j] <= 0:
             break
         try:
             reg = register((_survey(j, items, cache), other.run.trajectory, other.georef),
@@ -278,11 +278,8 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
 
 def _overlap(p: PlacedSurvey, run: StoredRun) -> float:
     """Area (m²) shared by the two surveys' coverage where their placements put them (convex hulls)."""
-    from .geometry.georef import geometry_to_lonlat, geometry_to_local
-
-    a = p.run.layers.coverage.convex_hull
-    b = geometry_to_local(geometry_to_lonlat(run.layers.coverage.convex_hull, run.own_georef), p.georef)
-    return float(shapely.intersection(a, b).area)
+    b = carried(run.layers.coverage.convex_hull, run.own_georef, p.georef)
+    return float(shapely.intersection(p.run.layers.coverage.convex_hull, b).area)
 
 
 def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[float, float]]:
@@ -324,18 +321,20 @@ def _hand_placed(p: PlacedSurvey) -> bool:
     return bool(g.get("control_points")) or g.get("method") == "manual"
 
 
-def in_frame(layers: MapLayers, g: Georeference, frame: Georeference) -> MapLayers:
-    """A survey's layers carried into another frame through the Earth (its local -> lon/lat -> `frame`)."""
+def carried(geom: shapely.Geometry, g: Georeference, frame: Georeference) -> shapely.Geometry:
+    """A geometry in the local frame of placement `g`, carried into `frame`'s through the Earth."""
     from .geometry.georef import geometry_to_lonlat, geometry_to_local
 
+    return geom if g == frame else geometry_to_local(geometry_to_lonlat(geom, g), frame)
+
+
+def in_frame(layers: MapLayers, g: Georeference, frame: Georeference) -> MapLayers:
+    """A survey's layers carried into another frame through the Earth (its local -> lon/lat -> `frame`)."""
     if g == frame:
         return layers
-
-    def move(geom):  # noqa: ANN001, ANN202 - any shapely geometry
-        return geometry_to_local(geometry_to_lonlat(geom, g), frame)
-
-    obstacles = tuple(Obstacle(move(o.polygon), o.kind, o.height_m, o.point_count) for o in layers.obstacles)
-    return MapLayers(obstacles, move(layers.navigable), move(layers.coverage), move(layers.unknown), layers.method)
+    obstacles = tuple(Obstacle(carried(o.polygon, g, frame), o.kind, o.height_m, o.point_count) for o in layers.obstacles)
+    return MapLayers(obstacles, *(carried(a, g, frame) for a in (layers.navigable, layers.coverage, layers.unknown)),
+                     layers.method)
 
 
 def _edited(p: PlacedSurvey) -> MapLayers:

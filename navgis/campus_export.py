@@ -15,9 +15,9 @@ from . import __version__, pipeline
 from .campus import Campus, change_dates, colour, duration_s, path_length_m
 from .config import NavgisConfig
 from .errors import InputError
-from .export.features import (CAMPUS_FIELDS, CAMPUS_ORDER, Feature, LayerSet, area_features, build_layer_set,
-                               obstacle_features)
-from .geometry.georef import geometry_to_lonlat, local_to_lonlat
+from .export.features import (CAMPUS_FIELDS, CAMPUS_ORDER, Feature, LayerSet, area_features, edit_features,
+                               lonlat_areas, obstacle_features)
+from .geometry.georef import local_to_lonlat
 from .model import GpsFixes, MapLayers, Trajectory
 
 _NO_PATH = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none")
@@ -47,9 +47,11 @@ def campus_layers(campus: Campus, config: NavgisConfig) -> tuple[MapLayers, list
     return replace(whole, obstacles=tuple(kept + drawn)), kept_about + [date] * len(drawn)
 
 
-def campus_layer_set(campus: Campus, config: NavgisConfig) -> LayerSet:
+def campus_layer_set(campus: Campus, config: NavgisConfig,
+                     edited: tuple[MapLayers, list[dict]] | None = None) -> LayerSet:
+    """`edited`: campus_layers' answer, when the caller has it already."""
     g, d = campus.georef, config.export.decimals
-    layers, about = campus_layers(campus, config)
+    layers, about = edited or campus_layers(campus, config)
     out: dict[str, tuple[Feature, ...]] = {
         "coverage": area_features("laser coverage", layers.coverage, g, d),
         "navigable": area_features("navigable", layers.navigable, g, d),
@@ -59,7 +61,7 @@ def campus_layer_set(campus: Campus, config: NavgisConfig) -> LayerSet:
     changes = []
     for n, c in enumerate(sorted(campus.fused.changes, key=lambda c: (c.after, c.change, -c.polygon.area))):
         before, after = change_dates(campus, c)
-        ll = as_lonlat(c.polygon, g, d)
+        ll = lonlat_areas(c.polygon, g, d)
         changes.append(Feature(ll, {"change": c.change, "kind": c.kind, "before": before, "after": after,
                                     "before_survey": campus.surveys[c.before].name,
                                     "after_survey": campus.surveys[c.after].name, "area_m2": round(c.polygon.area, 3)},
@@ -67,19 +69,9 @@ def campus_layer_set(campus: Campus, config: NavgisConfig) -> LayerSet:
     out["changes"] = tuple(changes)
     out["surveys"] = tuple(_survey_feature(campus, k, d) for k in range(len(campus.surveys))
                            if len(campus.surveys[k].run.trajectory) >= 2)
-    out["edits"] = build_layer_set(MapLayers((), MultiPolygon(), MultiPolygon()), _NO_PATH, GpsFixes.empty(), g, {}, d,
-                                   edits=tuple(config.edits.polygons)).layers["edits"]
+    out["edits"] = edit_features(tuple(config.edits.polygons), d)
     out["control_points"] = ()
     return LayerSet(out, g, _metadata(campus, config), CAMPUS_ORDER, CAMPUS_FIELDS)
-
-
-def as_lonlat(polygon, g, decimals: int):  # noqa: ANN001, ANN201 - shapely in and out
-    import shapely
-
-    from .geometry.raster import as_multipolygon
-
-    ll = shapely.transform(geometry_to_lonlat(polygon, g), lambda c: np.round(c, decimals))
-    return shapely.orient_polygons(as_multipolygon(ll))
 
 
 def _survey_feature(campus: Campus, k: int, decimals: int) -> Feature:
@@ -112,13 +104,12 @@ def _metadata(campus: Campus, config: NavgisConfig) -> dict[str, str]:
     }
 
 
-def _preview(campus: Campus, config: NavgisConfig, out: Path, overwrite: bool) -> Path:
-    """The fused map with every survey's path in its colour and the changes outlined."""
+def _preview(campus: Campus, config: NavgisConfig, layers: MapLayers, out: Path, overwrite: bool) -> Path:
+    """The fused map (`layers`, edited) with every survey's path in its colour and the changes outlined."""
     from .export.preview import MapPanel, write_panels
     from .geometry.georef import lonlat_to_local
 
     g = campus.georef
-    layers, _ = campus_layers(campus, config)
     paths = tuple((lonlat_to_local(local_to_lonlat(p.run.trajectory.xyz_m[:, :2], p.georef), g), colour(k),
                    f"{p.name} ({p.start[:10]})") for k, p in enumerate(campus.surveys) if len(p.run.trajectory))
     first, last = campus.surveys[0].start[:10], campus.surveys[-1].start[:10]
@@ -163,8 +154,7 @@ def tile_layer_sets(campus: Campus, config: NavgisConfig) -> list[tuple[str, tup
 
 def campus_stamp(campus: Campus) -> str | None:
     """When the newest survey ended (ISO 8601 UTC): the file's date, fixed by its inputs."""
-    end = pipeline._calendar(max(p.run.end_ns for p in campus.surveys))
-    return None if end is None else end.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+    return pipeline.iso_stamp(max(p.run.end_ns for p in campus.surveys))
 
 
 def export_campus(campus: Campus, config: NavgisConfig, outputs: list[Path], overwrite: bool = True,
@@ -178,7 +168,8 @@ def export_campus(campus: Campus, config: NavgisConfig, outputs: list[Path], ove
         if out.suffix.lower() not in CAMPUS_SUFFIXES:
             raise InputError(f"{out}: a map of several surveys is written as {', '.join(CAMPUS_SUFFIXES)}; "
                              f"{out.suffix!r} is made per survey for now (export each survey on its own for it)")
-    ls = campus_layer_set(campus, config)
+    edited = campus_layers(campus, config)   # once, for the layer set and the picture
+    ls = campus_layer_set(campus, config, edited)
     name = config.export.name
     written: list[Path] = []
     for k, out in enumerate(outputs):
@@ -188,7 +179,7 @@ def export_campus(campus: Campus, config: NavgisConfig, outputs: list[Path], ove
         elif suffix == ".kml":   # one file Google My Maps imports whole (the KMZ is for Google Earth)
             written.append(write_my_maps_kml(ls, out, name, overwrite)[0])
         elif suffix == ".png":
-            written.append(_preview(campus, config, out, overwrite))
+            written.append(_preview(campus, config, edited[0], out, overwrite))
         elif suffix == ".gpkg":
             written.append(write_gpkg(ls, out, overwrite, resolve_crs(config.export.crs, campus.georef),
                                       campus_stamp(campus), name, config.export.licence))

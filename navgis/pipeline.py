@@ -302,7 +302,7 @@ def layer_set(result: Result, survey: Survey) -> LayerSet:
         "config": json.dumps(result.config.model_dump(mode="json"), sort_keys=True),
     }
     t0, t1 = survey.time_span_ns()
-    start = _calendar(t0)
+    start = calendar(t0)
     if start is not None and t1 >= t0:
         meta["survey_start_utc"] = start.strftime("%Y-%m-%d %H:%M:%S")
         meta["survey_duration_s"] = f"{(t1 - t0) * 1e-9:.1f}"
@@ -335,7 +335,7 @@ def edited_layers(result: Result) -> MapLayers:
     return apply_edits(result.layers, list(result.config.edits.polygons), result.georef)
 
 
-def _calendar(t_ns: int):  # noqa: ANN202 - a datetime, imported here
+def calendar(t_ns: int):  # noqa: ANN201 - a datetime, imported here
     """A stamp as a UTC datetime (to the millisecond); None for a clock that is not a calendar
     (before 2000: a log's relative clock, from t = 0)."""
     from datetime import datetime, timezone
@@ -345,10 +345,15 @@ def _calendar(t_ns: int):  # noqa: ANN202 - a datetime, imported here
     return datetime.fromtimestamp(t_ns // 10**6 / 1e3, timezone.utc)
 
 
+def iso_stamp(t_ns: int) -> str | None:
+    """A stamp as ISO 8601 UTC to the millisecond; None for a clock that is not a calendar (a log from t = 0)."""
+    when = calendar(t_ns)
+    return None if when is None else when.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
 def survey_stamp(survey: Survey) -> str | None:
-    """When the survey ended, as ISO 8601 UTC; None for a clock that is not a calendar (a log from t = 0)."""
-    end = _calendar(survey.time_span_ns()[1])
-    return None if end is None else end.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+    """When the survey ended, as ISO 8601 UTC (None: its clock is not a calendar)."""
+    return iso_stamp(survey.time_span_ns()[1])
 
 
 def absolute_cloud(result: Result, survey: Survey) -> PointCloud:

@@ -184,3 +184,12 @@ def save_campus_project(path: str | Path, config_table: dict[str, Any], surveys:
     with atomic_path(p, overwrite) as tmp:
         tmp.write_text("# navgis campus project: its surveys, and the configuration they share\n" + text, encoding="utf-8")
     return p
+
+
+def add_campus_survey(project: Path, survey: Path, note: str = "") -> None:
+    """The project with `survey` appended (its store then processes it alone on the next build)."""
+    proj = load_campus_project(project)
+    if any(s.path.resolve() == Path(survey).resolve() for s in proj.surveys):
+        raise InputError(f"{survey} is in {project.name} already")
+    listed = list(proj.surveys) + [ProjectSurvey(Path(survey).resolve(), Path(survey).stem, proj.config, note)]
+    save_campus_project(project, proj.table or {}, listed)

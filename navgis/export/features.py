@@ -75,13 +75,17 @@ def _rounded(geom: shapely.Geometry, decimals: int) -> shapely.Geometry:
     return shapely.transform(geom, lambda c: np.round(c, decimals))
 
 
+def lonlat_areas(geom: shapely.Geometry, g: Georeference, decimals: int) -> MultiPolygon:
+    """Local polygons as rounded lon/lat, outer rings counter-clockwise. Rounding to ~1 cm can pinch a
+    ring; make_valid may then return a collection, of which the areal parts are kept (as_multipolygon
+    looks inside nested multipolygons too)."""
+    return shapely.orient_polygons(as_multipolygon(_rounded(geometry_to_lonlat(geom, g), decimals)))
+
+
 def area_features(name: str, geom: MultiPolygon, g: Georeference, decimals: int) -> tuple[Feature, ...]:
     if geom.is_empty:
         return ()
-    # Rounding to ~1 cm can pinch a ring; make_valid may then return a collection, of which the
-    # areal parts are kept (as_multipolygon looks inside nested multipolygons too).
-    ll = shapely.orient_polygons(as_multipolygon(_rounded(geometry_to_lonlat(geom, g), decimals)))
-    return (Feature(ll, {"area_m2": round(float(geom.area), 2)}, name),)
+    return (Feature(lonlat_areas(geom, g, decimals), {"area_m2": round(float(geom.area), 2)}, name),)
 
 
 def obstacle_features(obstacles: tuple, g: Georeference, decimals: int, extra: list[dict] | None = None
@@ -142,14 +146,18 @@ def build_layer_set(layers: MapLayers, trajectory: Trajectory, gps: GpsFixes, g:
                 {"name": p.name or f"control point {k + 1}", "x_m": p.x_m, "y_m": p.y_m, "residual_m": round(float(cres[k]), 3)},
                 p.name or f"control point {k + 1}")
         for k, p in enumerate(control_points))
-    # The edits as drawn (lon/lat), each with what it says the place is and why
+    out["edits"] = edit_features(edits, decimals)
+    return LayerSet(out, g, metadata)
+
+
+def edit_features(edits: tuple, decimals: int) -> tuple[Feature, ...]:
+    """The hand edits as drawn (lon/lat), each with what it says the place is and why."""
     from pyproj import Geod
 
     geod = Geod(ellps="WGS84")
-    out["edits"] = tuple(
+    return tuple(
         Feature(shapely.orient_polygons(Polygon(np.round(np.asarray(e.lonlat, dtype=np.float64), decimals))),
                 {"kind": e.kind, "reason": e.reason, "date": e.date,
                  "area_m2": round(abs(geod.polygon_area_perimeter(*np.asarray(e.lonlat, dtype=np.float64).T)[0]), 3)},
                 f"{e.kind} (edit {k + 1}{': ' + e.reason if e.reason else ''})")
         for k, e in enumerate(edits))
-    return LayerSet(out, g, metadata)

@@ -187,6 +187,17 @@ MAX_KMZ_BYTES = 3 * 1024 * 1024
 
 
 def kml_document(layer_set: LayerSet, name: str) -> bytes:
+    return _serialised(_document(layer_set, name))
+
+
+def _serialised(root: ET.Element) -> bytes:
+    buf = io.BytesIO()
+    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
+    return buf.getvalue()
+
+
+def _document(layer_set: LayerSet, name: str) -> ET.Element:
+    """The <kml> element of `layer_set`: its Document, description, record and a Folder per layer."""
     ET.register_namespace("", KML_NS)
     root = ET.Element("kml", xmlns=KML_NS)
     doc = _sub(root, "Document")
@@ -206,9 +217,7 @@ def kml_document(layer_set: LayerSet, name: str) -> bytes:
         _sub(folder, "name", LAYER_TITLES[layer])
         for f in feats:
             _placemark(folder, layer, f)
-    buf = io.BytesIO()
-    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
-    return buf.getvalue()
+    return root
 
 
 def document_description(meta: dict[str, str]) -> str:
@@ -243,9 +252,7 @@ def _master(name: str, parts: list[Path]) -> bytes:
         link = _sub(doc, "NetworkLink")
         _sub(link, "name", f"{name} (part {k + 1} of {len(parts)})")
         _sub(_sub(link, "Link"), "href", part.name)   # beside this file
-    buf = io.BytesIO()
-    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
-    return buf.getvalue()
+    return _serialised(root)
 
 
 def _kmz(data: bytes) -> bytes:
@@ -334,10 +341,8 @@ def _region(parent: ET.Element, bbox: tuple[float, float, float, float]) -> None
 
 def super_overlay_root(root: LayerSet, tiles: list[tuple[str, tuple[float, float, float, float]]], name: str) -> bytes:
     """doc.kml of a super-overlay: `root`'s layers, then a NetworkLink per tile loaded on its Region."""
-    doc = ET.fromstring(kml_document(root, name))
-    document = doc.find(f"{{{KML_NS}}}Document")
-    assert document is not None
-    folder = _sub(document, "Folder")
+    doc = _document(root, name)
+    folder = _sub(doc[0], "Folder")   # inside its Document
     _sub(folder, "name", f"Map tiles ({len(tiles)})")
     for tile, bbox in tiles:
         link = _sub(folder, "NetworkLink")
@@ -346,9 +351,7 @@ def super_overlay_root(root: LayerSet, tiles: list[tuple[str, tuple[float, float
         ln = _sub(link, "Link")
         _sub(ln, "href", f"tiles/{tile}.kml")
         _sub(ln, "viewRefreshMode", "onRegion")
-    buf = io.BytesIO()
-    ET.ElementTree(doc).write(buf, encoding="UTF-8", xml_declaration=True)
-    return buf.getvalue()
+    return _serialised(doc)
 
 
 def write_super_overlay(root: LayerSet, tiles: list[tuple[str, tuple[float, float, float, float], LayerSet]],

@@ -23,7 +23,7 @@ from .basemap_fetch import BasemapFetch
 from .settings_dialog import AppSettings, SettingsDialog
 from .capture_panel import CapturePanel
 from .calibration_panel import CalibrationPanel
-from .campus_panel import CampusPanel, add_to_project
+from .campus_panel import CampusPanel
 from .edits_panel import EditsPanel
 from .inspect_panel import InspectPanel
 from .map_view import MapView
@@ -312,8 +312,10 @@ class MainWindow(QMainWindow):
         """Add a recording to the open campus project and build again: only it is processed."""
         if self.campus_path is None:
             return
+        from ..project import add_campus_survey
+
         try:
-            add_to_project(self.campus_path, survey)
+            add_campus_survey(self.campus_path, survey)
         except NavgisError as err:
             self.show_error(str(err))
             return

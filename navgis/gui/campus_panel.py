@@ -94,14 +94,3 @@ class CampusPanel(QWidget):
         if path:
             self.add_requested.emit(Path(path))
 
-
-def add_to_project(project: Path, survey: Path, note: str = "") -> None:
-    """The project with `survey` appended (its store then processes it alone on the next build)."""
-    from ..errors import InputError
-    from ..project import ProjectSurvey, load_campus_project, save_campus_project
-
-    proj = load_campus_project(project)
-    if any(s.path.resolve() == Path(survey).resolve() for s in proj.surveys):
-        raise InputError(f"{survey} is in {project.name} already")
-    listed = list(proj.surveys) + [ProjectSurvey(Path(survey).resolve(), Path(survey).stem, proj.config, note)]
-    save_campus_project(project, proj.table or {}, listed)

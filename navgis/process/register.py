@@ -104,9 +104,9 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
     # own map confirms, as walls are. A laser tilted with the car on a ramp meets the ground a few
     # metres ahead, at places later beams pass over, and where a drive the other way never looks.
     own = _map_of(sb, pts_b, poses_b, gb, ms, 0.0)
-    wb = _to_map(_world(pts_b, poses_b), gb, gb.projected_crs)
-    walls = _on_walls(own, wb)
-    pb = _to_map(_world(pts_b, poses_b), gb, crs)[walls]
+    world = _world(pts_b, poses_b)
+    walls = _on_walls(own, _to_map(world, gb, gb.projected_crs))
+    pb = _to_map(world, gb, crs)[walls]
     pivot = pb.mean(axis=0)
     rel = pb - pivot
     coarse, fine = voxel_filter(rel, SEARCH_VOXEL_M), voxel_filter(rel, MATCH_VOXEL_M)
@@ -195,29 +195,30 @@ def _map_of(survey: Survey, pts: list[np.ndarray], poses: np.ndarray, g: Georefe
     return grid
 
 
+def _occupancy(grid: Mapper, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The finest level's occupancy at each point (NaN outside the grid)."""
+    level = grid.levels[-1]
+    j = np.floor((x - level.ox) / level.res).astype(int)
+    i = np.floor((y - level.oy) / level.res).astype(int)
+    inside = (i >= 0) & (j >= 0) & (i < level.prob.shape[0]) & (j < level.prob.shape[1])
+    out = np.full(len(x), np.nan)
+    out[inside] = level.prob[i[inside], j[inside]]
+    return out
+
+
 def _on_walls(grid: Mapper, xy: np.ndarray) -> np.ndarray:
     """Which points land where the grid's finest level says occupied."""
-    level = grid.levels[-1]
-    j = np.floor((xy[:, 0] - level.ox) / level.res).astype(int)
-    i = np.floor((xy[:, 1] - level.oy) / level.res).astype(int)
-    inside = (i >= 0) & (j >= 0) & (i < level.prob.shape[0]) & (j < level.prob.shape[1])
-    out = np.zeros(len(xy), dtype=bool)
-    out[inside] = level.prob[i[inside], j[inside]] > 0.6
-    return out
+    return np.nan_to_num(_occupancy(grid, xy[:, 0], xy[:, 1]), nan=0.0) > 0.6
 
 
 def _landed(grid: Mapper, pts: np.ndarray, pose: np.ndarray) -> tuple[float, float]:
     """(share of the points inside the map that land on its walls, share of the points inside it)."""
-    level = grid.levels[-1]
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    wx, wy = pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]
-    j = np.floor((wx - level.ox) / level.res).astype(int)
-    i = np.floor((wy - level.oy) / level.res).astype(int)
-    inside = (i >= 0) & (j >= 0) & (i < level.prob.shape[0]) & (j < level.prob.shape[1])
+    p = _occupancy(grid, pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1])
+    inside = np.isfinite(p)
     if not inside.any():
         return 0.0, 0.0
-    known = level.prob[i[inside], j[inside]] != 0.5
+    known = p[inside] != 0.5
     if not known.any():
         return 0.0, 0.0
-    hit = float(np.mean(level.prob[i[inside], j[inside]][known] > 0.6))
-    return hit, float(np.mean(inside) * np.mean(known))
+    return float(np.mean(p[inside][known] > 0.6)), float(np.mean(inside) * np.mean(known))
