@@ -30,6 +30,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/bench_terrain.py
 	$(BIN)/python tests/benchmarks/eval_calibration.py
 	$(BIN)/python tests/benchmarks/eval_random_scenes.py --readme
+	$(BIN)/python tests/benchmarks/eval_random_localisation.py --readme
 	$(BIN)/python tests/benchmarks/eval_ground_follow.py
 	$(BIN)/python tests/benchmarks/eval_register.py
 	$(BIN)/python tests/benchmarks/eval_campus.py

@@ -64,6 +64,14 @@ class LocalisationConfig(_Section):
                                                        "4.9 -> 4.0 cm).")
     fill_surfaces: bool = Field(True, description="Scan matching: mark the map's cells between neighbouring returns on one "
                                                   "surface, so that a far wall is a line, not dots 10-20 cm apart.")
+    odometry_distance_error: float | None = Field(
+        None, ge=0, le=1,
+        description="Scan matching with odometry: how far the odometry's distance can be off, per metre. Over every "
+                    "10 s the matched track's progress is held within this (plus 5 cm) of the odometry's, so that a "
+                    "match a moving ground line or a person walking ahead holds back cannot leave good wheels behind "
+                    "(16 random patches, ATE p90 105 -> 37 cm). Unset: 0.02 for the rig's own speed and steering "
+                    "odometry, not held for another robot's pose odometry (the CARMEN robots' is off by 6-9 % over "
+                    "10 s); 0: never held.")
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
                                                           "with the inclined laser's relief of the whole survey, where many "
                                                           "level beams ended on the ground (ramp scene: 30 -> 8 cm); "

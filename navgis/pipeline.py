@@ -81,20 +81,38 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
                              "to dead-reckon from: there is no way to place its scans")
         warn("localisation: the survey has no horizontal laser scans: localised by dead reckoning from the wheel odometry")
         return odometry
-    from .process.scanmatch.matcher import GroundInputs, MatcherSettings
+    from .process.scanmatch.matcher import GroundInputs
     from .process.scanmatch.offline import OfflineSettings, localise_offline
 
-    settings = OfflineSettings(
-        matcher=MatcherSettings(prior_weight=loc.prior_weight if odometry is not None else 0.0,
-                                update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
-                                confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,
-                                fill_chord_m=MatcherSettings.fill_chord_m if loc.fill_surfaces else 0.0),
-        loop_closure=loc.loop_closure, use_gps=loc.gps_priors, ground_passes=loc.ground_passes)
+    settings = OfflineSettings(matcher=matcher_settings(survey, config, odometry is not None),
+                               loop_closure=loc.loop_closure, use_gps=loc.gps_priors, ground_passes=loc.ground_passes)
     ground = None
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
         ground = GroundInputs(survey.inclined, survey.rig.inclined)
     gps = _gps_on_plane(survey, config) if loc.gps_priors else None
-    return localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress).trajectory
+    result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
+    if result.report.get("odometry_released"):
+        warn(f"localisation: the match disagreed with the odometry's distance on "
+             f"{100 * result.report['odometry_held_share']:.0f} % of the scans, so it was left free of it: the "
+             "odometry's scale is likely off (`navgis calibrate` measures it), or set "
+             "localisation.odometry_distance_error")
+    return result.trajectory
+
+
+def matcher_settings(survey: Survey, config: NavgisConfig, with_odometry: bool):  # noqa: ANN201 - MatcherSettings
+    """The scan matcher's settings from the config's localisation section, for this survey."""
+    from .process.scanmatch.matcher import MatcherSettings
+
+    loc = config.localisation
+    # the rig's own wheels are the car's (1-2 % on distance); another robot's pose odometry is unknown
+    distance_error = loc.odometry_distance_error
+    if distance_error is None:
+        distance_error = MatcherSettings.leash_per_m if survey.odometry is not None else 0.0
+    return MatcherSettings(prior_weight=loc.prior_weight if with_odometry else 0.0,
+                           leash=distance_error > 0, leash_per_m=distance_error or MatcherSettings.leash_per_m,
+                           update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
+                           confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,
+                           fill_chord_m=MatcherSettings.fill_chord_m if loc.fill_surfaces else 0.0)
 
 
 def _gps_on_plane(survey: Survey, config: NavgisConfig):

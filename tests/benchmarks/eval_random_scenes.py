@@ -22,6 +22,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from distributions import readme_block  # noqa: E402
 
 # score, better when (higher / lower), the goal at the 90th percentile
 GOALS = {"obstacle recall": ("higher", 0.95), "obstacle area in navigable": ("lower", 0.01),
@@ -127,12 +130,8 @@ def main() -> None:
     print(text)
     if a.readme:
         plot(runs, REPO / "resources" / "random-scenes.png")
-        readme = REPO / "README.md"
-        s = readme.read_text()
-        start, end = "<!-- random-scenes -->", "<!-- /random-scenes -->"
-        block = f"{start}\n{text}\n\n![terrain scores over random patches](resources/random-scenes.png)\n{end}"
-        s = s[:s.index(start)] + block + s[s.index(end) + len(end):] if start in s else s + "\n" + block + "\n"
-        readme.write_text(s)
+        readme_block(REPO / "README.md", "random-scenes",
+                     f"{text}\n\n![terrain scores over random patches](resources/random-scenes.png)")
 
 
 if __name__ == "__main__":

@@ -326,3 +326,55 @@ def voxel_first(pts, cell, stamp, half, scan_id):  # pragma: no cover - numba
             keep[m] = k
             m += 1
     return keep[:m]
+
+
+@numba.njit(cache=True)
+def mark_moved(old, mx, my, ma, rp, a0, inc, sx, sy, margin, per_m, grid, half, cell, stamp_id):  # pragma: no cover
+    """Mark (3x3 cells of `grid`, in the car's frame, with `stamp_id`) the returns of an older scan
+    that this scan saw through: `old` (its returns in its own car frame) carried to this car frame,
+    which sits at (mx, my, ma) in the older one, and compared with this scan's planar ranges `rp`
+    (NaN: no return) at their bearing from the sensor (sx, sy); beam k looks along a0 + k inc.
+    Each is marked where it was in the car's frame. Returns how many were seen through.
+    (Marking the whole way from where it would stand to there, for things that move slower than the
+    car, was worse: over 16 random patches and the named scenes, ATE p90 164 cm against 118.)"""
+    c, s = math.cos(ma), math.sin(ma)
+    n = rp.shape[0]
+    inv = 1.0 / cell
+    two_pi = 2.0 * math.pi
+    count = 0
+    for k in range(old.shape[0]):
+        dx = old[k, 0] - mx
+        dy = old[k, 1] - my
+        qx = c * dx + s * dy - sx
+        qy = -s * dx + c * dy - sy
+        rho = math.hypot(qx, qy)
+        d = (math.atan2(qy, qx) - a0) % two_pi
+        if inc < 0.0 and d > 0.0:
+            d -= two_pi
+        j = int(math.floor(d / inc))
+        if j < 0 or j + 1 >= n:
+            continue
+        r1 = rp[j]
+        r2 = rp[j + 1]
+        if not (r1 > 0.0 and r2 > 0.0) or min(r1, r2) <= rho + margin + per_m * rho:
+            continue
+        ci = int(math.floor(old[k, 1] * inv)) + half
+        cj = int(math.floor(old[k, 0] * inv)) + half
+        for i in range(max(ci - 1, 0), min(ci + 2, grid.shape[0])):
+            for jj in range(max(cj - 1, 0), min(cj + 2, grid.shape[1])):
+                grid[i, jj] = stamp_id
+        count += 1
+    return count
+
+
+@numba.njit(cache=True)
+def marked(pts, grid, half, cell, stamp_id):  # pragma: no cover - numba
+    """Which points (car frame) fall in a cell of `grid` marked with `stamp_id`."""
+    out = np.zeros(pts.shape[0], dtype=np.bool_)
+    inv = 1.0 / cell
+    for k in range(pts.shape[0]):
+        i = int(math.floor(pts[k, 1] * inv)) + half
+        j = int(math.floor(pts[k, 0] * inv)) + half
+        if 0 <= i < grid.shape[0] and 0 <= j < grid.shape[1]:
+            out[k] = grid[i, j] == stamp_id
+    return out

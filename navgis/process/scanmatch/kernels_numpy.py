@@ -296,3 +296,44 @@ def voxel_first(pts, cell, stamp, half, scan_id):
     key = np.floor(pts / cell).astype(np.int64)
     _, first = np.unique(key[:, 0] * 1_000_003 + key[:, 1], return_index=True)
     return np.sort(first)
+
+
+def mark_moved(old, mx, my, ma, rp, a0, inc, sx, sy, margin, per_m, grid, half, cell, stamp_id):
+    """kernels.mark_moved, on columns."""
+    c, s = math.cos(ma), math.sin(ma)
+    n = rp.shape[0]
+    two_pi = 2.0 * math.pi
+    dx = old[:, 0] - mx
+    dy = old[:, 1] - my
+    qx = c * dx + s * dy - sx
+    qy = -s * dx + c * dy - sy
+    rho = np.hypot(qx, qy)
+    d = np.mod(np.arctan2(qy, qx) - a0, two_pi)
+    if inc < 0.0:
+        d = np.where(d > 0.0, d - two_pi, d)
+    j = np.floor(d / inc).astype(np.int64)
+    inside = (j >= 0) & (j + 1 < n)
+    jc = np.clip(j, 0, max(n - 2, 0))
+    r1, r2 = rp[jc], rp[jc + 1]
+    with np.errstate(invalid="ignore"):
+        hit = inside & (r1 > 0.0) & (r2 > 0.0) & (np.minimum(r1, r2) > rho + margin + per_m * rho)
+    inv = 1.0 / cell
+    ci = np.floor(old[hit, 1] * inv).astype(np.int64) + half
+    cj = np.floor(old[hit, 0] * inv).astype(np.int64) + half
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            i, jj = ci + di, cj + dj
+            ok = (i >= 0) & (i < grid.shape[0]) & (jj >= 0) & (jj < grid.shape[1])
+            grid[i[ok], jj[ok]] = stamp_id
+    return int(hit.sum())
+
+
+def marked(pts, grid, half, cell, stamp_id):
+    """kernels.marked, on columns."""
+    inv = 1.0 / cell
+    i = np.floor(pts[:, 1] * inv).astype(np.int64) + half
+    j = np.floor(pts[:, 0] * inv).astype(np.int64) + half
+    ok = (i >= 0) & (i < grid.shape[0]) & (j >= 0) & (j < grid.shape[1])
+    out = np.zeros(len(pts), dtype=bool)
+    out[ok] = grid[i[ok], j[ok]] == stamp_id
+    return out

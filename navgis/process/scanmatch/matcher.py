@@ -8,6 +8,7 @@ against 0.2, 0.1 and 0.05 m grids in turn, and the map is updated after enough m
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -104,13 +105,24 @@ class MatcherSettings:
     # |turn|) starts a second Gauss-Newton, and whichever lands more points on walls wins.
     turn_search: bool = True
     # Returns that move with the car (a ramp's ground line far ahead, a person walking alongside) left
-    # out of matching and of the map, by the odometry's motion (with_car.py). Off: it fixes the random
-    # patch it was made for (random-16: ATE 1.38 -> 0.06 m) and the front end on every real log (no
-    # loop closures: ACES 0.085 -> 0.059 m, Intel 0.82 -> 0.78, CSAIL 0.345 -> 0.240; with them CSAIL
-    # 0.387 -> 0.236, ACES 0.041 -> 0.045, Intel 0.115 -> 0.114), but on the named scenes (pipeline
-    # ATE, seeds 0/1) open goes 4.5/4.3 -> 4.1/5.9 cm, past the 5 cm every scene must hold, plaza
-    # 1.9/3.1 -> 2.1/3.4, ramp 4.1/3.9 -> 4.3/3.9; and 12 random patches are mixed. Not a default yet.
+    # out of matching and of the map, by the odometry's motion and this scan's free space (with_car.py).
+    # Off: over 16 random patches with the leash on it takes the pipeline's ATE p90 from 37 to 28 cm
+    # (random-5 48 -> 21, random-1 21 -> 8), but the open scene's seed 1 from 4.4 to 5.0 cm, at the 5 cm
+    # every scene must hold. (Its first version, which kept a return only where the older scan had one
+    # where a standing point would be, cost a third of the front end's time and 1.6 cm on that seed.)
     with_car: bool = False
+    # Odometry as information along the track: over the last leash_s, the matched steps' progress
+    # along the odometry's may differ from its (calibrated) length by leash_m + leash_per_m * the
+    # distance, no more (_AlongTrack). A wheel's distance is good to a per cent or two whatever its
+    # heading does; a match is not where a ground line or a row of posts holds it. 16 random patches
+    # (sensor effects on), pipeline ATE median / p90 / worst: 20.8 / 105 / 496 cm -> 11 / 70 / 109;
+    # random-12 41 -> 7, random-15 73 -> 10, the open scene driven backwards 167 -> 16; the named
+    # scenes unchanged or better (ramp seed 0: 6.6 -> 3.7). A sliding window: drift is held to
+    # leash_per_m, not stopped. 5 s and 3 % held less (random-8's front end 92 cm against 58).
+    leash: bool = True
+    leash_s: float = 10.0
+    leash_m: float = 0.05
+    leash_per_m: float = 0.02
     turn_search_min_rad: float = 0.03
     turn_search_base_rad: float = 0.05
     turn_search_per_rad: float = 0.5
@@ -154,10 +166,10 @@ def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], 
     return int(len(pts) - keep.sum())
 
 
-def _calibration(cal: list[float]) -> tuple[float, float]:
-    """Odometry scale (within +-10 %) and yaw-rate bias from front_end's running sums; none until
+def _calibration(cal: list[float], limit: float = 0.1) -> tuple[float, float]:
+    """Odometry scale (within +-limit) and yaw-rate bias from front_end's running sums; none until
     a metre and five seconds of well-fixed steps are in."""
-    scale = max(0.9, min(1.1, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
+    scale = max(1.0 - limit, min(1.0 + limit, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
     return scale, (cal[2] / cal[3] if cal[3] > 5.0 else 0.0)
 
 
@@ -172,6 +184,42 @@ def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
     from . import kernels_numpy
 
     return np.ascontiguousarray(pts[kernels_numpy.voxel_first(pts, cell_m, None, 0, 0)])
+
+
+class _AlongTrack:
+    """How far the matched steps went along the odometry's, against how far the odometry went,
+    over the last `window_s`: a wheel's distance is good to a few per cent whatever the heading
+    (which drifts), so a match that runs ahead of it or lags (a ramp's ground line that moves, a
+    row of posts one spacing off) is held within `m + per_m * distance` of it."""
+
+    def __init__(self, window_s: float, m: float, per_m: float) -> None:
+        self.window_ns, self.m, self.per_m = window_s * 1e9, m, per_m
+        self.steps: deque[tuple[int, float, float]] = deque()   # stamp, excess, odometry length
+        self.excess = self.length = 0.0
+        self.held = 0
+
+    def hold(self, t_ns: int, step: tuple[float, float], matched: tuple[float, float]) -> float:
+        """The along-track correction (m, to add along the odometry's step) for a matched step;
+        both steps in the previous pose's frame."""
+        while self.steps and self.steps[0][0] < t_ns - self.window_ns:
+            _, e, length = self.steps.popleft()
+            self.excess -= e
+            self.length -= length
+        length = math.hypot(step[0], step[1])
+        excess = 0.0
+        if length > 1e-6:
+            excess = (matched[0] * step[0] + matched[1] * step[1]) / length - length
+        budget = self.m + self.per_m * (self.length + length)
+        total = self.excess + excess
+        fix = 0.0
+        if abs(total) > budget and length > 1e-6:   # standing still, there is no track to hold it along
+            fix = math.copysign(budget, total) - total
+            excess += fix
+            self.held += 1
+        self.steps.append((t_ns, excess, length))
+        self.excess += excess
+        self.length += length
+        return fix
 
 
 class Mapper:
@@ -336,6 +384,7 @@ class FrontEnd:
     transient_points: int = 0    # map points left out because a later scan saw through them
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
     prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
+    held: int = 0                # scans whose progress was held to the odometry's (MatcherSettings.leash)
 
     def joins_of(self, keys: np.ndarray) -> list[np.ndarray] | None:
         """key_joins of these keyframes, for a submap (None where the front end kept none)."""
@@ -418,8 +467,13 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     lookup = BeamLookup(directions, mount.mount[:2, 3])
     pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], int] | None = None  # a keyframe to confirm
     transients = 0
-    with_car = WithCar() if s.with_car and prior_dxy is not None else None
+    with_car = WithCar(directions, mount.mount[:2, 3], ok_lo, ok_hi, backend=s.backend) \
+        if s.with_car and prior_dxy is not None else None
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
+    along = _AlongTrack(s.leash_s, s.leash_m, s.leash_per_m) if s.leash and prior_dxy is not None else None
+    # Held to the wheels' distance, the scale learned may differ from it by no more than the leash
+    # believes it can err: a match held back taught it 0.9 in a corridor, and the lag went on.
+    scale_limit = 0.5 * s.leash_per_m if along is not None else 0.1
     raw = (0.0, 0.0, 0.0)
     for i in range(n):
         if i == 0:
@@ -435,7 +489,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 dth = prior_th[i] - a0
                 raw = (dlx, dly, dth)
                 if s.calibrate_prior:
-                    scale, yaw_bias = _calibration(cal)
+                    scale, yaw_bias = _calibration(cal, scale_limit)
                     dlx, dly, dth = dlx * scale, dly * scale, dth + yaw_bias * dt
             else:
                 dlx, dly, dth = vx * dt, vy * dt, vth * dt
@@ -457,7 +511,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             pts, beam, _ = k.matcher_points(ranges[i], directions, offset, ok_lo, ok_hi, no_relief, no_relief, 0.0, 0.0, 1.0,
                                       gx, gy, gth, 0.0, 9, False, svx, svy, svth, beam_dt)
         if with_car is not None:
-            keep = with_car.filter(stamp_list[i] * 1e-9, (prior_dxy[i][0], prior_dxy[i][1], prior_th[i]), pts)
+            keep = with_car.filter(stamp_list[i] * 1e-9, (prior_dxy[i][0], prior_dxy[i][1], prior_th[i]), pts, ranges[i])
             if not keep.all():
                 pts, beam = np.ascontiguousarray(pts[keep]), beam[keep]
         vox = None
@@ -494,6 +548,16 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 if dist > gate_xy:
                     ddx, ddy = ddx * (gate_xy / dist), ddy * (gate_xy / dist)
                 x, y, th = gx + ddx, gy + ddy, gth + max(-gate_th, min(gate_th, th - gth))
+            if along is not None:
+                c0, s0 = math.cos(pth), math.sin(pth)
+                # against the wheels' own distance, not the calibrated one: the calibration learns
+                # from the matched steps, and so would follow a match held back (see _AlongTrack)
+                ref_step = raw[:2]
+                fix = along.hold(stamp_list[i], ref_step, (c0 * (x - px) + s0 * (y - py), -s0 * (x - px) + c0 * (y - py)))
+                if fix != 0.0:
+                    norm = math.hypot(ref_step[0], ref_step[1])
+                    x += fix * (c0 * ref_step[0] - s0 * ref_step[1]) / norm
+                    y += fix * (s0 * ref_step[0] + c0 * ref_step[1]) / norm
             # the smaller eigenvalue of the position block, in closed form (eigvalsh costs 40 us a scan)
             h = H.ravel().tolist()
             a_, b_, c_ = h[0], h[1], h[4]
@@ -555,4 +619,4 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
-                    key_joins, transients, *_calibration(cal))
+                    key_joins, transients, *_calibration(cal, scale_limit), 0 if along is None else along.held)

@@ -216,8 +216,17 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
         relief = relief_along(ground, result.trajectory, st.matcher)
         # The relief lies in the last pass's map frame, where the first scan was found at `start`:
         # this pass starts there, so that its map and the relief agree.
-        result = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes,
-                           k == passes - 1, result.start_in_map)
+        again = _one_pass(scans, mount, prior, gps, st, ground, relief, progress, k / passes, (k + 1) / passes,
+                          k == passes - 1, result.start_in_map)
+        if not _no_worse(again, result):
+            # The relief was placed along a trajectory wrong enough that it hid walls as ground:
+            # the earlier pass is the answer, finished as the last one would have been.
+            last = _one_pass(scans, mount, prior, gps, st, ground, None, progress, 1.0, 1.0, True, fe=result.front)
+            last.report["passes"] = k + 1
+            last.report["pass_kept"] = k
+            result = last
+            break
+        result = again
         result.report["passes"] = k + 1
     if prior is not None and st.keep_better_odometry:
         result = _better_of(result, prior, mount, st)
@@ -253,6 +262,34 @@ def _better_of(result: OfflineResult, prior: Trajectory, mount: LaserMount, st: 
     return replace(result, trajectory=traj)
 
 
+_PASS_LOSS = 0.02
+HELD_SHARE_MAX = 0.5
+
+
+def _at_keys(fe: FrontEnd, tr: Trajectory) -> np.ndarray:
+    xyz, rpy = tr.interpolate(fe.stamp_ns[fe.key_index])
+    return np.column_stack([xyz[:, :2], rpy[:, 2]])
+
+
+def _no_worse(later: OfflineResult, earlier: OfflineResult) -> bool:
+    """Whether a later pass's trajectory draws the scans no less consistently than the earlier
+    one's, summed over both passes' keyframe points (each pass left out different beams as ground),
+    within `_PASS_LOSS`. Random patch 6: the second pass's relief, placed along a first pass 0.8 m
+    off, took 125 beams a scan as ground instead of 54 and ended 4.7 m off; both sets of points said
+    so (0.922 -> 0.885, 0.903 -> 0.899: -0.041). Over 16 random patches and the named scenes every
+    other second pass lost at most 0.016 (random-7, which it still took from 26 to 13 cm: the first
+    pass's points include the ground hits, inconsistent along any trajectory), and on the ramp,
+    where it fixes 60 cm to 4, both rose."""
+    from .consistency import map_consistency
+
+    gain = 0.0
+    for fe in (earlier.front, later.front):
+        if len(fe.key_index) < 10:
+            return True
+        gain += map_consistency(fe, _at_keys(fe, later.trajectory)) - map_consistency(fe, _at_keys(fe, earlier.trajectory))
+    return bool(gain >= -_PASS_LOSS)
+
+
 def _level(fe: FrontEnd, st: OfflineSettings) -> bool:
     """Too few level beams ended on the ground for another pass to change anything."""
     return bool(fe.ground_beams.mean() < st.ground_pass_min_beams)
@@ -261,7 +298,7 @@ def _level(fe: FrontEnd, st: OfflineSettings) -> bool:
 def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gps: GpsInput | None,
               st: OfflineSettings, ground: GroundInputs | None, relief: ReliefMap | None,
               progress: Progress | None, f0: float, f1: float, last_pass: bool,
-              start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OfflineResult:
+              start: tuple[float, float, float] = (0.0, 0.0, 0.0), fe: FrontEnd | None = None) -> OfflineResult:
     def report_progress(f: float) -> None:
         if progress is not None:
             progress("localise", f0 + (f1 - f0) * f)
@@ -269,7 +306,16 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     def fe_progress(stage: str, f: float) -> None:
         report_progress(0.8 * f)
 
-    fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief, start)
+    held_share = 0.0
+    if fe is None:
+        fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief, start)
+        held_share = fe.held / max(len(fe.poses), 1)
+        if held_share > HELD_SHARE_MAX:
+            # What holds a match back for a stretch (a ramp's ground line, a person ahead) is local; a
+            # wrong odometry scale is everywhere, and then the match is left free. Held shares: 30
+            # random patches and the named scenes at most 0.17; the plaza with wheels 3 % and 5 % long
+            # 0.87 and 0.95 (held, 5 % long cost 66 cm in 60 s; free, 1 cm).
+            fe = front_end(scans, mount, prior, replace(st.matcher, leash=False), None, ground, relief, start)
     nodes = fe.key_index
     if len(nodes) < 2 or nodes[0] != 0:
         nodes = np.unique(np.concatenate([[0], nodes, [len(fe.poses) - 1]]))
@@ -340,6 +386,8 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         "passes": 1,
         "reanchored": shifted,
         "transient_points": int(fe.transient_points),
+        "odometry_held_share": float(held_share or fe.held / max(len(fe.poses), 1)),
+        "odometry_released": bool(held_share > HELD_SHARE_MAX),
     }
     parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
         + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
