@@ -64,11 +64,16 @@ def test_a_person_walking_ahead_in_a_corridor_does_not_hold_the_car_back():
     free = front_end(scans, mount, odometry, MatcherSettings(leash=False))
     lag_free = x[-1] - free.poses[-1, 0]
     assert lag_free > 2.0          # the case is hard: the person holds the plain match back by metres
-    result = localise_offline(scans, mount, odometry, None, OfflineSettings(loop_closure=False))
-    lag_held = x[-1] - result.front.poses[-1, 0]
+    # (the odometry here is the truth, so the end's check would keep it whole: not what is tested)
+    result = localise_offline(scans, mount, odometry, None, OfflineSettings(loop_closure=False, keep_better_odometry=False))
+    lag_held = x[-1] - result.trajectory.xyz_m[-1, 0]
     assert not result.report["odometry_released"]
     assert abs(lag_held) < 0.5        # the leash allows 5 cm + 2 % of each 10 s: 0.25 m
     assert 0.0 < result.report["odometry_held_share"] < 0.2
+    # the held stretch is flagged: its poses' quality is halved, in the app's track and the exports
+    held = result.front.held_scans
+    assert held.any() and result.trajectory.quality[held].max() <= 0.5 * result.front.quality[held].max() + 1e-6
+    assert np.median(result.trajectory.quality[~held]) > np.median(result.trajectory.quality[held])
 
 
 def test_wheels_that_are_wrong_everywhere_let_the_match_go_free():

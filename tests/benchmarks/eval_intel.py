@@ -93,7 +93,8 @@ def evaluate(data: Path = DATA, n_scans: int = 0) -> tuple[list[tuple[str, np.nd
     prev = np.maximum(at - 1, 0)
     at = np.where(np.abs(log_t[prev] - ref_t) < np.abs(log_t[at] - ref_t), prev, at)
     duration = (scans.stamp_ns[-1] - scans.stamp_ns[0]) * 1e-9
-    ms = MatcherSettings(max_range_m=40.0, update_distance_m=0.2, max_correction_m=0.5)
+    # leash off: the pipeline does not hold another robot's pose odometry (pipeline.matcher_settings)
+    ms = MatcherSettings(max_range_m=40.0, update_distance_m=0.2, max_correction_m=0.5, leash=False)
     rows = []
     xyz, rpy = odo.interpolate(scans.stamp_ns)
     rows.append(("raw odometry", np.column_stack([xyz[:, :2], rpy[:, 2]]), 0.0, ""))

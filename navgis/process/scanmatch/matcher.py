@@ -112,13 +112,15 @@ class MatcherSettings:
     # where a standing point would be, cost a third of the front end's time and 1.6 cm on that seed.)
     with_car: bool = False
     # Odometry as information along the track: over the last leash_s, the matched steps' progress
-    # along the odometry's may differ from its (calibrated) length by leash_m + leash_per_m * the
-    # distance, no more (_AlongTrack). A wheel's distance is good to a per cent or two whatever its
-    # heading does; a match is not where a ground line or a row of posts holds it. 16 random patches
-    # (sensor effects on), pipeline ATE median / p90 / worst: 20.8 / 105 / 496 cm -> 11 / 70 / 109;
-    # random-12 41 -> 7, random-15 73 -> 10, the open scene driven backwards 167 -> 16; the named
-    # scenes unchanged or better (ramp seed 0: 6.6 -> 3.7). A sliding window: drift is held to
-    # leash_per_m, not stopped. 5 s and 3 % held less (random-8's front end 92 cm against 58).
+    # along the odometry's may differ from the wheels' own distance by leash_m + leash_per_m * it, no
+    # more (_AlongTrack). A wheel's distance is good to a per cent or two whatever its heading does;
+    # a match is not where a ground line creeping towards the car or a person ahead holds it. First
+    # 16 random patches (sensor effects on), pipeline ATE median / p90 / worst 30.0 / 95.7 / 423 cm ->
+    # 13.2 / 44.2 / 83.8; 14 held out 22.1 / 287 / 704 -> 19.6 / 136 / 174; the named scenes 4.4 / 5.6
+    # / 6.6 -> 3.9 / 4.4 / 4.5. A sliding window: drift is held to about leash_per_m, not stopped. 5 s
+    # and 3 % held less (random-8's front end 92 cm against 58). The pipeline holds only the rig's
+    # own speed-and-steering odometry (pipeline.matcher_settings), and offline runs a survey held on
+    # most of its scans again free (a wrong wheel scale).
     leash: bool = True
     leash_s: float = 10.0
     leash_m: float = 0.05
@@ -166,10 +168,10 @@ def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], 
     return int(len(pts) - keep.sum())
 
 
-def _calibration(cal: list[float], limit: float = 0.1) -> tuple[float, float]:
-    """Odometry scale (within +-limit) and yaw-rate bias from front_end's running sums; none until
+def _calibration(cal: list[float]) -> tuple[float, float]:
+    """Odometry scale (within +-10 %) and yaw-rate bias from front_end's running sums; none until
     a metre and five seconds of well-fixed steps are in."""
-    scale = max(1.0 - limit, min(1.0 + limit, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
+    scale = max(0.9, min(1.1, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
     return scale, (cal[2] / cal[3] if cal[3] > 5.0 else 0.0)
 
 
@@ -385,6 +387,7 @@ class FrontEnd:
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
     prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
     held: int = 0                # scans whose progress was held to the odometry's (MatcherSettings.leash)
+    held_scans: np.ndarray | None = None   # (n,) which they are
 
     def joins_of(self, keys: np.ndarray) -> list[np.ndarray] | None:
         """key_joins of these keyframes, for a submap (None where the front end kept none)."""
@@ -425,6 +428,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality = np.zeros(n, dtype=np.float32)
     flagged = np.zeros(n, dtype=bool)
     ground_beams = np.zeros(n, dtype=np.int32)
+    held_scans = np.zeros(n, dtype=bool)
     prior_xyz = prior_rpy = None
     if prior is not None and len(prior) >= 2:
         prior_xyz, prior_rpy = prior.interpolate(scans.stamp_ns)
@@ -471,9 +475,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         if s.with_car and prior_dxy is not None else None
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
     along = _AlongTrack(s.leash_s, s.leash_m, s.leash_per_m) if s.leash and prior_dxy is not None else None
-    # Held to the wheels' distance, the scale learned may differ from it by no more than the leash
-    # believes it can err: a match held back taught it 0.9 in a corridor, and the lag went on.
-    scale_limit = 0.5 * s.leash_per_m if along is not None else 0.1
     raw = (0.0, 0.0, 0.0)
     for i in range(n):
         if i == 0:
@@ -489,7 +490,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 dth = prior_th[i] - a0
                 raw = (dlx, dly, dth)
                 if s.calibrate_prior:
-                    scale, yaw_bias = _calibration(cal, scale_limit)
+                    scale, yaw_bias = _calibration(cal)
                     dlx, dly, dth = dlx * scale, dly * scale, dth + yaw_bias * dt
             else:
                 dlx, dly, dth = vx * dt, vy * dt, vth * dt
@@ -555,6 +556,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 ref_step = raw[:2]
                 fix = along.hold(stamp_list[i], ref_step, (c0 * (x - px) + s0 * (y - py), -s0 * (x - px) + c0 * (y - py)))
                 if fix != 0.0:
+                    held_scans[i] = True
                     norm = math.hypot(ref_step[0], ref_step[1])
                     x += fix * (c0 * ref_step[0] - s0 * ref_step[1]) / norm
                     y += fix * (s0 * ref_step[0] + c0 * ref_step[1]) / norm
@@ -619,4 +621,4 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
-                    key_joins, transients, *_calibration(cal, scale_limit), 0 if along is None else along.held)
+                    key_joins, transients, *_calibration(cal), int(held_scans.sum()), held_scans)

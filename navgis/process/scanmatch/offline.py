@@ -372,6 +372,8 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     bad = np.flatnonzero(match_cost > 3.0)
     for k in bad:
         quality[nodes[k]:nodes[k + 1] + 1] *= 0.5
+    if fe.held_scans is not None:   # held to the odometry's distance: the match alone would have gone elsewhere
+        quality[fe.held_scans] *= 0.5
     kept_loops = [k for k, e in enumerate(result.edges) if e.kind == "loop"]
     loops_kept = int(np.sum(result.edge_cost[kept_loops] < 3.0)) if kept_loops else 0
     report = {
