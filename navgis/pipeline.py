@@ -84,7 +84,7 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     from .process.scanmatch.matcher import GroundInputs
     from .process.scanmatch.offline import OfflineSettings, localise_offline
 
-    settings = OfflineSettings(matcher=matcher_settings(survey, config, odometry is not None),
+    settings = OfflineSettings(matcher=matcher_settings(survey, config),
                                loop_closure=loc.loop_closure, use_gps=loc.gps_priors, ground_passes=loc.ground_passes)
     ground = None
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
@@ -99,11 +99,12 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     return result.trajectory
 
 
-def matcher_settings(survey: Survey, config: NavgisConfig, with_odometry: bool):  # noqa: ANN201 - MatcherSettings
+def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - MatcherSettings
     """The scan matcher's settings from the config's localisation section, for this survey."""
     from .process.scanmatch.matcher import MatcherSettings
 
     loc = config.localisation
+    with_odometry = survey.odometry is not None or survey.pose_odometry is not None
     # the rig's own wheels are the car's (1-2 % on distance); another robot's pose odometry is unknown
     distance_error = loc.odometry_distance_error
     if distance_error is None:

@@ -128,11 +128,11 @@ def test_the_config_holds_the_rig_s_own_wheels_and_not_another_robot_s_pose_odom
 
     survey, _ = short_sim
     assert survey.odometry is not None
-    default = pipeline.matcher_settings(survey, load_config(None), True)
+    default = pipeline.matcher_settings(survey, load_config(None))
     assert default.leash and default.leash_per_m == pytest.approx(0.02)
-    wider = pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_distance_error=0.05"]), True)
+    wider = pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_distance_error=0.05"]))
     assert wider.leash and wider.leash_per_m == pytest.approx(0.05)
-    off = pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_distance_error=0"]), True)
+    off = pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_distance_error=0"]))
     assert not off.leash
     foreign = dataclasses.replace(survey, odometry=None)
-    assert not pipeline.matcher_settings(foreign, load_config(None), True).leash
+    assert not pipeline.matcher_settings(foreign, load_config(None)).leash

@@ -386,8 +386,12 @@ class FrontEnd:
     transient_points: int = 0    # map points left out because a later scan saw through them
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
     prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
-    held: int = 0                # scans whose progress was held to the odometry's (MatcherSettings.leash)
-    held_scans: np.ndarray | None = None   # (n,) which they are
+    held_scans: np.ndarray | None = None   # (n,) scans whose progress was held to the odometry's (leash)
+
+    @property
+    def held(self) -> int:
+        """How many scans the leash held."""
+        return 0 if self.held_scans is None else int(self.held_scans.sum())
 
     def joins_of(self, keys: np.ndarray) -> list[np.ndarray] | None:
         """key_joins of these keyframes, for a submap (None where the front end kept none)."""
@@ -621,4 +625,4 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
-                    key_joins, transients, *_calibration(cal), int(held_scans.sum()), held_scans)
+                    key_joins, transients, *_calibration(cal), held_scans)

@@ -242,13 +242,7 @@ def _better_of(result: OfflineResult, prior: Trajectory, mount: LaserMount, st: 
     fe = result.front
     if len(fe.key_index) < 10 or len(prior) < 2:
         return result
-    kt = fe.stamp_ns[fe.key_index]
-
-    def at_keys(tr: Trajectory) -> np.ndarray:
-        xyz, rpy = tr.interpolate(kt)
-        return np.column_stack([xyz[:, :2], rpy[:, 2]])
-
-    matched, odometry = map_consistency(fe, at_keys(result.trajectory)), map_consistency(fe, at_keys(prior))
+    matched, odometry = map_consistency(fe, _at_keys(fe, result.trajectory)), map_consistency(fe, _at_keys(fe, prior))
     result.report["consistency_scan_matching"] = matched
     result.report["consistency_odometry"] = odometry
     if not odometry > matched + st.odometry_margin:
@@ -267,6 +261,7 @@ HELD_SHARE_MAX = 0.5
 
 
 def _at_keys(fe: FrontEnd, tr: Trajectory) -> np.ndarray:
+    """`tr`'s planar poses at the front end's keyframes."""
     xyz, rpy = tr.interpolate(fe.stamp_ns[fe.key_index])
     return np.column_stack([xyz[:, :2], rpy[:, 2]])
 
@@ -306,16 +301,17 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
     def fe_progress(stage: str, f: float) -> None:
         report_progress(0.8 * f)
 
-    held_share = 0.0
-    if fe is None:
+    matched_here = fe is None
+    if matched_here:
         fe = front_end(scans, mount, prior, st.matcher, fe_progress, ground, relief, start)
-        held_share = fe.held / max(len(fe.poses), 1)
-        if held_share > HELD_SHARE_MAX:
-            # What holds a match back for a stretch (a ramp's ground line, a person ahead) is local; a
-            # wrong odometry scale is everywhere, and then the match is left free. Held shares: 30
-            # random patches and the named scenes at most 0.17; the plaza with wheels 3 % and 5 % long
-            # 0.87 and 0.95 (held, 5 % long cost 66 cm in 60 s; free, 1 cm).
-            fe = front_end(scans, mount, prior, replace(st.matcher, leash=False), None, ground, relief, start)
+    held_share = fe.held / max(len(fe.poses), 1)
+    released = matched_here and held_share > HELD_SHARE_MAX
+    if released:
+        # What holds a match back for a stretch (a ramp's ground line, a person ahead) is local; a
+        # wrong odometry scale is everywhere, and then the match is left free. Held shares: 30
+        # random patches and the named scenes at most 0.17; the plaza with wheels 3 % and 5 % long
+        # 0.87 and 0.95 (held, 5 % long cost 66 cm in 60 s; free, 1 cm).
+        fe = front_end(scans, mount, prior, replace(st.matcher, leash=False), None, ground, relief, start)
     nodes = fe.key_index
     if len(nodes) < 2 or nodes[0] != 0:
         nodes = np.unique(np.concatenate([[0], nodes, [len(fe.poses) - 1]]))
@@ -388,8 +384,8 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         "passes": 1,
         "reanchored": shifted,
         "transient_points": int(fe.transient_points),
-        "odometry_held_share": float(held_share or fe.held / max(len(fe.poses), 1)),
-        "odometry_released": bool(held_share > HELD_SHARE_MAX),
+        "odometry_held_share": float(held_share),
+        "odometry_released": bool(released),
     }
     parts = ["scan matching"] + (["ground"] if ground is not None else []) + (["odometry"] if prior is not None else []) \
         + ([f"{len(closures)} loop closures"] if st.loop_closure else []) + (["GPS"] if priors is not None else [])
