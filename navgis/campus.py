@@ -33,6 +33,7 @@ from .formats.campus_store import CampusStore, StoredRun
 from .geometry.campus_tiles import TileInput, assemble, campus_frame, fuse_tile, inputs_hash, survey_tiles
 from .geometry.fuse import Change, Fused
 from .model import Georeference, MapLayers, Obstacle, Survey
+from .model.keyframes import KeyframeScans
 
 Progress = Callable[[str, float], None]
 # Colours of the surveys on a map (#rrggbb): distinct and readable on a basemap.
@@ -112,12 +113,18 @@ def run_key(item: SurveyInput) -> str:
 
 
 def stored_run(survey: Survey, config: NavgisConfig) -> StoredRun:
-    """One survey through the pipeline, kept as the campus needs it."""
+    """One survey through the pipeline, kept as the campus needs it (with the keyframes to register it by)."""
+    from .process.register import keyframe_scans
+
     r = pipeline.run(survey, config)
     t0, t1 = survey.time_span_ns()
     fixes = int(np.count_nonzero(survey.gps.quality >= config.georef.min_fix_quality)) if len(survey.gps) else 0
+    try:
+        keys = keyframe_scans(survey, r.trajectory)
+    except InputError:
+        keys = None     # nothing to register by: it is placed by its own GPS (_register says so)
     return StoredRun(r.survey_hash, r.trajectory, r.layers, r.georef, config.model_dump(mode="json"),
-                     t0, t1, fixes, r.warnings)
+                     t0, t1, fixes, r.warnings, keys)
 
 
 def _process(path: Path, config: NavgisConfig) -> StoredRun:
@@ -230,8 +237,14 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
     return out, (float(shift[0]), float(shift[1])), warnings
 
 
+def _keys(k: int, run: StoredRun, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> KeyframeScans | Survey:
+    """What registration reads of survey k: the keyframes its run kept, else the recording itself."""
+    return run.keyframes if run.keyframes is not None else _survey(k, items, cache)
+
+
 def _survey(k: int, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> Survey:
-    """The recording itself, for registration (its horizontal laser); read once, when first needed."""
+    """The recording itself, read once when first needed: to map a bent survey again along its bent
+    path, or to register a run kept without keyframes."""
     if k not in cache:
         from .formats.detect import open_survey
 
@@ -258,8 +271,8 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
         if overlaps[j] <= 0:
             break
         try:
-            reg = register((_survey(j, items, cache), other.run.trajectory, other.georef),
-                           (_survey(k, items, cache), run.trajectory, run.own_georef), window_m=window_m)
+            reg = register((_keys(j, other.run, items, cache), other.run.trajectory, other.georef),
+                           (_keys(k, run, items, cache), run.trajectory, run.own_georef), window_m=window_m)
         except InputError as err:
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue

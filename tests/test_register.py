@@ -143,3 +143,30 @@ def test_a_drifted_survey_is_bent_onto_the_earlier_map(drives):
     est = local_to_lonlat(tr.xyz_m[:, :2], g)
     d = GEOD.inv(est[:, 0], est[:, 1], truth[:, 0], truth[:, 1])[2]
     assert np.percentile(d, 90) < 0.06 and np.median(d) < 0.03
+
+
+def test_kept_keyframes_register_as_the_recordings_do(drives, tmp_path):
+    """A campus registers from the keyframes each survey's worker kept (through its store), never
+    reading a recording again: the same placement as from the recordings themselves."""
+    from navgis.campus import stored_run
+    from navgis.formats.campus_store import CampusStore
+    from navgis.model.keyframes import KeyframeScans
+    from navgis.process.register import keyframe_scans
+
+    (sa, _, ra), (sb, _, rb) = drives
+    store = CampusStore(tmp_path / "store")
+    store.save_run("b", stored_run(sb, NavgisConfig()))
+    kb = store.load_run("b").keyframes
+    assert kb is not None and len(kb) > 50 and kb.walls.any() and not kb.walls.all()
+    assert kb.points_xy.dtype == np.float32 and kb.source == sb.provenance.get("source", "survey")
+    ka = keyframe_scans(sa, ra.trajectory)
+    direct = register((sa, ra.trajectory, ra.georef), (sb, rb.trajectory, rb.georef))
+    kept = register((ka, ra.trajectory, ra.georef), (kb, rb.trajectory, rb.georef))
+    a = np.array([(c.lon_deg, c.lat_deg) for c in direct.control_points])
+    b = np.array([(c.lon_deg, c.lat_deg) for c in kept.control_points])
+    _, _, d = GEOD.inv(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+    assert d.max() < 0.005             # float32 points: the same placement to millimetres
+    moved = kb.along(_bent(rb.trajectory, 2.0))   # a bent trajectory moves the keyframes, not their points
+    assert np.array_equal(moved.points_xy, kb.points_xy) and np.abs(moved.poses - kb.poses).max() > 0.1
+    with pytest.raises(ValueError, match="offsets"):
+        KeyframeScans(kb.points_xy, kb.offsets[:-1], kb.stamp_ns, kb.poses, kb.walls, kb.sensor_xy)

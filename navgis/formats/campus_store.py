@@ -22,8 +22,9 @@ from shapely.geometry import MultiPolygon
 from ..errors import FormatError
 from ..export.atomic import atomic_path, atomic_write_text
 from ..model import Georeference, MapLayers, Obstacle, Trajectory
+from ..model.keyframes import KeyframeScans
 
-STORE_FORMAT = "navgis-campus-store/2"
+STORE_FORMAT = "navgis-campus-store/3"   # 3: runs keep their keyframe scans
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,6 +40,7 @@ class StoredRun:
     end_ns: int
     usable_fixes: int
     warnings: tuple[str, ...] = ()
+    keyframes: KeyframeScans | None = None   # its horizontal-laser keyframes, to register it by (None: no laser)
 
 
 def _wkb(geom: shapely.Geometry) -> str:
@@ -87,24 +89,31 @@ class CampusStore:
             doc = json.loads(meta.read_text(encoding="utf-8"))
             with np.load(arrays) as z:
                 tr = Trajectory(z["stamp_ns"], z["xyz_m"], z["rpy_rad"], z["quality"], doc["source"])
+                keys = None if "kf_points_xy" not in z else KeyframeScans(
+                    z["kf_points_xy"], z["kf_offsets"], z["kf_stamp_ns"], z["kf_poses"], z["kf_walls"],
+                    tuple(doc["keyframes"]["sensor_xy"]), doc["keyframes"]["source"])
         except (OSError, ValueError, KeyError) as err:
             raise FormatError(f"{meta}: a damaged campus cache entry ({err}); delete {self.root} to rebuild it") from None
         if doc.get("format") != STORE_FORMAT:
             return None     # written by another navgis: processed again
         return StoredRun(doc["survey_hash"], tr, layers_from(doc["layers"]), Georeference(**doc["own_georef"]),
                          doc["config"], int(doc["start_ns"]), int(doc["end_ns"]), int(doc["usable_fixes"]),
-                         tuple(doc["warnings"]))
+                         tuple(doc["warnings"]), keys)
 
     def save_run(self, key: str, run: StoredRun) -> None:
         d = self._dir("runs")
         buf = io.BytesIO()
         t = run.trajectory
-        np.savez(buf, stamp_ns=t.stamp_ns, xyz_m=t.xyz_m, rpy_rad=t.rpy_rad, quality=t.quality)
+        k = run.keyframes
+        keys = {} if k is None else {"kf_points_xy": k.points_xy, "kf_offsets": k.offsets, "kf_stamp_ns": k.stamp_ns,
+                                     "kf_poses": k.poses, "kf_walls": k.walls}
+        np.savez(buf, stamp_ns=t.stamp_ns, xyz_m=t.xyz_m, rpy_rad=t.rpy_rad, quality=t.quality, **keys)
         with atomic_path(d / f"{key}.npz", overwrite=True) as tmp:
             tmp.write_bytes(buf.getvalue())
         doc = {"format": STORE_FORMAT, "survey_hash": run.survey_hash, "source": t.source, "layers": layers_doc(run.layers),
                "own_georef": asdict(run.own_georef), "config": run.config, "start_ns": run.start_ns, "end_ns": run.end_ns,
-               "usable_fixes": run.usable_fixes, "warnings": list(run.warnings)}
+               "usable_fixes": run.usable_fixes, "warnings": list(run.warnings),
+               "keyframes": None if k is None else {"sensor_xy": list(k.sensor_xy), "source": k.source}}
         atomic_write_text(d / f"{key}.json", json.dumps(doc, sort_keys=True), overwrite=True)
 
     # placements

@@ -76,7 +76,10 @@ def inputs_hash(name: str, inputs: Sequence[TileInput], tile_m: float) -> str:
 
 
 def _clip(geom: shapely.Geometry, b: tuple[float, float, float, float]) -> shapely.Geometry:
-    return shapely.clip_by_rect(geom, *b)
+    try:
+        return shapely.clip_by_rect(geom, *b)   # fast, but GEOS's rectangle clipper can build a ring of 3
+    except shapely.errors.GEOSException:        # points from a sliver and fail; the general overlay does not
+        return shapely.intersection(shapely.make_valid(geom), box(*b))
 
 
 def _rounded(geom: shapely.Geometry) -> shapely.Geometry:

@@ -21,6 +21,7 @@ import numpy as np
 from ..config import ControlPointConfig
 from ..errors import InputError
 from ..model import Georeference, Survey, Trajectory
+from ..model.keyframes import KeyframeScans
 from .scanmatch.matcher import Mapper, MatcherSettings, scan_xy, voxel_filter
 
 KEY_SPACING_M = 0.5
@@ -50,12 +51,14 @@ class Registration:
     bent_m: float = 0.0                         # the most a keyframe moved from the rigid placement
 
 
-def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings
-               ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
-    """Scans every KEY_SPACING_M of path: their points in base_link, their poses (x, y, yaw, local), stamps."""
+def keyframe_scans(survey: Survey, trajectory: Trajectory) -> KeyframeScans:
+    """The survey's scans every KEY_SPACING_M of path along `trajectory`, with the returns its own map
+    has as walls: all that registering it needs, made once where it is processed."""
+    ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
+    source = survey.provenance.get("source", "survey")
     scans, mount = survey.horizontal, survey.rig.horizontal
     if scans is None or mount is None or len(trajectory) < 2:
-        raise InputError(f"{survey.provenance.get('source', 'survey')}: no horizontal laser to register by")
+        raise InputError(f"{source}: no horizontal laser to register by")
     xyz, rpy = trajectory.interpolate(scans.stamp_ns)
     inside = (scans.stamp_ns >= trajectory.stamp_ns[0]) & (scans.stamp_ns <= trajectory.stamp_ns[-1])
     pts, poses, stamps, last = [], [], [], None
@@ -69,7 +72,22 @@ def _keyframes(survey: Survey, trajectory: Trajectory, ms: MatcherSettings
             poses.append(p)
             stamps.append(int(scans.stamp_ns[i]))
             last = p
-    return pts, np.asarray(poses), np.asarray(stamps, dtype=np.int64)
+    if not pts:
+        raise InputError(f"{source}: no horizontal-laser returns along its trajectory to register by")
+    sensor = (float(mount.mount[0, 3]), float(mount.mount[1, 3]))
+    poses_a = np.asarray(poses)
+    # the walls test in the survey's own frame: it is the same wherever the survey is placed
+    own = _map_of(sensor, pts, poses_a, None, ms, 0.0)
+    walls = _on_walls(own, _world(pts, poses_a))
+    return KeyframeScans(np.concatenate(pts), np.r_[0, np.cumsum([len(q) for q in pts])], np.asarray(stamps, np.int64),
+                         poses_a, walls, sensor, source)
+
+
+def _keys(source: Survey | KeyframeScans, trajectory: Trajectory) -> KeyframeScans:
+    """A survey's keyframes along `trajectory`: those it was processed with, or made from the recording."""
+    if isinstance(source, KeyframeScans):
+        return source.along(trajectory)
+    return keyframe_scans(source, trajectory)
 
 
 def _world(pts: list[np.ndarray], poses: np.ndarray) -> np.ndarray:
@@ -88,25 +106,25 @@ def _to_map(xy_local: np.ndarray, g: Georeference, map_crs: str) -> np.ndarray:
     return np.column_stack(from_wgs84(map_crs).transform(ll[:, 0], ll[:, 1]))
 
 
-def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, Trajectory, Georeference],
+def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
+             other: tuple[Survey | KeyframeScans, Trajectory, Georeference],
              window_m: float = 8.0, window_deg: float = 10.0) -> Registration:
-    """Where `other` lies on `ref`'s map; each is (survey, its trajectory, its georeference)."""
+    """Where `other` lies on `ref`'s map; each is (the survey or its keyframes, its trajectory, its georeference)."""
     from ..geometry.georef import to_wgs84
 
     ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
     (sa, ta, ga), (sb, tb, gb) = ref, other
     crs = ga.projected_crs
-    pts_a, poses_a, _ = _keyframes(sa, ta, ms)
-    pts_b, poses_b, stamps_b = _keyframes(sb, tb, ms)
+    ka, kb = _keys(sa, ta), _keys(sb, tb)
+    pts_a, poses_a = ka.scans(), ka.poses
+    pts_b, poses_b, stamps_b = kb.scans(), kb.poses, kb.stamp_ns
     # the earlier survey's map, in its projected CRS (poses: position and heading on the map)
-    grid = _map_of(sa, pts_a, poses_a, ga, ms, window_m)
+    grid = _map_of(ka.sensor_xy, pts_a, poses_a, ga, ms, window_m)
     # the later survey's points on the same map, as one rigid scan about their centroid: only those its
     # own map confirms, as walls are. A laser tilted with the car on a ramp meets the ground a few
     # metres ahead, at places later beams pass over, and where a drive the other way never looks.
-    own = _map_of(sb, pts_b, poses_b, gb, ms, 0.0)
-    world = _world(pts_b, poses_b)
-    walls = _on_walls(own, _to_map(world, gb, gb.projected_crs))
-    pb = _to_map(world, gb, crs)[walls]
+    walls = kb.walls
+    pb = _to_map(_world(pts_b, poses_b), gb, crs)[walls]
     pivot = pb.mean(axis=0)
     rel = pb - pivot
     coarse, fine = voxel_filter(rel, SEARCH_VOXEL_M), voxel_filter(rel, MATCH_VOXEL_M)
@@ -121,13 +139,12 @@ def register(ref: tuple[Survey, Trajectory, Georeference], other: tuple[Survey, 
                                     math.radians(0.5), math.radians(0.1))[:3]
     pose, H, _ = grid.match(fine, np.array([x, y, th]))
     hit, overlap = _landed(grid, fine, pose)
-    source = sb.provenance.get("source", "the later survey")
+    source = kb.source or "the later survey"
     if edge:
-        raise InputError(f"{sb.provenance.get('source', 'the later survey')}: its best place on "
-                         f"{sa.provenance.get('source', 'the earlier survey')}'s map is at the edge of the search "
+        raise InputError(f"{source}: its best place on {ka.source or 'the earlier survey'}'s map is at the edge of the search "
                          f"(±{window_m:g} m, ±{window_deg:g}°): their GPS put them further apart than that; widen --window")
     if overlap < MIN_OVERLAP or hit < MIN_HIT or not np.all(np.isfinite(H)) or np.linalg.eigvalsh(H)[0] <= 0:
-        raise InputError(f"{source}: not found on {sa.provenance.get('source', 'the earlier survey')}'s map "
+        raise InputError(f"{source}: not found on {ka.source or 'the earlier survey'}'s map "
                          f"(overlap {overlap:.0%}, {hit:.0%} of it on walls; expected {MIN_OVERLAP:.0%} and "
                          f"{MIN_HIT:.0%}): do they cover the same place, within {window_m:g} m of where their GPS puts them?")
     # the keyframes on the map as the rigid placement puts them, then bent piece by piece (register_piecewise)
@@ -179,16 +196,16 @@ def bent_trajectory(reg: Registration, trajectory: Trajectory, g: Georeference) 
     return replace(trajectory, xyz_m=xyz, rpy_rad=rpy, source=f"{trajectory.source}; bent onto another survey's map")
 
 
-def _map_of(survey: Survey, pts: list[np.ndarray], poses: np.ndarray, g: Georeference, ms: MatcherSettings,
-            margin_m: float) -> Mapper:
-    """An occupancy grid of a survey's keyframes in its placement's projected CRS."""
+def _map_of(sensor_xy: tuple[float, float], pts: list[np.ndarray], poses: np.ndarray, g: Georeference | None,
+            ms: MatcherSettings, margin_m: float) -> Mapper:
+    """An occupancy grid of a survey's keyframes in its placement's projected CRS (None: its local frame)."""
     from ..geometry.georef import local_to_projected
 
-    w = local_to_projected(poses[:, :2], g)
-    heads = poses[:, 2] + math.radians(g.gamma_deg)
+    w = local_to_projected(poses[:, :2], g) if g is not None else poses[:, :2]
+    heads = poses[:, 2] + (math.radians(g.gamma_deg) if g is not None else 0.0)
     lo, hi = w.min(axis=0) - ms.max_range_m, w.max(axis=0) + ms.max_range_m
     centre = (lo + hi) / 2
-    grid = Mapper(ms, survey.rig.horizontal.mount[:2, 3], centre=(float(centre[0]), float(centre[1])),
+    grid = Mapper(ms, np.asarray(sensor_xy), centre=(float(centre[0]), float(centre[1])),
                   half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
     for q, (x, y), th in zip(pts, w, heads):
         grid.update(q.astype(np.float64), np.array([x, y, th]))
