@@ -8,6 +8,14 @@ the car's pose can be followed in time: the ground under its axles, measured ear
 with the car's pose then, gives its height and pitch now, which place what it sees now. Errors
 grow with distance along a long climb (each step inherits the last), the way odometry's do; roll
 is left at zero (the Atlas's track is too narrow to measure it well).
+
+The grade is only weakly observed: the ground ahead says how it tilts against the car, not against
+gravity, so a grade error is carried forward unchanged (a tilted world is as consistent). What
+matters is to add no bias per step: heights are read from a plane through the returns around the
+point (_HeightGrid), not from cell means. Tried and not kept: solving the whole drive's heights and
+grades at once (sparse least squares with each cell's plane eliminated, robust weights). The same
+weakness let it spread a few centimetres of misfit at each change of grade along the whole drive:
+0.8 m z RMS on the ramp scene against the chain's 0.12 m.
 """
 
 from __future__ import annotations
@@ -23,6 +31,10 @@ CELL_M = 0.2
 AXLE_MARGIN_M = 0.5   # the ground is read from behind the rear axle to past the front
 MAX_GRADE = 0.5
 MAX_AHEAD_M = 2.5     # returns farther ahead are left out: a pitch error's leverage grows with range
+# A ridge on the plane's slope (in cell^2 per return; a full block's own spread is 0.75): with the URG's
+# noise a plane through a half-seen block tilts freely. 0.1 was best of 0.03 / 0.1 / 0.3 / 1 over 39
+# cached surveys (the named scenes' seeds 0-5 and 21 random patches, 12 of them held out)
+PLANE_RIDGE = 0.1
 MAX_GRADE_RATE = 0.5  # per second: a car's pitch changes over its wheelbase, not in one scan
 
 
@@ -106,15 +118,18 @@ def _smoothed(v: np.ndarray, stamp_ns: np.ndarray, window_s: float = 0.25) -> np
 
 
 class _HeightGrid:
-    """Mean ground height per cell, read over the 3x3 cells around a point (a cell alone is sparse)."""
+    """Ground heights per cell, read as a plane fitted to the returns of the 3x3 cells around a point and
+    evaluated there. A cell's mean alone is the height of wherever in it its returns fell: on an 8 %
+    ramp up to 8 mm off at a 0.2 m cell, and the chain turned those errors into a grade that sank
+    along the ramp (on noiseless returns, 0.08 read as 0.056 after 10 m and the plateau 0.5 m low)."""
 
     def __init__(self, xy: np.ndarray, cell_m: float) -> None:
         self.cell = cell_m
         self.x0, self.y0 = xy.min(axis=0) - 2.0
         nx, ny = (np.ptp(xy, axis=0) / cell_m).astype(int) + int(4.0 / cell_m) + 1
         self.shape = (int(ny), int(nx))
-        self.sum = np.zeros(self.shape)
-        self.count = np.zeros(self.shape)
+        # per cell: n, then sums of u, v, z, uu, uv, vv, uz, vz (u, v: from the cell's centre)
+        self.sums = np.zeros((9,) + self.shape)
 
     def _index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c = np.floor((xy[:, 0] - self.x0) / self.cell).astype(np.int64)
@@ -122,23 +137,43 @@ class _HeightGrid:
         ok = (r >= 1) & (r < self.shape[0] - 1) & (c >= 1) & (c < self.shape[1] - 1)
         return r, c, ok
 
+    def _offsets(self, xy: np.ndarray, r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return xy[:, 0] - (self.x0 + (c + 0.5) * self.cell), xy[:, 1] - (self.y0 + (r + 0.5) * self.cell)
+
     def add(self, xy: np.ndarray, z: np.ndarray) -> None:
         r, c, ok = self._index(xy)
         ok &= np.isfinite(z)
-        np.add.at(self.sum, (r[ok], c[ok]), z[ok])
-        np.add.at(self.count, (r[ok], c[ok]), 1.0)
+        r, c, z = r[ok], c[ok], z[ok]
+        u, v = self._offsets(xy[ok], r, c)
+        for k, term in enumerate((np.ones_like(z), u, v, z, u * u, u * v, v * v, u * z, v * z)):
+            np.add.at(self.sums[k], (r, c), term)
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         r, c, ok = self._index(xy)
         r, c = r[ok], c[ok]
-        s, n = np.zeros(len(r)), np.zeros(len(r))
-        for dr in (-1, 0, 1):      # the 3x3 block around each cell, all points at once
+        u0, v0 = self._offsets(xy[ok], r, c)     # the point, from its own cell's centre
+        s = np.zeros((9, len(r)))
+        for dr in (-1, 0, 1):      # the 3x3 block around each cell, all points at once, moved to the point
             for dc in (-1, 0, 1):
-                s += self.sum[r + dr, c + dc]
-                n += self.count[r + dr, c + dc]
+                n, su, sv, sz, suu, suv, svv, suz, svz = self.sums[:, r + dr, c + dc]
+                du, dv = dc * self.cell - u0, dr * self.cell - v0    # this cell's centre, from the point
+                su2, sv2 = su + n * du, sv + n * dv
+                s += np.stack([n, su2, sv2, sz, suu + 2 * du * su + n * du * du,
+                               suv + du * sv + dv * su + n * du * dv, svv + 2 * dv * sv + n * dv * dv,
+                               suz + du * sz, svz + dv * sz])
+        n, su, sv, sz, suu, suv, svv, suz, svz = s
+        # the plane z = h + a u + b v through the block's returns, read at u = v = 0 (the point)
+        ridge = PLANE_RIDGE * n * self.cell ** 2
+        m = np.stack([np.stack([n, su, sv], -1), np.stack([su, suu + ridge, suv], -1), np.stack([sv, suv, svv + ridge], -1)], -2)
+        rhs = np.stack([sz, suz, svz], -1)
         out = np.full(len(xy), np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
-            out[ok] = np.where(n >= 3, s / n, np.nan)
+            mean = np.where(n >= 3, sz / n, np.nan)
+            flat = np.linalg.det(m) > 1e-9 * np.maximum(n, 1) ** 3 * self.cell ** 4
+            h = mean.copy()
+            if flat.any():
+                h[flat] = np.linalg.solve(m[flat], rhs[flat][..., None])[:, 0, 0]
+        out[ok] = np.where(n >= 3, h, np.nan)
         return out
 
 

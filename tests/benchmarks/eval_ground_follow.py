@@ -1,7 +1,7 @@
 """How well the car's height and pitch are followed from the ground (process/ground_follow.py), and
 what that does to the slope a user reads, over seeds of the named scenes and random patches.
 
-    python tests/benchmarks/eval_ground_follow.py [--seeds 6] [--random 6]
+    python tests/benchmarks/eval_ground_follow.py [--seeds 6] [--random 21]
 
 For each survey (60 s): the RMS and worst error of z and pitch against the simulator's truth, and
 the rise the Slope tool reads along the first 30 m of the drive, through the planar trajectory and
@@ -52,7 +52,7 @@ def dist(values) -> str:  # noqa: ANN001
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=6)
-    ap.add_argument("--random", type=int, default=6)
+    ap.add_argument("--random", type=int, default=21)
     args = ap.parse_args()
     runs = [one(s, k) for s in ("plaza", "open", "ramp") for k in range(args.seeds)]
     runs += [one(f"random-{k}", 0) for k in range(args.random)]
