@@ -14,7 +14,7 @@ for the later survey (its keyframe positions, and where they belong on the earli
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -76,8 +76,9 @@ def keyframe_scans(survey: Survey, trajectory: Trajectory) -> KeyframeScans:
         raise InputError(f"{source}: no horizontal-laser returns along its trajectory to register by")
     sensor = (float(mount.mount[0, 3]), float(mount.mount[1, 3]))
     poses_a = np.asarray(poses)
-    # the walls test in the survey's own frame: it is the same wherever the survey is placed
-    own = _map_of(sensor, pts, poses_a, None, ms, 0.0)
+    # the walls test in the survey's own frame (it is the same wherever the survey is placed), on the
+    # finest grid alone, which is all it reads (the coarser two were 43 % of the tracing)
+    own = _map_of(sensor, pts, poses_a, None, replace(ms, resolutions_m=ms.resolutions_m[-1:]), 0.0)
     walls = _on_walls(own, _world(pts, poses_a))
     return KeyframeScans(np.concatenate(pts), np.r_[0, np.cumsum([len(q) for q in pts])], np.asarray(stamps, np.int64),
                          poses_a, walls, sensor, source)
@@ -170,8 +171,6 @@ def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
 def bent_trajectory(reg: Registration, trajectory: Trajectory, g: Georeference) -> Trajectory:
     """The later survey's trajectory as the piecewise registration puts it, in its local frame under
     placement `g` (its control points' fit): each pose moved as its neighbouring keyframes were."""
-    from dataclasses import replace
-
     from ..geometry.georef import lonlat_to_local, to_wgs84
 
     assert reg.keyframes_map is not None and reg.keyframes_local is not None and reg.keyframes_ns is not None
