@@ -212,7 +212,6 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
             placed[k] = PlacedSurvey(items[k].name, keys[k], run, Georeference(**s["georef"]), s["placed_by"],
                                      items[k].note, int(s["group"]), bool(s.get("bent")) and run is not runs[k])
     fresh = not placed
-    surveys: dict[int, Survey] = {}
     for n, k in enumerate(order):
         if k in placed:
             continue
@@ -222,7 +221,7 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
         if not placed:
             placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
             continue
-        georef, onto, bent = _register(k, items, runs, placed, surveys, window_m, warnings)
+        georef, onto, bent = _register(k, items, runs, placed, window_m, warnings)
         group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
         by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
         if bent is not None and store is not None:
@@ -237,19 +236,22 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
     return out, (float(shift[0]), float(shift[1])), warnings
 
 
-def _keys(k: int, run: StoredRun, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> KeyframeScans | Survey:
-    """What registration reads of survey k: the keyframes its run kept, else the recording itself."""
-    return run.keyframes if run.keyframes is not None else _survey(k, items, cache)
+def _keyframes_of(name: str, run: StoredRun) -> KeyframeScans:
+    """What registration reads of a survey: the keyframes its worker kept with its run. Every run is
+    made by stored_run (older stores are processed again), so a run without them had nothing to
+    register by, and reading its recording would only find that again."""
+    if run.keyframes is None:
+        raise InputError(f"{name}: no horizontal-laser keyframes to register by (no horizontal laser, or no returns "
+                         "along its trajectory)")
+    return run.keyframes
 
 
-def _survey(k: int, items: Sequence[SurveyInput], cache: dict[int, Survey]) -> Survey:
-    """The recording itself, read once when first needed: to map a bent survey again along its bent
-    path, or to register a run kept without keyframes."""
-    if k not in cache:
-        from .formats.detect import open_survey
+def _survey(item: SurveyInput) -> Survey:
+    """The recording itself: to map a bent survey again along its bent path (the only reading of a
+    recording after the workers)."""
+    from .formats.detect import open_survey
 
-        cache[k] = items[k].survey if items[k].survey is not None else open_survey(items[k].path, items[k].config)
-    return cache[k]
+    return item.survey if item.survey is not None else open_survey(item.path, item.config)
 
 
 def bent_key(key: str) -> str:
@@ -257,7 +259,7 @@ def bent_key(key: str) -> str:
 
 
 def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], placed: dict[int, PlacedSurvey],
-              cache: dict[int, Survey], window_m: float, warnings: list[str]
+              window_m: float, warnings: list[str]
               ) -> tuple[Georeference, PlacedSurvey | None, StoredRun | None]:
     """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it. A
     survey whose own trajectory drifted is bent onto the other's map piece by piece and mapped again
@@ -271,15 +273,15 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
         if overlaps[j] <= 0:
             break
         try:
-            reg = register((_keys(j, other.run, items, cache), other.run.trajectory, other.georef),
-                           (_keys(k, run, items, cache), run.trajectory, run.own_georef), window_m=window_m)
+            reg = register((_keyframes_of(other.name, other.run), other.run.trajectory, other.georef),
+                           (_keyframes_of(items[k].name, run), run.trajectory, run.own_georef), window_m=window_m)
         except InputError as err:
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue
         g = fit_control_points(list(reg.control_points), run.own_georef)
         if reg.bent_m <= BEND_M:
             return g, other, None
-        survey = _survey(k, items, cache)
+        survey = _survey(items[k])
         trajectory = bent_trajectory(reg, run.trajectory, g)
         _, _, layers = pipeline.map_terrain(survey, trajectory, items[k].config)
         return g, other, replace(run, trajectory=trajectory, layers=layers)
