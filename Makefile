@@ -26,6 +26,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/eval_scenes.py --back-end
 	$(BIN)/python tests/benchmarks/eval_intel.py
 	$(BIN)/python tests/benchmarks/eval_carmen.py
+	$(BIN)/python tests/benchmarks/eval_carmen_offsets.py
 	$(BIN)/python tests/benchmarks/bench_capture.py
 	$(BIN)/python tests/benchmarks/bench_terrain.py
 	$(BIN)/python tests/benchmarks/eval_calibration.py

@@ -72,6 +72,12 @@ class LocalisationConfig(_Section):
                     "(16 random patches, ATE p90 105 -> 37 cm). Unset: 0.02 for the rig's own speed and steering "
                     "odometry, not held for another robot's pose odometry (the CARMEN robots' is off by 6-9 % over "
                     "10 s); 0: never held.")
+    pose_odometry_time_offset_s: float | None = Field(
+        None, ge=-1, le=1,
+        description="Scan matching with another robot's pose odometry (CARMEN, a bag's nav_msgs/Odometry): the odometry "
+                    "at t + this is the robot at the laser's t. Unset: read from a first pass, by where the odometry's "
+                    "turning agrees best with the matched turning, and the survey localised again with it if that "
+                    "helps (MIT CSAIL's is 0.1 s ahead); 0: the stamps are trusted.")
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
                                                           "with the inclined laser's relief of the whole survey, where many "
                                                           "level beams ended on the ground (ramp scene: 30 -> 8 cm); "

@@ -19,10 +19,13 @@ from .geometry.polygons import build_layers
 from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
 from .process.accumulate import accumulate
 from .process.dead_reckoning import dead_reckon, from_pose_odometry
+from .process.odometry_clock import fit_clock, shifted
 from .process.terrain_ransac import label_ransac
 
 STAGES = ("localise", "accumulate", "terrain", "polygons", "georeference")
 EXPORT_SUFFIXES = (".gpkg", ".kmz", ".kml", ".geojson", ".tif", ".laz", ".png")
+CLOCK_MIN_S = 0.02     # a pose odometry's clock offset worth a second pass (see process/odometry_clock.py)
+CLOCK_MIN_GAIN = 0.1
 
 Progress = Callable[[str, float], None]
 Warn = Callable[[str], None]
@@ -69,7 +72,10 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     if survey.odometry is not None:
         odometry = dead_reckon(survey.odometry, survey.rig.wheelbase_m, loc.rate_hz, t0, t1)
     elif survey.pose_odometry is not None:
-        odometry = from_pose_odometry(survey.pose_odometry, loc.rate_hz, t0, t1)
+        pose_odometry = survey.pose_odometry
+        if loc.pose_odometry_time_offset_s:
+            pose_odometry = shifted(pose_odometry, loc.pose_odometry_time_offset_s)
+        odometry = from_pose_odometry(pose_odometry, loc.rate_hz, t0, t1)
     if loc.method == "dead-reckoning":
         if odometry is None:
             raise InputError("dead reckoning needs odometry, and this survey has none; "
@@ -91,6 +97,15 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
         ground = GroundInputs(survey.inclined, survey.rig.inclined)
     gps = _gps_on_plane(survey, config) if loc.gps_priors else None
     result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
+    if survey.odometry is None and survey.pose_odometry is not None and loc.pose_odometry_time_offset_s is None:
+        fit = fit_clock(survey.horizontal.stamp_ns, result.trajectory.interpolate(survey.horizontal.stamp_ns)[1][:, 2],
+                        survey.pose_odometry)
+        if fit is not None and abs(fit.offset_s) >= CLOCK_MIN_S and fit.gain >= CLOCK_MIN_GAIN:
+            warn(f"localisation: the odometry's clock is {abs(fit.offset_s):.2f} s {'ahead of' if fit.offset_s < 0 else 'behind'} "
+                 f"the laser's (its turning agrees with the matched turning {100 * fit.gain:.0f} % better so); localised "
+                 f"again with it restamped (set localisation.pose_odometry_time_offset_s to fix it, 0 to trust the stamps)")
+            odometry = from_pose_odometry(shifted(survey.pose_odometry, fit.offset_s), loc.rate_hz, t0, t1)
+            result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
     if result.report.get("odometry_released"):
         warn(f"localisation: the match disagreed with the odometry's distance on "
              f"{100 * result.report['odometry_held_share']:.0f} % of the scans, so it was left free of it: the "
@@ -109,7 +124,15 @@ def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - Ma
     distance_error = loc.odometry_distance_error
     if distance_error is None:
         distance_error = MatcherSettings.leash_per_m if survey.odometry is not None else 0.0
-    return MatcherSettings(prior_weight=loc.prior_weight if with_odometry else 0.0,
+    # Another robot's odometry (5 Hz CARMEN logs that turn 40 degrees between scans) errs in proportion
+    # to its turn, so the per-scan gate on the match widens with it: 0.3 rad per rad and 0.2 m per rad.
+    # Over twelve start offsets of each log (median, worst; eval_carmen_offsets.py): ACES 0.042 / 0.126
+    # -> 0.044 / 0.049 m, Intel 0.112 / 0.593 -> 0.105 / 0.174 m, MIT CSAIL 0.169 / 2.67 -> 0.136 / 0.354 m
+    # (its yaw RMSE 2.2 -> 3.1 degrees). Not for the rig's own wheels: over 30 random patches the ATE
+    # p90 went 66 -> 93 cm and the ramp's seed 0 4.0 -> 5.3 cm, past the 5 cm every named scene holds.
+    per_turn = survey.odometry is None and survey.pose_odometry is not None
+    return MatcherSettings(correction_per_rad=0.3 if per_turn else 0.0, correction_per_rad_m=0.2 if per_turn else 0.0,
+                           prior_weight=loc.prior_weight if with_odometry else 0.0,
                            leash=distance_error > 0, leash_per_m=distance_error or MatcherSettings.leash_per_m,
                            update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
                            confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,

@@ -16,10 +16,13 @@ def test_intel_log_reads_with_the_right_counts_and_times(shared_data):
     s = read_carmen(shared_data / "carmen" / "intel.clf.bz2")
     h = s.horizontal
     assert h.ranges_m.shape == (13631, 180)
-    assert len(s.pose_odometry) == 26915
+    # the odometry is each FLASER line's own: one record per scan, at the scan's time (the logger's
+    # bursts misplace the 26,915 ODOM lines between scans)
+    assert len(s.pose_odometry) == 13631
+    assert np.array_equal(s.pose_odometry.stamp_ns, h.stamp_ns)
+    assert any("the 26915 ODOM lines are not used" in w for w in s.provenance["warnings"])
     # the first FLASER line's IPC timestamp, to the nanosecond
     assert h.stamp_ns[0] == 976052857_337530000
-    assert s.pose_odometry.stamp_ns[0] == 976052857_337284000
     assert s.duration_s == pytest.approx(2691.3, abs=0.1)
     assert np.all(np.diff(h.stamp_ns) >= 0)
     assert any("631 records out of time order" in w for w in s.provenance["warnings"])
@@ -35,7 +38,8 @@ def test_corrected_log_with_relative_zero_and_garbage_times(shared_data):
     assert len(s.horizontal) == 910
     assert s.horizontal.stamp_ns[0] == 32_906_800_000  # relative seconds stay relative
     assert np.all(np.diff(s.pose_odometry.stamp_ns) >= 0)
-    assert s.duration_s == pytest.approx(2691.3, abs=0.1)
+    # the scans' span: the odometry is the FLASER lines' own (the ODOM lines ran 40 s longer)
+    assert s.duration_s == pytest.approx(2650.9, abs=0.1)
     assert s.provenance["ignored_types"] == {"NEFF": 910}
 
 

@@ -43,8 +43,10 @@ def test_real_recordings(shared_data):
     from navgis.formats.detect import open_survey
 
     intel = health_report(open_survey(shared_data / "carmen" / "intel.clf.bz2"))
-    assert intel["lasers"]["horizontal"]["scans"] == 13631 and intel["odometry"]["poses"] == 26915
+    # the odometry is each FLASER line's own (one pose per scan), and the report says the ODOM lines were not used
+    assert intel["lasers"]["horizontal"]["scans"] == 13631 and intel["odometry"]["poses"] == 13631
     assert any("out of time order" in w for w in intel["warnings"])
+    assert any("the 26915 ODOM lines are not used" in w for w in intel["warnings"])
     nmea = health_report(open_survey(shared_data / "nmea" / "telit-he910.log"))
     assert nmea["gps"]["fixes"] == 187 and nmea["gps"]["nmea"]["epochs_without_fix"] == 37
 

@@ -35,12 +35,11 @@ def test_every_scene_within_five_centimetres(scene, laps):
 def test_intel_log_against_its_corrected_trajectory(shared_data):
     """Real data (CARMEN, raw odometry): the Intel Research Lab's 45 minutes, 1-degree scans.
 
-    Measured: odometry alone 24 m, scan matching with loop closures 0.12-0.13 m (after an SE(2)
-    alignment, as the SLAM benchmarks score it). Without loop closures 0.28 m before the turn
-    search (matcher.py), 0.82-0.90 m with it: the front end alone drifts a few degrees more over
-    500 m here, while the turn search took MIT CSAIL from 2.2 to 0.39 m and ACES from 0.053 to
-    0.041 m with the defaults (see the localisation issue's notes). The bounds leave room for the
-    chaos of one changed float, not for a map that tears."""
+    Measured: odometry alone 24 m, scan matching with loop closures 0.091 m (after an SE(2)
+    alignment, as the SLAM benchmarks score it; 0.08-0.17 over twelve start offsets), 0.188 m
+    without them, with each scan's own FLASER odometry (with the ODOM lines, which the logger's
+    bursty stamps misplace: 0.115-0.15 and 0.82-0.90 m). The bounds leave room for the chaos of
+    one changed float, not for a map that tears."""
     import sys
     from pathlib import Path
 

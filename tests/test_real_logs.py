@@ -2,6 +2,7 @@
 clocks are broken (Freiburg campus: all zero; the Infinite Corridor: negative, then a stuck 32-bit
 value), a log with its odometry only in the FLASER lines (MIT CSAIL), and good odometry kept good."""
 
+import re
 import sys
 from pathlib import Path
 
@@ -27,12 +28,32 @@ def test_aces_and_csail_keep_the_scan_matching_and_stay_where_they_were(shared_d
     import eval_carmen
 
     aces = {r["method"]: r for r in eval_carmen.evaluate_log("aces", shared_data / "carmen")}
-    # 0.041 +- 0.037 m with the turn search (0.053 +- 0.107 before); over three voxel sizes 0.041-0.049
+    # 0.045 +- 0.051 m, 0.41 degrees (0.053 +- 0.107 before the turn search); over twelve start
+    # offsets 0.039-0.049 m, 0.37-0.43 degrees (eval_carmen_offsets.py)
     assert aces["navgis (defaults)"]["trans_m"] <= 0.055 and aces["navgis (defaults)"]["trans_std_m"] <= 0.1
     assert aces["navgis (defaults)"]["rot_deg"] <= 0.45
     csail = {r["method"]: r for r in eval_carmen.evaluate_log("csail", shared_data / "carmen")}
-    # 0.39 m with the turn search (2.2 m before, raw odometry 8.7); over three voxel sizes 0.31-0.54
-    assert csail["navgis (defaults)"]["ate_m"] <= 0.8
+    # 0.117 m with its odometry's clock read, late values counted once and the gate widened with the
+    # turn (0.39 before, 2.2 before the turn search, raw odometry 8.7); over twelve start offsets
+    # 0.11-0.35 (eval_carmen_offsets.py)
+    assert csail["navgis (defaults)"]["ate_m"] <= 0.4
+    clock = [re.search(r"clock is ([0-9.]+) s ahead", w) for w in csail["navgis (defaults)"]["warnings"]]
+    assert any(m and 0.07 <= float(m.group(1)) <= 0.16 for m in clock)   # 0.10-0.13 s
+
+
+@pytest.mark.slow
+def test_intel_takes_each_scans_own_odometry_and_its_yaw_holds(shared_data):
+    """The Intel logger stamps scans in bursts (a third of its intervals under a quarter of the
+    median): the ODOM lines, placed between scans by those stamps, turned the priors by up to 20
+    degrees the robot never turned, and the yaw RMSE was 3.7 degrees."""
+    import eval_carmen
+
+    intel = {r["method"]: r for r in eval_carmen.evaluate_log("intel", shared_data / "carmen")}
+    best = intel["navgis (defaults)"]
+    assert any("FLASER lines' odometry fields" in w for w in best["warnings"])
+    assert not any("clock is" in w for w in best["warnings"])
+    assert best["yaw_rmse_deg"] <= 1.3      # 0.99 (twelve start offsets: 0.81-1.12)
+    assert best["ate_m"] <= 0.2             # 0.091 (0.077-0.174)
 
 
 def test_near_perfect_odometry_is_never_made_worse(short_sim):

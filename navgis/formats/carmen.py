@@ -1,7 +1,8 @@
 """CARMEN robot logs (.clf, .log; plain, .gz, .bz2): lasers, odometry, parameters.
 
 Understands FLASER/RLASER (old and new layouts), ROBOTLASER1, RAWLASER1..4, ODOM, PARAM and
-comments; a log without ODOM lines takes its odometry from the FLASER lines' odometry fields.
+comments. The odometry is the FLASER lines' odometry fields (each scan's own pose) when every front
+scan has them, else the ODOM lines.
 Times are the IPC timestamp, or the logger timestamp where the IPC one is zero; relative times
 stay relative. A clock that cannot order the log (all zero, stuck at one value, running
 backwards) is rebuilt from the file's order at the odometry's cadence, with a warning. A stream whose clock jumps back by more than a minute is taken to
@@ -194,19 +195,26 @@ def read_carmen(path: str | Path) -> Survey:
     if not lasers and not odom:
         raise skips.read_error("no laser scans or odometry found; not a CARMEN log")
     warnings: list[str] = list(damage)
-    if not odom and "front" in lasers and len(laser_odom) == len(lasers["front"].rows) and kinds["front"] == "FLASER":
-        # No ODOM lines (MIT CSAIL): the odometry is in each FLASER line, at the scan's own time.
+    flaser = "front" in lasers and len(laser_odom) == len(lasers["front"].rows) and kinds["front"] == "FLASER"
+    odom_records = len(odom)
+    if flaser and not odom:   # MIT CSAIL: no ODOM lines; the odometry is only in each FLASER line
         odom_t, odom_lines, odom = _scan_odometry(lasers["front"], laser_odom)
-        warnings.append(f"odometry: no ODOM lines; taken from the {len(odom)} FLASER lines' odometry fields")
     if _clock_is_broken(lasers, odom_t, odom_lines):
+        # rebuilt from the ODOM lines' cadence where there are some (the scans alone would make the
+        # Infinite Corridor's 1.9 km a 97 s drive)
         front_odom = laser_odom if "front" in lasers and len(laser_odom) == len(lasers["front"].rows) else None
         _file_order_clock(lasers, odom_t, odom_lines, odom, params, warnings, front_odom)
-        if front_odom is not None and kinds.get("front") == "FLASER" and odom:
-            # With a made-up clock, odometry records between scans are placed only as well as the
-            # cadence guess; the FLASER lines' own odometry fields are exactly at their scans.
-            odom_t, odom_lines, odom = _scan_odometry(lasers["front"], front_odom)
-            warnings.append("odometry: with the rebuilt clock, taken from the FLASER lines' odometry fields "
-                            "(at the scans' own times) rather than the ODOM lines")
+    if flaser:
+        # Each FLASER line carries the robot's odometry at that scan: the pose the scan was taken from,
+        # whatever the logger's stamps say. The ODOM lines are placed between scans only by those
+        # stamps, and a bursty logger gets them wrong: on the Intel log (a third of its scan intervals
+        # under a quarter of the median), ODOM interpolated at the scans swings +-20 degrees between
+        # neighbouring scans where the FLASER fields turn smoothly. Over six start offsets, Intel's ATE
+        # median 0.149 -> 0.125 m and yaw RMSE 3.75 -> 1.07 degrees with these. Where they run late on
+        # the scan (ACES, 0.04 s), the localiser reads that from a first pass (odometry_clock.py).
+        said = f"the {odom_records} ODOM lines are not used" if odom_records else "no ODOM lines"
+        odom_t, odom_lines, odom = _scan_odometry(lasers["front"], laser_odom)
+        warnings.append(f"odometry: taken from the {len(odom)} FLASER lines' odometry fields, at each scan ({said})")
     horizontal = None
     rig_h = None
     for sensor, stream in sorted(lasers.items(), key=lambda kv: kv[0] != "front"):

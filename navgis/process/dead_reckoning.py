@@ -55,11 +55,14 @@ def dead_reckon(odometry: WheelOdometry | None, wheelbase_m: float, rate_hz: flo
 
 
 def _resampled_local(t: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray, rate_hz: float,
-                     start_ns: int | None, end_ns: int | None, source: str) -> Trajectory:
-    """Poses resampled at `rate_hz` and re-expressed in the frame of the first output pose."""
+                     start_ns: int | None, end_ns: int | None, source: str, keep_own: bool = False) -> Trajectory:
+    """Poses resampled at `rate_hz` and re-expressed in the frame of the first output pose; with
+    `keep_own`, the records' own times are kept too, so the poses there are the records exactly."""
     t0 = int(t[0]) if start_ns is None else int(start_ns)
     t1 = int(t[-1]) if end_ns is None else int(end_ns)
     out_t = output_times(t, t0, t1, int(round(1e9 / rate_hz)))
+    if keep_own:
+        out_t = np.union1d(out_t, t[(t >= t0) & (t <= t1)])
     rel, tk = (out_t - t[0]).astype(np.float64), (t - t[0]).astype(np.float64)
     xs, ys, yaws = (np.interp(rel, tk, a) for a in (x, y, yaw))
     c, s = np.cos(-yaws[0]), np.sin(-yaws[0])
@@ -104,4 +107,8 @@ def from_pose_odometry(odometry: PoseOdometry, rate_hz: float = 40.0, start_ns: 
     keep = np.concatenate([[True], np.diff(t) > 0])  # equal stamps: keep the first
     t = t[keep]
     x, y, yaw = odometry.x_m[keep], odometry.y_m[keep], np.unwrap(odometry.yaw_rad[keep])
-    return _resampled_local(t, x, y, yaw, rate_hz, start_ns, end_ns, "odometry poses")
+    # Pose odometry is often recorded with each scan (CARMEN's FLASER fields, a bag's tf at the scan):
+    # its own times are kept, so the matcher's prior at those scans is the record, not a blend of two
+    # grid poses. On the Intel log, whose scans come in bursts 1 ms apart, the grid's blend turned
+    # neighbouring scans' priors by up to 20 degrees the robot never turned.
+    return _resampled_local(t, x, y, yaw, rate_hz, start_ns, end_ns, "odometry poses", keep_own=True)

@@ -109,7 +109,7 @@ def localise(survey, loops: bool):  # noqa: ANN001, ANN201
     said: list[str] = []
     start = time.perf_counter()
     tr = pipeline.localise(survey, cfg, t0, t1, None, said.append)
-    return tr, time.perf_counter() - start
+    return tr, time.perf_counter() - start, said
 
 
 def picture(name: str, scans, mount, ours: np.ndarray, ref: np.ndarray | None, path: Path) -> None:  # noqa: ANN001
@@ -165,15 +165,15 @@ def evaluate_log(name: str, data: Path = DATA, pictures: Path | None = None) -> 
             from navgis.process.dead_reckoning import from_pose_odometry
 
             tr = from_pose_odometry(survey.pose_odometry, 40.0, *survey.time_span_ns())
-            seconds = 0.0
+            seconds, said = 0.0, []
         else:
-            tr, seconds = localise(survey, loops)
+            tr, seconds, said = localise(survey, loops)
         if len(tr) == len(scans) and np.array_equal(tr.stamp_ns, scans.stamp_ns):
             xyz, rpy = tr.xyz_m, tr.rpy_rad   # a pose per scan: by index, as scans can share a stamp
         else:
             xyz, rpy = tr.interpolate(scans.stamp_ns)
         row = {"log": name, "method": label, "seconds": seconds, "duration_s": duration,
-               "warnings": list(survey.provenance.get("warnings", []))}
+               "warnings": list(survey.provenance.get("warnings", [])) + said}
         if kind == "relations":
             row.update(relation_error(scans.stamp_ns, xyz[:, :2], rpy[:, 2], relations))
         else:

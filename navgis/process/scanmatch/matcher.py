@@ -44,6 +44,11 @@ class MatcherSettings:
     max_step_correction_rad: float = 0.01
     correction_per_s_m: float = 0.5         # the gate widens with the time since the previous scan
     correction_per_s_rad: float = 0.3
+    # ... and with the prior's turn in that step: an odometry off by a share of its turn (late, or
+    # slipping in a turn) is off by more in a bigger one. Off for the rig's own 40 Hz wheels (set for
+    # another robot's pose odometry by pipeline.matcher_settings, where the numbers are).
+    correction_per_rad: float = 0.0
+    correction_per_rad_m: float = 0.0
     max_accel_mps2: float = 3.0
     max_yaw_accel_rps2: float = 4.0
     max_speed_mps: float = 4.0        # constant-velocity prior: faster than this is a failed match, not motion
@@ -130,9 +135,33 @@ class MatcherSettings:
     turn_search_per_rad: float = 0.5
     turn_search_max_rad: float = 0.35
     turn_search_xy_m: float = 0.2
+    # A pose odometry that repeats a value (late messages) is measured from the scan where that value
+    # first came (_from_anchor). MIT CSAIL, over six start offsets: ATE median 0.391 -> 0.316 m, worst
+    # 3.56 -> 1.90; the worst single step 0.78 -> 0.29 m.
+    stale_anchor: bool = True
     confirm_updates: bool = True
     confirm_margin_m: float = 0.15
     confirm_margin_per_m: float = 0.02
+
+
+def _from_anchor(anchor: np.ndarray, a_xy: list, a_th: float, b_xy: list, b_th: float,
+                 prev: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The prior's step to this scan, in the previous pose's frame, taken from the scan where the
+    prior's last value first came (`anchor`, our pose there) rather than from the previous scan.
+
+    A pose odometry attached to each scan repeats itself when its messages are late (MIT CSAIL's
+    froze for a second of driving, then jumped 0.8 m and 50 degrees). Meanwhile the scans, matched
+    from a standing prior, moved on by themselves; the jump, added on top of where they got to,
+    counted that driving twice (0.75 m off on one step). Measured from where the value first came,
+    it counts it once; for a robot that stood still the two are the same."""
+    ca, sa = math.cos(a_th), math.sin(a_th)
+    dx, dy = b_xy[0] - a_xy[0], b_xy[1] - a_xy[1]
+    lx, ly = ca * dx + sa * dy, -sa * dx + ca * dy
+    c, s = math.cos(float(anchor[2])), math.sin(float(anchor[2]))
+    gx, gy, gth = float(anchor[0]) + c * lx - s * ly, float(anchor[1]) + s * lx + c * ly, float(anchor[2]) + b_th - a_th
+    px, py, pth = prev
+    c0, s0 = math.cos(pth), math.sin(pth)
+    return c0 * (gx - px) + s0 * (gy - py), -s0 * (gx - px) + c0 * (gy - py), gth - pth
 
 
 def beam_directions(scans: LaserScans, mount: LaserMount) -> np.ndarray:
@@ -480,6 +509,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
     along = _AlongTrack(s.leash_s, s.leash_m, s.leash_per_m) if s.leash and prior_dxy is not None else None
     raw = (0.0, 0.0, 0.0)
+    fresh = 0   # the first scan to carry the prior's current value (see _from_anchor)
     for i in range(n):
         if i == 0:
             gx, gy, gth = (float(v) for v in start)
@@ -492,6 +522,11 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 ca, sa = math.cos(a0), math.sin(a0)
                 dlx, dly = ca * (x1 - x0) + sa * (y1 - y0), -sa * (x1 - x0) + ca * (y1 - y0)
                 dth = prior_th[i] - a0
+                if (x1, y1, prior_th[i]) != (x0, y0, a0):   # a new value (a repeated one: the run goes on)
+                    if s.stale_anchor and fresh < i - 1:
+                        dlx, dly, dth = _from_anchor(poses[fresh], prior_dxy[fresh], prior_th[fresh], prior_dxy[i],
+                                                     prior_th[i], (px, py, pth))
+                    fresh = i
                 raw = (dlx, dly, dth)
                 if s.calibrate_prior:
                     scale, yaw_bias = _calibration(cal)
@@ -547,7 +582,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 # that says so has slid to a wrong minimum (one such step turned the ramp scene 19 degrees).
                 dt_s = max(dt, 0.0)
                 gate_xy = s.max_step_correction_m + s.correction_per_s_m * dt_s
-                gate_th = s.max_step_correction_rad + s.correction_per_s_rad * dt_s
+                gate_th = s.max_step_correction_rad + s.correction_per_s_rad * dt_s + s.correction_per_rad * abs(dth)
+                gate_xy += s.correction_per_rad_m * abs(dth)
                 ddx, ddy = x - gx, y - gy
                 dist = math.hypot(ddx, ddy)
                 if dist > gate_xy:
