@@ -81,7 +81,9 @@ class LocalisationConfig(_Section):
     ground_passes: int = Field(2, ge=1, le=5, description="Scan matching with the ground filter: match the survey again "
                                                           "with the inclined laser's relief of the whole survey, where many "
                                                           "level beams ended on the ground (ramp scene: 30 -> 8 cm); "
-                                                          "level surveys take one pass whatever this says.")
+                                                          "level surveys (few level beams on the ground, and the "
+                                                          "ground rising less than 0.3 m) take one pass whatever "
+                                                          "this says.")
 
 
 class AccumulationConfig(_Section):

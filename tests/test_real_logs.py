@@ -77,6 +77,30 @@ def test_near_perfect_odometry_is_never_made_worse(short_sim):
     assert np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))) <= 0.05
 
 
+def test_a_ramp_seen_from_afar_gets_the_second_ground_pass():
+    """The truth as odometry on the ramp scene (seed 3, 40 s): the horizontal laser sees the ramp
+    from 5-8 m, before the inclined one reaches it, so the first pass flags only 14 beams a scan as
+    ground and called the survey level; the match slid 0.5 m along it and the result ended 0.44 m
+    off. The inclined laser saw the ground rise by a metre, and that now earns the second pass:
+    0.17 m. (Not yet the 5 cm a near-perfect prior should keep: see the localisation issue.)"""
+    from dataclasses import replace
+
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+    from navgis.model import PoseOdometry
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="ramp", seed=3, duration_s=40.0))
+    tt = truth.trajectory
+    n = len(tt)
+    perfect = PoseOdometry(tt.stamp_ns, tt.xyz_m[:, 0], tt.xyz_m[:, 1], np.unwrap(tt.rpy_rad[:, 2]), np.zeros(n),
+                           np.zeros(n))
+    s = replace(survey, odometry=None, pose_odometry=perfect)
+    tr = pipeline.localise(s, NavgisConfig(), *s.time_span_ns())
+    p, _ = tr.interpolate(tt.stamp_ns)
+    assert np.sqrt(np.mean(np.sum((p[:, :2] - tt.xyz_m[:, :2]) ** 2, axis=1))) <= 0.25
+
+
 def test_bad_odometry_never_replaces_good_scan_matching(short_sim):
     """The other side of the choice: odometry 5 % long and turning 2 degrees a second too much is
     seen to disagree with the scans, and the scan matching stays."""

@@ -144,6 +144,13 @@ class MatcherSettings:
     confirm_margin_per_m: float = 0.02
 
 
+def relief_rise(relief) -> float:  # noqa: ANN001 - ground.ReliefMap
+    """How far the ground the inclined laser saw rises (1st to 99th percentile of each cell's lowest
+    return)."""
+    z = relief.zmin[np.isfinite(relief.zmin)]
+    return float(np.percentile(z, 99) - np.percentile(z, 1)) if len(z) else 0.0
+
+
 def _from_anchor(anchor: np.ndarray, a_xy: list, a_th: float, b_xy: list, b_th: float,
                  prev: tuple[float, float, float]) -> tuple[float, float, float]:
     """The prior's step to this scan, in the previous pose's frame, taken from the scan where the
@@ -416,6 +423,7 @@ class FrontEnd:
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
     prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
     held_scans: np.ndarray | None = None   # (n,) scans whose progress was held to the odometry's (leash)
+    ground_rise_m: float = 0.0   # how far the ground the inclined laser saw on the way rises (relief_rise)
 
     @property
     def held(self) -> int:
@@ -660,5 +668,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             progress("localise", i / n)
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
+    rise = relief_rise(inclined.relief) if inclined is not None else 0.0
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
-                    key_joins, transients, *_calibration(cal), held_scans)
+                    key_joins, transients, *_calibration(cal), held_scans, rise)

@@ -63,6 +63,7 @@ class OfflineSettings:
     # made single runs both better and worse (7 -> 18 cm once).
     ground_passes: int = 2
     ground_pass_min_beams: float = 30.0     # mean horizontal returns per scan left out as ground
+    ground_pass_min_rise_m: float = 0.3     # ... or the ground rising this much: another pass
     # A pass that only places the relief for the next needs no loop closures: its trajectory is
     # drawn into 0.2 m cells. Ramp, four seeds with and without odometry: 3.85 (3.23) cm with them,
     # 3.84 (3.21) without, and 153 s of survey in 7.2 s instead of 8.0-8.8.
@@ -286,8 +287,11 @@ def _no_worse(later: OfflineResult, earlier: OfflineResult) -> bool:
 
 
 def _level(fe: FrontEnd, st: OfflineSettings) -> bool:
-    """Too few level beams ended on the ground for another pass to change anything."""
-    return bool(fe.ground_beams.mean() < st.ground_pass_min_beams)
+    """Too few level beams ended on the ground for another pass to change anything, and the ground
+    hardly rises. A ramp the horizontal laser sees from 5-8 m, before the inclined one reaches it,
+    is not flagged on the first pass: on the ramp scene's seed 3 (40 s) 14 beams a scan, under the
+    30, and the truth given as odometry ended 0.44 m off; with the second pass, 0.16 m."""
+    return bool(fe.ground_beams.mean() < st.ground_pass_min_beams and fe.ground_rise_m < st.ground_pass_min_rise_m)
 
 
 def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gps: GpsInput | None,
