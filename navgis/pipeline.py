@@ -72,10 +72,7 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     if survey.odometry is not None:
         odometry = dead_reckon(survey.odometry, survey.rig.wheelbase_m, loc.rate_hz, t0, t1)
     elif survey.pose_odometry is not None:
-        pose_odometry = survey.pose_odometry
-        if loc.pose_odometry_time_offset_s:
-            pose_odometry = shifted(pose_odometry, loc.pose_odometry_time_offset_s)
-        odometry = from_pose_odometry(pose_odometry, loc.rate_hz, t0, t1)
+        odometry = _pose_prior(survey, loc.pose_odometry_time_offset_s, loc.rate_hz, t0, t1)
     if loc.method == "dead-reckoning":
         if odometry is None:
             raise InputError("dead reckoning needs odometry, and this survey has none; "
@@ -97,14 +94,14 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
         ground = GroundInputs(survey.inclined, survey.rig.inclined)
     gps = _gps_on_plane(survey, config) if loc.gps_priors else None
     result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
-    if survey.odometry is None and survey.pose_odometry is not None and loc.pose_odometry_time_offset_s is None:
+    if _another_robots_odometry(survey) and loc.pose_odometry_time_offset_s is None:
         fit = fit_clock(survey.horizontal.stamp_ns, result.trajectory.interpolate(survey.horizontal.stamp_ns)[1][:, 2],
                         survey.pose_odometry)
         if fit is not None and abs(fit.offset_s) >= CLOCK_MIN_S and fit.gain >= CLOCK_MIN_GAIN:
             warn(f"localisation: the odometry's clock is {abs(fit.offset_s):.2f} s {'ahead of' if fit.offset_s < 0 else 'behind'} "
                  f"the laser's (its turning agrees with the matched turning {100 * fit.gain:.0f} % better so); localised "
                  f"again with it restamped (set localisation.pose_odometry_time_offset_s to fix it, 0 to trust the stamps)")
-            odometry = from_pose_odometry(shifted(survey.pose_odometry, fit.offset_s), loc.rate_hz, t0, t1)
+            odometry = _pose_prior(survey, fit.offset_s, loc.rate_hz, t0, t1)
             result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
     if result.report.get("odometry_released"):
         warn(f"localisation: the match disagreed with the odometry's distance on "
@@ -112,6 +109,18 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
              "odometry's scale is likely off (`navgis calibrate` measures it), or set "
              "localisation.odometry_distance_error")
     return result.trajectory
+
+
+def _another_robots_odometry(survey: Survey) -> bool:
+    """The survey's odometry is another robot's poses (a CARMEN log, a bag's nav_msgs/Odometry), not
+    the rig's own speed and steering."""
+    return survey.odometry is None and survey.pose_odometry is not None
+
+
+def _pose_prior(survey: Survey, offset_s: float | None, rate_hz: float, t0: int, t1: int) -> Trajectory:
+    """The pose odometry as the matcher's prior, restamped by `offset_s` (see odometry_clock.py)."""
+    odometry = shifted(survey.pose_odometry, offset_s) if offset_s else survey.pose_odometry
+    return from_pose_odometry(odometry, rate_hz, t0, t1)
 
 
 def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - MatcherSettings
@@ -130,7 +139,7 @@ def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - Ma
     # -> 0.044 / 0.049 m, Intel 0.112 / 0.593 -> 0.105 / 0.174 m, MIT CSAIL 0.169 / 2.67 -> 0.136 / 0.354 m
     # (its yaw RMSE 2.2 -> 3.1 degrees). Not for the rig's own wheels: over 30 random patches the ATE
     # p90 went 66 -> 93 cm and the ramp's seed 0 4.0 -> 5.3 cm, past the 5 cm every named scene holds.
-    per_turn = survey.odometry is None and survey.pose_odometry is not None
+    per_turn = _another_robots_odometry(survey)
     return MatcherSettings(correction_per_rad=0.3 if per_turn else 0.0, correction_per_rad_m=0.2 if per_turn else 0.0,
                            prior_weight=loc.prior_weight if with_odometry else 0.0,
                            leash=distance_error > 0, leash_per_m=distance_error or MatcherSettings.leash_per_m,

@@ -13,7 +13,7 @@ even where the match's position slides.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,7 +57,7 @@ def fit_clock(scan_stamp_ns: np.ndarray, matched_yaw_rad: np.ndarray, odometry: 
     None where there are too few pairs of scans to say (under 20) or the odometry never turns."""
     ts = scan_stamp_ns.astype(np.float64) * 1e-9
     tk, yk = _knots(odometry)
-    if len(tk) < 2 or len(ts) < 2:
+    if len(tk) < 2 or len(ts) < 2 or np.ptp(yk) == 0:
         return None
     later = np.searchsorted(ts, ts + PAIR_S)
     a = np.flatnonzero(later < len(ts))
@@ -75,7 +75,7 @@ def fit_clock(scan_stamp_ns: np.ndarray, matched_yaw_rad: np.ndarray, odometry: 
         d = (yo[b] - yo[a]) - matched
         d = (d + np.pi) % (2 * np.pi) - np.pi
         misfit[k] = np.sqrt(np.mean(np.minimum(np.abs(d), CAP_RAD) ** 2))
-    if not np.isfinite(misfit).all() or np.ptp(yk) == 0:
+    if not np.isfinite(misfit).all():
         return None
     best = int(np.argmin(misfit))
     zero = int(np.argmin(np.abs(offsets)))
@@ -84,6 +84,4 @@ def fit_clock(scan_stamp_ns: np.ndarray, matched_yaw_rad: np.ndarray, odometry: 
 
 def shifted(odometry: PoseOdometry, offset_s: float) -> PoseOdometry:
     """The odometry restamped so that its record for the laser's time t is at t."""
-    from dataclasses import replace
-
     return replace(odometry, stamp_ns=odometry.stamp_ns - int(round(offset_s * 1e9)))

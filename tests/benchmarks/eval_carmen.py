@@ -144,6 +144,15 @@ def picture(name: str, scans, mount, ours: np.ndarray, ref: np.ndarray | None, p
     plt.close(fig)
 
 
+def against_reference(xyz: np.ndarray, rpy: np.ndarray, scan: np.ndarray, ref_poses: np.ndarray) -> tuple[float, float]:
+    """ATE (m, after an SE(2) alignment) and yaw RMSE (deg, after the median offset) of our poses at
+    scans `scan` against the reference poses there."""
+    dyaw = np.unwrap(rpy[scan, 2]) - np.unwrap(ref_poses[:, 2])
+    dyaw -= np.median(dyaw)
+    yaw = float(np.rad2deg(np.sqrt(np.mean(((dyaw + np.pi) % (2 * np.pi) - np.pi) ** 2))))
+    return se2_ate(xyz[scan, :2], ref_poses[:, :2]), yaw
+
+
 def evaluate_log(name: str, data: Path = DATA, pictures: Path | None = None) -> list[dict]:
     from navgis.formats.carmen import read_carmen
 
@@ -177,12 +186,8 @@ def evaluate_log(name: str, data: Path = DATA, pictures: Path | None = None) -> 
         if kind == "relations":
             row.update(relation_error(scans.stamp_ns, xyz[:, :2], rpy[:, 2], relations))
         else:
-            est = xyz[at[ok], :2]
-            row["ate_m"] = se2_ate(est, ref_poses[ok, :2])
+            row["ate_m"], row["yaw_rmse_deg"] = against_reference(xyz, rpy, at[ok], ref_poses[ok])
             row["matched"] = f"{int(ok.sum())} of {len(at)}"
-            dyaw = np.unwrap(rpy[at[ok], 2]) - np.unwrap(ref_poses[ok, 2])
-            dyaw -= np.median(dyaw)
-            row["yaw_rmse_deg"] = float(np.rad2deg(np.sqrt(np.mean(((dyaw + np.pi) % (2 * np.pi) - np.pi) ** 2))))
         rows.append(row)
     if pictures is not None:
         ours = np.column_stack([xyz[:, :2], rpy[:, 2]])

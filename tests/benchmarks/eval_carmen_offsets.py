@@ -31,7 +31,6 @@ def score(job: tuple[str, int, list[str]]) -> tuple[str, int, float, float]:
 
     from navgis import pipeline
     from navgis.config import load_config
-    from navgis.evaluate import se2_ate
     from navgis.formats.carmen import read_carmen
 
     name, k, sets = job
@@ -53,10 +52,7 @@ def score(job: tuple[str, int, list[str]]) -> tuple[str, int, float, float]:
     ref_ranges, ref_poses = ec.flaser_lines(ec.DATA / ref)
     at = ec.match_by_ranges(scans, ref_ranges)
     ok = at >= k
-    dyaw = np.unwrap(rpy[at[ok], 2]) - np.unwrap(ref_poses[ok, 2])
-    dyaw -= np.median(dyaw)
-    yaw = float(np.rad2deg(np.sqrt(np.mean(((dyaw + np.pi) % (2 * np.pi) - np.pi) ** 2))))
-    return name, k, se2_ate(xyz[at[ok], :2], ref_poses[ok, :2]), yaw
+    return (name, k, *ec.against_reference(xyz, rpy, at[ok], ref_poses[ok]))
 
 
 def main() -> None:

@@ -52,6 +52,11 @@ class ReliefMap:
         self.ox -= sj * self.res
         self.oy -= si * self.res
 
+    def rise_m(self) -> float:
+        """How far the ground seen rises: the 1st to the 99th percentile of each cell's lowest return."""
+        z = self.zmin[np.isfinite(self.zmin)]
+        return float(np.percentile(z, 99) - np.percentile(z, 1)) if len(z) else 0.0
+
     def insert(self, xyz: np.ndarray) -> None:
         self.insert_finite(np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)]))
 

@@ -21,6 +21,7 @@ from .grid import GridLevel, logit
 from .with_car import WithCar
 from .ground import ReliefMap
 from .map_points import BeamLookup, fill_surfaces, kept_joins, to_world
+from .pose_graph import compose, relative
 from .backend import DEFAULT as DEFAULT_BACKEND
 from .backend import kernels
 
@@ -144,31 +145,20 @@ class MatcherSettings:
     confirm_margin_per_m: float = 0.02
 
 
-def relief_rise(relief) -> float:  # noqa: ANN001 - ground.ReliefMap
-    """How far the ground the inclined laser saw rises (1st to 99th percentile of each cell's lowest
-    return)."""
-    z = relief.zmin[np.isfinite(relief.zmin)]
-    return float(np.percentile(z, 99) - np.percentile(z, 1)) if len(z) else 0.0
-
-
-def _from_anchor(anchor: np.ndarray, a_xy: list, a_th: float, b_xy: list, b_th: float,
+def _from_anchor(anchor: np.ndarray, a: tuple[float, float, float], b: tuple[float, float, float],
                  prev: tuple[float, float, float]) -> tuple[float, float, float]:
-    """The prior's step to this scan, in the previous pose's frame, taken from the scan where the
-    prior's last value first came (`anchor`, our pose there) rather than from the previous scan.
+    """The prior's step from pose `a` to `b`, started from the scan where the prior's value `a`
+    first came (`anchor`, our pose there) rather than from the previous scan, in the frame of the
+    previous pose `prev`.
 
     A pose odometry attached to each scan repeats itself when its messages are late (MIT CSAIL's
     froze for a second of driving, then jumped 0.8 m and 50 degrees). Meanwhile the scans, matched
     from a standing prior, moved on by themselves; the jump, added on top of where they got to,
     counted that driving twice (0.75 m off on one step). Measured from where the value first came,
     it counts it once; for a robot that stood still the two are the same."""
-    ca, sa = math.cos(a_th), math.sin(a_th)
-    dx, dy = b_xy[0] - a_xy[0], b_xy[1] - a_xy[1]
-    lx, ly = ca * dx + sa * dy, -sa * dx + ca * dy
-    c, s = math.cos(float(anchor[2])), math.sin(float(anchor[2]))
-    gx, gy, gth = float(anchor[0]) + c * lx - s * ly, float(anchor[1]) + s * lx + c * ly, float(anchor[2]) + b_th - a_th
-    px, py, pth = prev
-    c0, s0 = math.cos(pth), math.sin(pth)
-    return c0 * (gx - px) + s0 * (gy - py), -s0 * (gx - px) + c0 * (gy - py), gth - pth
+    guess = compose(anchor, relative(np.asarray(a), np.asarray(b)))
+    dlx, dly, dth = relative(np.asarray(prev), guess).tolist()
+    return dlx, dly, dth
 
 
 def beam_directions(scans: LaserScans, mount: LaserMount) -> np.ndarray:
@@ -423,7 +413,7 @@ class FrontEnd:
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
     prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
     held_scans: np.ndarray | None = None   # (n,) scans whose progress was held to the odometry's (leash)
-    ground_rise_m: float = 0.0   # how far the ground the inclined laser saw on the way rises (relief_rise)
+    ground_rise_m: float = 0.0   # how far the ground the inclined laser saw on the way rises (ReliefMap.rise_m)
 
     @property
     def held(self) -> int:
@@ -532,8 +522,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 dth = prior_th[i] - a0
                 if (x1, y1, prior_th[i]) != (x0, y0, a0):   # a new value (a repeated one: the run goes on)
                     if s.stale_anchor and fresh < i - 1:
-                        dlx, dly, dth = _from_anchor(poses[fresh], prior_dxy[fresh], prior_th[fresh], prior_dxy[i],
-                                                     prior_th[i], (px, py, pth))
+                        dlx, dly, dth = _from_anchor(poses[fresh], (*prior_dxy[fresh], prior_th[fresh]),
+                                                     (x1, y1, prior_th[i]), (px, py, pth))
                     fresh = i
                 raw = (dlx, dly, dth)
                 if s.calibrate_prior:
@@ -668,6 +658,6 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
             progress("localise", i / n)
     quality[0] = quality[1] if n > 1 else 1.0
     quality[flagged] = 0.0  # poses carried by the prior alone: no information from the laser
-    rise = relief_rise(inclined.relief) if inclined is not None else 0.0
+    rise = inclined.relief.rise_m() if inclined is not None else 0.0
     return FrontEnd(stamps, poses, quality, flagged, np.asarray(key_index, dtype=np.int64), key_points, ground_beams,
                     key_joins, transients, *_calibration(cal), held_scans, rise)
