@@ -6,7 +6,7 @@ import numpy as np
 
 from navgis.model import URG_04LX, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory
 from navgis.model.rig import atlas_2000
-from navgis.process.missing_ground import add_missing_ground, missing_ground_points
+from navgis.process.missing_ground import add_missing_ground, beneath_beams, missing_ground_points
 
 
 def _scans(ground_z, edge_x: float | None = None, n: int = 10) -> LaserScans:
@@ -51,3 +51,33 @@ def test_flat_ground_and_a_drivable_ramp_down_lose_nothing():
     for ground in (lambda x: 0.0, lambda x: -0.08 * max(0.0, x - 0.5)):  # level, then an 8 % ramp down
         xyz, *_ = missing_ground_points(_scans(ground), atlas_2000().inclined, STILL, 15.0)
         assert len(xyz) == 0
+
+
+def test_a_pit_seen_from_afar_is_negative_where_the_beams_passed_under_its_edge():
+    """A ditch 0.5 m deep from x = 1.4 to 2.2 m: the inclined beams pass over its near edge and end
+    on its far wall, so no return lies in the ditch itself; the stretch of each beam that ran below
+    the ground's level is where there was no ground."""
+    ditch = lambda x: -0.5 if 1.4 <= x <= 2.2 else 0.0  # noqa: E731
+    scans = _scans(ditch)
+    mount = atlas_2000().inclined
+    d = np.column_stack([np.cos(URG_04LX.angles_rad), np.sin(URG_04LX.angles_rad), np.zeros(URG_04LX.beam_count)])
+    r = scans.ranges_m.astype(np.float64)
+    ok = np.isfinite(r)
+    origin = np.broadcast_to(mount.mount[:3, 3], r.shape + (3,))[ok]
+    xyz = origin + r[ok][:, None] * np.broadcast_to(d @ mount.mount[:3, :3].T, r.shape + (3,))[ok]
+    n = len(xyz)
+    neg = xyz[:, 2] < -0.15  # the labeller's job, done by hand: the ground's level is 0 here
+    labels = TerrainLabels(np.where(neg, TerrainClass.NEGATIVE, TerrainClass.GROUND).astype(np.uint8), "grid",
+                           xyz[:, 2].astype(np.float32))
+    cloud = PointCloud(xyz, np.repeat(scans.stamp_ns, ok.sum(axis=1)), np.zeros(n, np.int32), origin)
+    assert neg.any() and not ((xyz[:, 0] > 1.45) & (xyz[:, 0] < 2.15)).any()  # the ditch holds no return
+
+    beneath, *_, depth = beneath_beams(cloud, labels)
+    assert len(beneath) and (depth > 0.15).all()
+    merged, lab = add_missing_ground(cloud, labels, scans, mount, STILL, 15.0, 0.15)
+    new = merged.xyz_m[n:][lab.labels[n:] == TerrainClass.NEGATIVE]
+    ahead = np.abs(new[:, 1]) < 1.0
+    bins = np.unique(np.floor(new[ahead, 0] / 0.1).astype(int))
+    # negative from where the beams would have met level ground (1.66 m straight ahead) to the far wall
+    assert set(range(17, 22)) <= set(bins.tolist())
+    assert (new[:, 0] > 1.3).all() and (new[:, 0] < 2.25).all()  # and not the ground seen before it

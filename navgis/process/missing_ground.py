@@ -7,6 +7,12 @@ steep returns long. For every beam, the range at which it would meet ground fall
 vehicle's `max_slope_deg` is computed; a beam that went farther (or returned nothing) while that
 range was within the laser's reach crossed an edge the vehicle must not pass. The place where it
 would have met drivable ground becomes a NEGATIVE point, unless real ground was seen there.
+
+A beam that did reach below the ground says more: wherever it ran under the ground's level on its
+way down, there was no ground (it would have stopped the beam). Seen from the side, the inclined
+laser's shallow beams pass over a pit's near edge and end on its far wall, so the pit's points lie
+along that wall and the pit itself is a shadow with no return in it, which coverage would call
+navigable. Each such stretch of beam becomes NEGATIVE points too (`beneath_beams`).
 """
 
 from __future__ import annotations
@@ -18,6 +24,13 @@ from ..model.rotation import rpy_matrices
 
 MARGIN_M = 0.3  # range noise, and ground a little rougher than a plane
 CELL_M = 0.2
+# A beam counts as under the ground once it is this far below the ground's level at its end: the
+# URG's noise and a ground estimate's few centimetres. 0.02 m painted more phantoms over 33 scenes.
+BENEATH_MARGIN_M = 0.05
+# No farther back along the beam than this: at a grazing angle a few centimetres of error in the
+# ground's level would otherwise paint metres of ground as missing.
+BENEATH_MAX_M = 2.0
+BENEATH_STEP_M = 0.1    # one point per half cell along the stretch
 
 
 def missing_ground_points(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, max_slope_deg: float,
@@ -78,12 +91,35 @@ def missing_ground_points(scans: LaserScans, mount: LaserMount, trajectory: Traj
     return tuple(np.concatenate(x) for x in out)  # type: ignore[return-value]
 
 
+def beneath_beams(cloud: PointCloud, labels: TerrainLabels) -> tuple[np.ndarray, ...]:
+    """(xyz, stamp_ns, scan index, sensor origin, depth) of points along the beams of NEGATIVE returns,
+    every BENEATH_STEP_M where the beam ran below the ground's level at its end: no ground was there."""
+    neg = np.flatnonzero(labels.labels == TerrainClass.NEGATIVE)
+    hit, origin = cloud.xyz_m[neg].astype(np.float64), cloud.origin_m[neg].astype(np.float64)
+    depth = -labels.height_above_ground_m[neg].astype(np.float64)
+    level = hit[:, 2] + depth - BENEATH_MARGIN_M         # the ground's level at the return, less the margin
+    drop = origin[:, 2] - hit[:, 2]
+    ok = (drop > 1e-3) & np.all(np.isfinite(origin), axis=1) & (origin[:, 2] > level)
+    neg, hit, origin, depth, level, drop = neg[ok], hit[ok], origin[ok], depth[ok], level[ok], drop[ok]
+    run = np.hypot(hit[:, 0] - origin[:, 0], hit[:, 1] - origin[:, 1])
+    under = np.minimum((1.0 - (origin[:, 2] - level) / drop) * run, BENEATH_MAX_M)  # metres of beam below it
+    n = np.floor(np.maximum(under, 0.0) / BENEATH_STEP_M).astype(np.int64)
+    src = np.repeat(np.arange(len(neg)), n)
+    k = np.arange(len(src)) - np.repeat(np.cumsum(n) - n, n)
+    back = (k + 0.5) * BENEATH_STEP_M / np.maximum(run[src], 1e-9)  # fraction of the beam back from its end
+    xyz = hit[src] + (origin[src] - hit[src]) * back[:, None]
+    i = neg[src]
+    return xyz, cloud.stamp_ns[i], cloud.scan_index[i], cloud.origin_m[i].astype(np.float64), depth[src]
+
+
 def add_missing_ground(cloud: PointCloud, labels: TerrainLabels, scans: LaserScans | None, mount: LaserMount | None,
                        trajectory: Trajectory, max_slope_deg: float, max_step_m: float) -> tuple[PointCloud, TerrainLabels]:
-    """The cloud and labels with NEGATIVE points where ground went missing and none was seen."""
+    """The cloud and labels with NEGATIVE points where ground went missing (beams that went long, and
+    beams that ran under the ground's level) and none was seen."""
     if scans is None or mount is None or len(scans) == 0 or len(trajectory) < 2 or labels.height_above_ground_m is None:
         return cloud, labels
-    xyz, t, si, origin, depth = missing_ground_points(scans, mount, trajectory, max_slope_deg)
+    long = missing_ground_points(scans, mount, trajectory, max_slope_deg)
+    xyz, t, si, origin, depth = (np.concatenate(pair) for pair in zip(long, beneath_beams(cloud, labels)))
     if len(xyz) == 0:
         return cloud, labels
     def cell_keys(xy: np.ndarray) -> np.ndarray:
