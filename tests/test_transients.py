@@ -62,3 +62,38 @@ def test_people_leave_less_phantom_obstacle_and_real_obstacles_stay(tmp_path):
     on, off = scores["true"], scores["false"]
     assert off.phantom_people_area_m2 > 0.5 and on.phantom_people_area_m2 < 0.6 * off.phantom_people_area_m2
     assert on.obstacle_recall == off.obstacle_recall == 1.0
+
+
+def test_glass_that_returns_a_tenth_of_the_beams_stays_and_a_person_who_stood_then_left_goes(monkeypatch):
+    """Both are seen through far more often than they stop a beam. Glass stops a tenth of the
+    beams aimed at it all along, scattered among those it lets through; the person stopped every
+    beam for one second and none after. The runs test tells them apart."""
+    from navgis.process import transients
+
+    rng = np.random.default_rng(1)
+    n_scans = 320  # 8 s of a 40 Hz UTM-30LX, standing still
+    a = UTM_30LX.angles_rad
+    glass = np.column_stack([np.full(150, 4.96), rng.uniform(-0.5, 0.5, 150), rng.uniform(0.2, 1.0, 150)])
+    at = rng.uniform(0.36, 0.40, 150)  # the person's face, 5.4 m away at 21 degrees
+    person = np.column_stack([5.385 * np.cos(at), 5.385 * np.sin(at), rng.uniform(0.2, 1.0, 150)])
+    ground = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(-3, 3, 2000), np.zeros(2000)])
+    xyz = np.vstack([glass, person, ground])
+    lab = np.r_[np.full(300, TerrainClass.OBSTACLE), np.full(2000, TerrainClass.GROUND)].astype(np.uint8)
+    labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
+    wall = np.where(np.abs(a) < np.deg2rad(60), 10.0 / np.cos(a), np.inf)
+    r = np.tile(wall, (n_scans, 1))
+    to_glass = np.abs(np.tan(a)) * 4.96 < 0.5
+    r[:, to_glass] = np.where(rng.random((n_scans, to_glass.sum())) < 0.1, 4.96 / np.cos(a[to_glass]), r[:, to_glass])
+    to_person = (a > 0.355) & (a < 0.405)
+    r[:40, to_person] = 5.385  # the first second; then she walks off
+    scans = LaserScans("horizontal", UTM_30LX, np.arange(n_scans, dtype=np.int64) * 25_000_000, r.astype(np.float32))
+    mount = LaserMount("horizontal", UTM_30LX, mount_matrix((0.0, 0.0, 0.45), (0.0, 0.0, 0.0)))
+    still = Trajectory(np.array([0, 9_000_000_000], dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)), np.ones(2))
+
+    out = remove_transients(_cloud(xyz), labels, [(scans, mount, 8)], still, max_step_m=0.15)
+    assert (out.labels[:150] == TerrainClass.OBSTACLE).mean() > 0.95     # the glass stays
+    assert (out.labels[150:300] == TerrainClass.TRANSIENT).mean() > 0.95  # the person goes
+    assert (out.labels[300:] == TerrainClass.GROUND).all()
+    monkeypatch.setattr(transients, "SPREAD_MIN_Z", np.inf)  # without the runs test, the glass went too
+    out = remove_transients(_cloud(xyz), labels, [(scans, mount, 8)], still, max_step_m=0.15)
+    assert (out.labels[:150] == TerrainClass.TRANSIENT).mean() > 0.95
