@@ -142,7 +142,10 @@ class PolygonConfig(_Section):
                                                                   "(at least 1 cm: finer than the lasers' noise, and "
                                                                   "1e-4 ran out of memory).")
     min_cluster_points: int = Field(8, ge=1, description="Clusters with fewer points are dropped as noise.")
-    hull: Literal["convex", "concave"] = Field("convex", description="Hull of each obstacle cluster.")
+    hull: Literal["cells", "convex", "concave"] = Field(
+        "cells", description="Footprint of each obstacle cluster: 'cells', the clustering cells its points fall in; "
+                             "'convex', their convex hull (the thesis's: it fills an L-shaped wall's corner and "
+                             "joins a passer-by to a planter); 'concave', shapely's concave hull at concave_ratio.")
     concave_ratio: float = Field(0.3, gt=0, le=1, description="shapely concave_hull ratio when hull = 'concave'.")
     coverage_cell_m: float = Field(0.25, ge=0.01, le=5, description="Cell size of the laser-coverage raster.")
     simplify_m: float = Field(0.05, ge=0, le=5, description="Douglas-Peucker tolerance applied to exported polygons.")

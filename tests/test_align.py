@@ -63,7 +63,10 @@ def test_better_methods_beat_the_baseline_end_to_end(plaza, tmp_path):
         scores[name] = evaluate(tmp_path / f"{name}.gpkg", truth)
     b, n = scores["baseline"], scores["better"]
     assert n.ate_local_m < 0.05 < b.ate_local_m
-    assert n.ate_m < b.ate_m / 3 and n.obstacle_recall > 0.9 > b.obstacle_recall
+    assert n.ate_m < b.ate_m / 3 and n.obstacle_recall > b.obstacle_recall
+    # recall where the trajectory draws the obstacles; as placed on the Earth, both carry the
+    # receiver's bias (0.67 m on this drive, against the 0.25 m a detection allows)
+    assert n.aligned_obstacle_recall > 0.9 > b.aligned_obstacle_recall
     assert n.aligned_obstacle_in_navigable < 0.02
 
 

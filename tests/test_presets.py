@@ -13,9 +13,9 @@ from navgis.presets import PRESETS
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 THESIS_SETS = ["--set", "localisation.method=dead-reckoning", "--set", "terrain.method=ransac",
-               "--set", "georef.method=first-fix"]
+               "--set", "georef.method=first-fix", "--set", "polygons.hull=convex"]
 NAVGIS_SETS = ["--set", "localisation.method=scan-matching", "--set", "terrain.method=grid",
-               "--set", "georef.method=auto"]
+               "--set", "georef.method=auto", "--set", "polygons.hull=cells"]
 
 
 def test_every_default_is_navgis_s_own_method():

@@ -280,3 +280,26 @@ def test_a_walls_height_counts_its_returns_above_the_vehicle(canopy_cloud):
     layers = build_layers(cloud, pipeline.terrain(cloud, cfg), cfg.polygons)
     (w,) = [o for o in layers.obstacles if o.polygon.intersects(shapely.Point(2.0, 9.0))]
     assert w.height_m > 2.8
+
+
+def test_an_obstacle_is_the_cells_its_returns_fill_not_their_convex_hull():
+    """An L-shaped wall (two 3 m legs, 0.1 m thick) and a diagonal row of bollards 0.2 m apart: the
+    cells keep the L's inside free and draw the row as one obstacle; the convex hull fills the L."""
+    from navgis.geometry.polygons import obstacle_polygons
+    from navgis.model import TerrainLabels
+
+    rng = np.random.default_rng(4)
+    leg_x = np.column_stack([rng.uniform(0, 3, 1500), rng.uniform(0, 0.1, 1500)])
+    leg_y = np.column_stack([rng.uniform(0, 0.1, 1500), rng.uniform(0, 3, 1500)])
+    row = np.repeat(np.column_stack([np.arange(10) * 0.2 + 6.05, np.arange(10) * 0.2 + 0.05]), 30, axis=0)
+    xy = np.vstack([leg_x, leg_y, row + rng.normal(0, 0.01, row.shape)])
+    xyz = np.column_stack([xy, np.full(len(xy), 0.5)])
+    labels = TerrainLabels(np.full(len(xy), TerrainClass.OBSTACLE, np.uint8), "grid", np.full(len(xy), 0.5, np.float32))
+    cells = obstacle_polygons(_cloud(xyz), labels, PolygonConfig(hull="cells"))
+    convex = obstacle_polygons(_cloud(xyz), labels, PolygonConfig(hull="convex"))
+    wall = [o for o in cells if o.polygon.contains(shapely.Point(0.05, 1.5))]
+    assert len(wall) == 1 and not wall[0].polygon.contains(shapely.Point(1.5, 1.5))
+    assert 1.1 <= wall[0].polygon.area <= 2.4  # two 3 m legs, one or two 0.2 m cells thick
+    assert any(o.polygon.contains(shapely.Point(1.5, 1.5)) for o in convex)  # the hull fills the corner
+    assert len(cells) == 2 and all(o.kind == "positive" for o in cells)     # the row is one obstacle
+    assert sorted(o.point_count for o in cells) == [300, 3000]

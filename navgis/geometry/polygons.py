@@ -52,6 +52,21 @@ def cluster_points(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
     return rank[comp[node[i, j]]], int(n)
 
 
+def _footprint(xy: np.ndarray, cfg: PolygonConfig) -> shapely.Geometry:
+    """A cluster's outline: the cells its points fall in, or a hull of them grown by half a cell
+    (a cluster one cell wide has a degenerate hull)."""
+    if cfg.hull == "cells":
+        grid = Grid.covering(xy, cfg.cluster_cell_m)
+        cells = mask_to_polygon(grid.count(xy) > 0, grid)
+        # Cells that touch only at a corner are one cluster (8-connected) but two polygons: a
+        # closing by a tenth of a cell joins them with a neck, and changes the area by 0.2 %.
+        r = cfg.cluster_cell_m / 10
+        return cells.buffer(r, quad_segs=1).buffer(-r, quad_segs=1)
+    mp = shapely.MultiPoint(xy)
+    hull = shapely.concave_hull(mp, cfg.concave_ratio) if cfg.hull == "concave" else mp.convex_hull
+    return hull.buffer(cfg.cluster_cell_m / 2, quad_segs=2, join_style="mitre")
+
+
 def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig) -> tuple[Obstacle, ...]:
     out: list[Obstacle] = []
     # A wall's returns above the vehicle's height are overhead, but the wall is as high as its top:
@@ -78,10 +93,7 @@ def obstacle_polygons(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConf
         starts = np.searchsorted(lab[order], keep)
         for k, s0 in zip(keep, starts):
             idx = order[s0:s0 + counts[k]]
-            mp = shapely.MultiPoint(xy[idx])
-            hull = shapely.concave_hull(mp, cfg.concave_ratio) if cfg.hull == "concave" else mp.convex_hull
-            # A cluster one cell wide has a degenerate hull: give it the footprint of its cells.
-            poly = hull.buffer(cfg.cluster_cell_m / 2, quad_segs=2, join_style="mitre")
+            poly = _footprint(xy[idx], cfg)
             if cfg.simplify_m > 0:
                 poly = poly.simplify(cfg.simplify_m)
             for part in as_multipolygon(poly).geoms:
