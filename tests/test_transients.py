@@ -97,3 +97,38 @@ def test_glass_that_returns_a_tenth_of_the_beams_stays_and_a_person_who_stood_th
     monkeypatch.setattr(transients, "SPREAD_MIN_Z", np.inf)  # without the runs test, the glass went too
     out = remove_transients(_cloud(xyz), labels, [(scans, mount, 8)], still, max_step_m=0.15)
     assert (out.labels[:150] == TerrainClass.TRANSIENT).mean() > 0.95
+
+
+def test_a_walker_whose_legs_the_inclined_laser_glimpsed_goes_and_a_low_box_seen_once_stays():
+    """The inclined laser saw a walker's legs for a moment (0.15-0.35 m, below the horizontal
+    laser's 0.45 m) and a 0.3 m box for a moment. The horizontal laser met the walker's body in
+    that moment and saw the place free after; over the box it saw free space all along."""
+    rng = np.random.default_rng(2)
+    n_scans = 320  # 8 s of a 40 Hz UTM-30LX, standing still
+    a = UTM_30LX.angles_rad
+    at = rng.uniform(0.36, 0.40, 150)  # the walker: 5.4 m away at 21 degrees, legs only
+    legs = np.column_stack([5.385 * np.cos(at), 5.385 * np.sin(at), rng.uniform(0.15, 0.35, 150)])
+    box = np.column_stack([rng.uniform(4.9, 5.1, 150), rng.uniform(-2.1, -1.9, 150), rng.uniform(0.15, 0.3, 150)])
+    ground = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(-3, 3, 2000), np.zeros(2000)])
+    xyz = np.vstack([legs, box, ground])
+    stamps = np.r_[rng.uniform(1.0, 1.3, 150), rng.uniform(4.0, 4.3, 150), rng.uniform(0, 8, 2000)] * 1e9
+    n = len(xyz)
+    cloud = PointCloud(xyz, stamps.astype(np.int64), np.zeros(n, np.int32), np.zeros((n, 3)))
+    lab = np.r_[np.full(300, TerrainClass.OBSTACLE), np.full(2000, TerrainClass.GROUND)].astype(np.uint8)
+    labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
+    r = np.tile(np.where(np.abs(a) < np.deg2rad(60), 10.0 / np.cos(a), np.inf), (n_scans, 1))
+    scan_t = np.arange(n_scans) * 0.025
+    walking = np.flatnonzero((scan_t > 0.6) & (scan_t < 1.7))
+    r[np.ix_(walking, np.flatnonzero((a > 0.33) & (a < 0.43)))] = 5.385  # her body (0.5 m wide), then she walks on
+    scans = LaserScans("horizontal", UTM_30LX, (scan_t * 1e9).astype(np.int64), r.astype(np.float32))
+    mount = LaserMount("horizontal", UTM_30LX, mount_matrix((0.0, 0.0, 0.45), (0.0, 0.0, 0.0)))
+    still = Trajectory(np.array([0, 9_000_000_000], dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)), np.ones(2))
+
+    out = remove_transients(cloud, labels, [(scans, mount, 8)], still, max_step_m=0.15)
+    assert (out.labels[:150] == TerrainClass.TRANSIENT).mean() > 0.95  # the walker goes
+    assert (out.labels[150:300] == TerrainClass.OBSTACLE).all()         # the low box stays
+    assert (out.labels[300:] == TerrainClass.GROUND).all()
+    # a laser that is not the horizontal one sees no body: the legs alone say nothing, they stay
+    inclined = LaserScans("inclined", UTM_30LX, scans.stamp_ns, scans.ranges_m)
+    out = remove_transients(cloud, labels, [(inclined, mount, 8)], still, max_step_m=0.15)
+    assert (out.labels[:300] == TerrainClass.OBSTACLE).all()

@@ -13,6 +13,11 @@ stops every beam for a moment and none after, glass a tenth of them all survey l
 that looks moved is tested once more with every horizontal scan: when its hits are scattered
 among its passes as chance would scatter them (the runs test), it holds something fixed.
 
+A walker beside the car is seen by the inclined laser for a moment, often only their legs, below
+the horizontal laser's height: the cell's band then leaves the horizontal laser nothing to say.
+A cell seen only within a second is tested again over a person's height: if the horizontal laser
+met something there in that moment and saw the place free after, what stood there walked on.
+
 The test runs backwards, like a z-buffer. Each obstacle cell is projected into each scan's polar
 frame, and the beam aimed at it says whether it ended short of, in, or beyond the cell. That
 costs scans × obstacle cells, not beams × cells walked, and a no-return beam (+inf) is free
@@ -21,6 +26,8 @@ voxel maps, which is far more work than this question needs.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -38,16 +45,23 @@ FREE_RANGE_M = 15.0   # a beam that returned nothing saw free space this far, or
 # Over random patches, glass cells' runs z is -2..+1 and people's -16..-34 (horizontal laser at 40 Hz).
 SPREAD_MIN_HITS = 12
 SPREAD_MIN_Z = -3.0
+# A cell the inclined laser saw only within a second it saw on one pass. Tested against the
+# horizontal laser over a person's height, within half a second of that moment and after it.
+GLIMPSE_S = 1.0
+GLIMPSE_MARGIN_S = 0.5
+BODY_M = 2.0
+GLIMPSE_FREE_RATIO = 5.0  # 2 took 0.9 % of real obstacles' points over 8 scenes, 5 took 0.5 %
 
 
 @njit(cache=True, nogil=True)
-def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_min, inc, cos_a, sin_a, free_m, passes,
-                hits, last, changes):  # pragma: no cover
+def _visibility(cell_xy, band_lo, band_hi, win_lo, win_hi, half, origins, rots, ranges, scan_ns, angle_min, inc, cos_a,
+                sin_a, free_m, counts, last):  # pragma: no cover
     """origins (S, K, 3), rots (S, K, 3, 3): K poses along each sweep, so each beam is placed with
     the pose of its own time (the URG sweeps for 67 ms while the car moves and turns). A beam
     that returned nothing saw free space out to `free_m` (no farther than the laser's range).
-    Scans come in time order, so `changes` counts how often a cell's verdict flipped between
-    free and occupied (`last`: its previous one, -1 before the first)."""
+    counts (5, C): passes, hits, how often the verdict flipped between them (scans come in time
+    order; `last` is a cell's previous verdict, -1 before the first), and the passes and hits of
+    scans inside the cell's window [win_lo, win_hi] (ns)."""
     n_scans, n_beams = ranges.shape
     n_sub = origins.shape[1]
     for s in range(n_scans):
@@ -89,15 +103,16 @@ def _visibility(cell_xy, band_lo, band_hi, half, origins, rots, ranges, angle_mi
             seen = -1
             if reach > rho + 1.5 * half:
                 if z < band_hi[c]:
-                    passes[c] += 1
                     seen = 0
             elif reach >= rho - 1.5 * half:
-                hits[c] += 1
                 seen = 1
             if seen >= 0:
+                counts[seen, c] += 1
                 if last[c] >= 0 and last[c] != seen:
-                    changes[c] += 1
+                    counts[2, c] += 1
                 last[c] = seen
+                if win_lo[c] <= scan_ns[s] <= win_hi[c]:
+                    counts[3 + seen, c] += 1
 
 
 def _cells(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float):
@@ -115,7 +130,7 @@ def _cells(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float):
 
 def scan_frames(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, stride: int = 1, sub: int = 8):
     """Sensor origins (S, sub, 3) and rotations (S, sub, 3, 3) at `sub` instants along the sweep of
-    every `stride`-th scan inside the trajectory, and those scans' ranges."""
+    every `stride`-th scan inside the trajectory, and those scans' ranges and stamps."""
     idx = np.arange(0, len(scans), max(1, stride))
     sweep_ns = scans.spec.sweep_duration_s * 1e9
     offsets = ((np.arange(sub) + 0.5) / sub * sweep_ns).astype(np.int64)
@@ -126,27 +141,43 @@ def scan_frames(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, st
     rot = rpy_matrices(rpy[:, 0], rpy[:, 1], rpy[:, 2])
     origins = (pos + rot @ mount.mount[:3, 3]).reshape(len(idx), sub, 3)
     rots = (rot @ mount.mount[:3, :3]).reshape(len(idx), sub, 3, 3)
-    return np.ascontiguousarray(origins), np.ascontiguousarray(rots), np.ascontiguousarray(scans.ranges_m[idx])
+    return (np.ascontiguousarray(origins), np.ascontiguousarray(rots), np.ascontiguousarray(scans.ranges_m[idx]),
+            np.ascontiguousarray(scans.stamp_ns[idx]))
 
 
-def _evidence(p, ground, max_step_m, cell_m, sources):
-    """Per cell: beams that saw it free, beams that ended in it, how far its verdicts are from
-    clustered in time (the runs test's z, below), and each point's cell."""
+class _Evidence(NamedTuple):
+    passes: np.ndarray    # per cell: beams that crossed its band and went on
+    hits: np.ndarray      # beams that ended in it
+    z: np.ndarray         # how far its verdicts are from clustered in time (the runs test, `_Runs`)
+    passes_in: np.ndarray  # passes and hits of scans inside the cell's window (see `_evidence`)
+    hits_in: np.ndarray
+    inverse: np.ndarray   # each point's cell
+
+
+def _evidence(p, ground, max_step_m, cell_m, sources, stamp_ns=None, margin_ns=0, band_m=None) -> _Evidence:
+    """The beams' verdicts on each cell of points p. With the points' stamps, a cell's window is
+    the time its points were seen, widened by `margin_ns`; with `band_m`, its band reaches that far
+    above the step whatever the points' top."""
     xy, lo, hi, inverse = _cells(p, ground, max_step_m, cell_m)
-    passes = np.zeros(len(xy), dtype=np.int64)
-    hits = np.zeros(len(xy), dtype=np.int64)
+    if band_m is not None:
+        hi = lo + band_m
+    win_lo, win_hi = np.full(len(xy), np.iinfo(np.int64).max), np.full(len(xy), np.iinfo(np.int64).min)
+    if stamp_ns is not None:
+        np.minimum.at(win_lo, inverse, stamp_ns)
+        np.maximum.at(win_hi, inverse, stamp_ns)
+        win_lo, win_hi = win_lo - margin_ns, win_hi + margin_ns
+    total = np.zeros((5, len(xy)), dtype=np.int64)
     runs = _Runs(len(xy))
-    for (origins, rots, ranges), spec in sources:
+    for (origins, rots, ranges, scan_ns), spec in sources:
         if len(origins):
             a = spec.angles_rad
-            own = np.zeros((3, len(xy)), dtype=np.int64)  # passes, hits, changes of this laser alone
-            _visibility(xy, lo, hi, cell_m / 2, origins, rots, ranges, spec.angle_min_rad, spec.angle_increment_rad,
-                        np.cos(a), np.sin(a), min(FREE_RANGE_M, spec.range_max_m), own[0], own[1],
-                        np.full(len(xy), -1, dtype=np.int8), own[2])
-            passes += own[0]
-            hits += own[1]
-            runs.add(*own)
-    return passes, hits, runs.z(), inverse
+            own = np.zeros((5, len(xy)), dtype=np.int64)  # this laser's alone: the runs test is per sequence
+            _visibility(xy, lo, hi, win_lo, win_hi, cell_m / 2, origins, rots, ranges, scan_ns, spec.angle_min_rad,
+                        spec.angle_increment_rad, np.cos(a), np.sin(a), min(FREE_RANGE_M, spec.range_max_m), own,
+                        np.full(len(xy), -1, dtype=np.int8))
+            total += own
+            runs.add(own[0], own[1], own[2])
+    return _Evidence(total[0], total[1], runs.z(), total[3], total[4], inverse)
 
 
 class _Runs:
@@ -173,6 +204,43 @@ class _Runs:
 Laser = tuple[LaserScans | None, LaserMount | None, int]  # scans, mount, stride
 
 
+def _stops_beams(p, ground, max_step_m, sources, ratio) -> np.ndarray:
+    """Points whose 5 cm cell keeps stopping beams: a thin post the beams aimed at its 20 cm cell
+    missed, not something that moved."""
+    fine = _evidence(p, ground, max_step_m, FINE_CELL_M, sources)
+    return ((fine.hits >= 2) & (fine.passes <= ratio * fine.hits))[fine.inverse]
+
+
+def _glimpsed(p, ground, stamp_ns, max_step_m, body, body_strided, min_passes) -> np.ndarray:
+    """Points of a cell the inclined laser saw for a moment only (its line crosses a cell once per
+    pass), where the horizontal laser met something in that moment and saw the place free after.
+    The inclined laser often sees only a walker's legs, below the horizontal laser's height, so
+    the cell's own band says nothing of them; the horizontal laser sees their body. A low box
+    seen once stays: the horizontal laser's beams went over it then too."""
+    *_, inverse = _cells(p, ground, max_step_m, CELL_M)
+    first = np.full(inverse.max() + 1, np.iinfo(np.int64).max)
+    last = np.full(inverse.max() + 1, np.iinfo(np.int64).min)
+    np.minimum.at(first, inverse, stamp_ns)
+    np.maximum.at(last, inverse, stamp_ns)
+    out = (last - first <= GLIMPSE_S * 1e9)[inverse]
+    margin = int(GLIMPSE_MARGIN_S * 1e9)
+    # A first look with the strided scans: half the cells are glimpsed, and most are fixed things
+    # the horizontal laser hits whenever it sees them (0.24 of 0.43 s of random patch 11 without it).
+    for sources, final in ((body_strided, False), (body, True)):
+        if not out.any():
+            break
+        sel = np.flatnonzero(out)
+        ev = _evidence(p[sel], ground[sel], max_step_m, CELL_M, sources, stamp_ns[sel], margin, BODY_M)
+        passes_out, hits_out = ev.passes - ev.passes_in, ev.hits - ev.hits_in
+        if final:
+            spread = (ev.hits >= SPREAD_MIN_HITS) & (ev.z > SPREAD_MIN_Z)  # glass, seen once, is still glass
+            keep = (ev.hits_in >= 1) & (passes_out >= min_passes) & (passes_out > GLIMPSE_FREE_RATIO * hits_out) & ~spread
+        else:
+            keep = (passes_out >= 1) & (passes_out >= hits_out)
+        out[sel] = keep[ev.inverse]
+    return out
+
+
 def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Laser], trajectory: Trajectory,
                       max_step_m: float, ratio: float = 2.0, min_passes: int = 3) -> TerrainLabels:
     """Relabel positive-obstacle points in cells the lasers' beams saw free.
@@ -182,7 +250,9 @@ def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Las
     Evidence is gathered at two scales. At 20 cm a person's footprint collects enough beams to
     tell; but the beam aimed at a 20 cm cell can miss the 10 cm post inside it, so a point whose
     5 cm cell keeps stopping beams stays, whatever the coarse scale says, and so does a cell whose
-    hits are spread through time as chance spreads them (glass, a mesh; see `_Runs`).
+    hits are spread through time as chance spreads them (glass, a mesh; see `_Runs`). Last, cells
+    the inclined laser only glimpsed are weighed by the horizontal laser's view of a body
+    (`_glimpsed`).
     """
     lab = labels.labels
     # Overhead returns (above the vehicle) are weighed with the obstacles, as the top of a cell's
@@ -195,18 +265,26 @@ def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Las
     p = cloud.xyz_m[obstacle].astype(np.float64)
     ground = p[:, 2] - labels.height_above_ground_m[obstacle]
     sources = [(scan_frames(s, m, trajectory, k), s.spec) for s, m, k in usable]
-    passes, hits, _, inv = _evidence(p, ground, max_step_m, CELL_M, sources)
-    moved = ((passes >= min_passes) & (passes > ratio * hits))[inv]
+    ev = _evidence(p, ground, max_step_m, CELL_M, sources)
+    moved = ((ev.passes >= min_passes) & (ev.passes > ratio * ev.hits))[ev.inverse]
     if moved.any():
-        fp, fh, _, finv = _evidence(p[moved], ground[moved], max_step_m, FINE_CELL_M, sources)
-        static = ((fh >= 2) & (fp <= ratio * fh))[finv]
-        moved[np.flatnonzero(moved)[static]] = False
-    if moved.any():  # every horizontal scan now, so that a person's moment in a cell is a run of hits
-        every = [(scan_frames(s, m, trajectory, 1), s.spec) for s, m, _ in usable]
-        _, rh, z, rinv = _evidence(p[moved], ground[moved], max_step_m, CELL_M, every)
-        static = ((rh >= SPREAD_MIN_HITS) & (z > SPREAD_MIN_Z))[rinv]
+        moved[np.flatnonzero(moved)[_stops_beams(p[moved], ground[moved], max_step_m, sources, ratio)]] = False
+    # every scan now: a person's moment in a cell is a run of hits, and the horizontal laser sees their body
+    every = [(scan_frames(s, m, trajectory, 1), s.spec) for s, m, _ in usable]
+    if moved.any():
+        spread = _evidence(p[moved], ground[moved], max_step_m, CELL_M, every)
+        static = ((spread.hits >= SPREAD_MIN_HITS) & (spread.z > SPREAD_MIN_Z))[spread.inverse]
         moved[np.flatnonzero(moved)[static]] = False
     moved &= lab[obstacle] == TerrainClass.OBSTACLE
+    horizontal = [s.sensor == "horizontal" for s, _, _ in usable]
+    body = [src for src, h in zip(every, horizontal) if h]
+    rest = np.flatnonzero(~moved & (lab[obstacle] == TerrainClass.OBSTACLE))
+    if body and len(rest):
+        strided = [src for src, h in zip(sources, horizontal) if h]
+        gone = _glimpsed(p[rest], ground[rest], cloud.stamp_ns[obstacle[rest]], max_step_m, body, strided, min_passes)
+        if gone.any():
+            gone[np.flatnonzero(gone)[_stops_beams(p[rest][gone], ground[rest][gone], max_step_m, sources, ratio)]] = False
+            moved[rest[gone]] = True
     if not moved.any():
         return labels
     out = lab.copy()
