@@ -40,6 +40,8 @@ class Scores:
     aligned_obstacle_in_navigable: float  # what the terrain stage achieves apart from
     aligned_navigable_iou: float      # localisation and georeferencing errors
     aligned_false_obstacle_area_m2: float
+    aligned_phantom_people_area_m2: float  # of which where people walked, aligned
+    aligned_negative_recall: float
     observed_obstacles: int
     predicted_obstacles: int
 
@@ -202,4 +204,4 @@ def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
     n_observed = sum(1 for o in truth.obstacles if o.inclined_hits >= MIN_HITS_OBSERVED)
     return Scores(ate, ate_local, georef_err, plain.recall, plain.positive, plain.negative, plain.in_navigable,
                   plain.iou, plain.false_area, plain.phantom, aligned.recall, aligned.in_navigable, aligned.iou,
-                  aligned.false_area, n_observed, len(predicted))
+                  aligned.false_area, aligned.phantom, aligned.negative, n_observed, len(predicted))

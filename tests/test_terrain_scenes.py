@@ -17,7 +17,8 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 def terrain_scores(survey, truth, method: str, out: Path):
     """The pipeline's terrain stages on the true trajectory, exported with the true georeference."""
-    cfg = load_config(None, [f"terrain.method={method}"])
+    thesis = ["polygons.hull=convex"] if method == "ransac" else []  # the thesis drew convex hulls
+    cfg = load_config(None, [f"terrain.method={method}", *thesis])
     cloud, labels, layers = pipeline.map_terrain(survey, truth.trajectory, cfg)
     result = pipeline.Result(truth.trajectory, cloud, labels, layers, truth.georef, cfg, "truth")
     pipeline.export(result, survey, [out])

@@ -386,6 +386,8 @@ def _score_table(d: dict) -> str:
         "aligned_obstacle_in_navigable": "obstacle area in navigable, aligned",
         "aligned_navigable_iou": "navigable IoU, aligned",
         "aligned_false_obstacle_area_m2": "false obstacle area, aligned (m2)",
+        "aligned_phantom_people_area_m2": "  of which from people, aligned (m2)",
+        "aligned_negative_recall": "negative obstacle recall, aligned",
         "observed_obstacles": "observed true obstacles",
         "predicted_obstacles": "exported obstacles",
     }

@@ -5,8 +5,9 @@
 Each random patch (`random-SEED`, navgis/sim/generator.py) is simulated with the real Hokuyos' ways
 on (mixed pixels, glass, dark paint, foliage, range-dependent noise) and scored twice with
 navgis's defaults: the terrain stages alone on the true trajectory and georeference, and end to
-end (localisation and GPS included; the obstacle scores after the trajectory's SE(2) alignment,
-as the issue asks). Prints a markdown table of each score's median, 90th percentile and worst,
+end (localisation and GPS included; every score after the trajectory's SE(2) alignment, as the
+issue asks for the obstacle area: as placed, the GPS receiver's bias would count real obstacles
+moved into where people walked as people's phantoms). Prints a markdown table of each score's median, 90th percentile and worst,
 draws them (resources/random-scenes.png), and with --readme writes both into the README.
 """
 
@@ -37,8 +38,8 @@ def scores_of(sc, truth, people: int) -> dict[str, float]:
     people = max(people, 1)
     return {"obstacle recall": sc.aligned_obstacle_recall, "obstacle area in navigable": sc.aligned_obstacle_in_navigable,
             "phantom m² per 1000 m²": 1000.0 * sc.aligned_false_obstacle_area_m2 / observed,
-            "negative recall": sc.negative_recall, "navigable IoU": sc.aligned_navigable_iou,
-            "people phantom m² per person": sc.phantom_people_area_m2 / people}
+            "negative recall": sc.aligned_negative_recall, "navigable IoU": sc.aligned_navigable_iou,
+            "people phantom m² per person": sc.aligned_phantom_people_area_m2 / people}
 
 
 def one(scene: str, seed: int, tmp: Path) -> dict:
