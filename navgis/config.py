@@ -72,6 +72,13 @@ class LocalisationConfig(_Section):
                     "(16 random patches, ATE p90 105 -> 37 cm). Unset: 0.02 for the rig's own speed and steering "
                     "odometry, not held for another robot's pose odometry (the CARMEN robots' is off by 6-9 % over "
                     "10 s); 0: never held.")
+    odometry_heading_error_deg: float | None = Field(
+        None, ge=0, le=45,
+        description="Scan matching with odometry: how far the odometry's heading can be off over every 10 s, in "
+                    "degrees, plus 10 % of what it turned. The matched heading is held within it, so that a match "
+                    "a ramp's ground line turns cannot leave good wheels behind (random patches, aligned ATE worst "
+                    "96 -> 26 cm). Unset: 2 for the rig's own speed and steering odometry, not held for another "
+                    "robot's pose odometry; 0: never held.")
     pose_odometry_time_offset_s: float | None = Field(
         None, ge=-1, le=1,
         description="Scan matching with another robot's pose odometry (CARMEN, a bag's nav_msgs/Odometry): the odometry "

@@ -133,6 +133,9 @@ def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - Ma
     distance_error = loc.odometry_distance_error
     if distance_error is None:
         distance_error = MatcherSettings.leash_per_m if survey.odometry is not None else 0.0
+    heading_error = loc.odometry_heading_error_deg
+    if heading_error is None:
+        heading_error = np.rad2deg(MatcherSettings.heading_leash_rad) if survey.odometry is not None else 0.0
     # Another robot's odometry (5 Hz CARMEN logs that turn 40 degrees between scans) errs in proportion
     # to its turn, so the per-scan gate on the match widens with it: 0.3 rad per rad and 0.2 m per rad.
     # Over twelve start offsets of each log (median, worst; eval_carmen_offsets.py): ACES 0.042 / 0.126
@@ -143,6 +146,8 @@ def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - Ma
     return MatcherSettings(correction_per_rad=0.3 if per_turn else 0.0, correction_per_rad_m=0.2 if per_turn else 0.0,
                            prior_weight=loc.prior_weight if with_odometry else 0.0,
                            leash=distance_error > 0, leash_per_m=distance_error or MatcherSettings.leash_per_m,
+                           heading_leash=heading_error > 0,
+                           heading_leash_rad=float(np.deg2rad(heading_error)) or MatcherSettings.heading_leash_rad,
                            update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
                            confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,
                            fill_chord_m=MatcherSettings.fill_chord_m if loc.fill_surfaces else 0.0)

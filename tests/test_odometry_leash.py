@@ -1,5 +1,5 @@
-"""Odometry as information along the track (matcher._AlongTrack): a match that something moving
-holds back cannot leave good wheel odometry behind by metres.
+"""Odometry as information along the track (matcher._AlongTrack) and in heading (matcher._Heading):
+a match that something moving holds back, or turns, cannot leave good wheel odometry behind.
 
 The constructed case is the one real office logs show: a corridor, with little along its length,
 and a person walking ahead of the car at its speed, the only thing across the beams. The match
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from navgis.model import UTM_30LX, LaserMount, LaserScans, Trajectory
-from navgis.process.scanmatch.matcher import MatcherSettings, _AlongTrack, front_end
+from navgis.process.scanmatch.matcher import MatcherSettings, _AlongTrack, _Heading, front_end
 
 RATE_HZ = 40.0
 SPEED = 1.0
@@ -136,3 +136,59 @@ def test_the_config_holds_the_rig_s_own_wheels_and_not_another_robot_s_pose_odom
     assert not off.leash
     foreign = dataclasses.replace(survey, odometry=None)
     assert not pipeline.matcher_settings(foreign, load_config(None)).leash
+
+
+def test_the_heading_leash_holds_a_turn_the_wheels_did_not_make_and_lets_their_turns_through():
+    dt_ns = int(25e6)   # 40 Hz
+    agree = _Heading(window_s=10.0, rad=0.035, per_rad=0.1)
+    turn = np.deg2rad(90.0) / 200   # a 90-degree turn over 5 s, both agree
+    assert [agree.hold(k * dt_ns, turn, turn) for k in range(200)] == [0.0] * 200 and agree.held == 0
+    # the wheels go straight, the match turns 15 degrees in a second: held to 2 degrees
+    held = _Heading(window_s=10.0, rad=0.035, per_rad=0.1)
+    heading = 0.0
+    for k in range(40):
+        step = np.deg2rad(15.0) / 40
+        heading += step + held.hold(k * dt_ns, 0.0, step)
+    assert np.rad2deg(heading) == pytest.approx(2.0, abs=0.01) and held.held > 0
+    # in a turn the budget grows by a tenth of it: a 90-degree turn may read 9 degrees more
+    wide = _Heading(window_s=10.0, rad=0.035, per_rad=0.1)
+    heading = 0.0
+    for k in range(200):
+        heading += 1.2 * turn + wide.hold(k * dt_ns, turn, 1.2 * turn)
+    assert np.rad2deg(heading) == pytest.approx(90.0 + 2.0 + 9.0, abs=0.05)
+
+
+def test_the_config_holds_the_heading_of_the_rig_s_own_wheels_only(short_sim):
+    """localisation.odometry_heading_error_deg: unset, 2 degrees for speed-and-steering odometry and
+    off without it; a number sets it; 0 turns it off."""
+    import dataclasses
+
+    from navgis import pipeline
+    from navgis.config import load_config
+
+    survey, _ = short_sim
+    default = pipeline.matcher_settings(survey, load_config(None))
+    assert default.heading_leash and np.rad2deg(default.heading_leash_rad) == pytest.approx(2.0, abs=0.01)
+    wider = pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_heading_error_deg=5"]))
+    assert wider.heading_leash and np.rad2deg(wider.heading_leash_rad) == pytest.approx(5.0)
+    assert not pipeline.matcher_settings(survey, load_config(None, ["localisation.odometry_heading_error_deg=0"])).heading_leash
+    assert not pipeline.matcher_settings(dataclasses.replace(survey, odometry=None), load_config(None)).heading_leash
+
+
+def test_a_ramp_that_tips_the_level_laser_onto_the_ground_does_not_turn_the_car():
+    """Random patch 27 (seed 27): as the car tips down a 12 % ramp, the level laser meets the ground
+    ahead and the match turned 15 degrees in a second while the wheels went straight (96 cm ATE)."""
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.evaluate import se2_ate
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="random-27", seed=27, sensor_effects=True))
+    t0, t1 = survey.time_span_ns()
+    tt = truth.trajectory
+    ate = {}
+    for deg in ("2", "0"):
+        tr = pipeline.localise(survey, load_config(None, [f"localisation.odometry_heading_error_deg={deg}"]), t0, t1)
+        p, _ = tr.interpolate(tt.stamp_ns)
+        ate[deg] = se2_ate(p[:, :2], tt.xyz_m[:, :2])
+    assert ate["2"] < 0.25 < 0.5 < ate["0"]

@@ -4,9 +4,10 @@
                                                         [--readme] [--json out.json]
 
 Each random patch (`random-K`, seed 0, the real Hokuyos' ways on) and each named scene (seeds 0
-and 1) is localised as `navgis export` does, three ways in the same process: navgis's defaults;
-the same without holding the match to the odometry's distance (localisation.odometry_distance_
-error = 0, the behaviour before it); and the wheel odometry alone. Prints the ATE's median / 90th
+and 1) is localised as `navgis export` does, four ways in the same process: navgis's defaults; the
+same without holding the match to the odometry's heading (localisation.odometry_heading_error_deg
+= 0); without holding it to the odometry's distance or heading (the behaviour before both); and
+the wheel odometry alone. Prints the ATE's median / 90th
 percentile / worst, as placed (the first scan's pose is the truth's) and after the best SE(2)
 alignment, with the time and real-time factor; --readme writes the table into the README.
 """
@@ -27,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from distributions import readme_block, spread  # noqa: E402
 
-VARIANTS = {"defaults": [], "odometry not held": ["localisation.odometry_distance_error=0"]}
+VARIANTS = {"defaults": [], "heading not held": ["localisation.odometry_heading_error_deg=0"],
+            "odometry not held": ["localisation.odometry_distance_error=0", "localisation.odometry_heading_error_deg=0"]}
 
 
 def _ate(traj, truth) -> tuple[float, float]:  # noqa: ANN001

@@ -131,6 +131,16 @@ class MatcherSettings:
     leash_s: float = 10.0
     leash_m: float = 0.05
     leash_per_m: float = 0.02
+    # The same for the heading (_Heading): over the last leash_s, the matched turn stays within
+    # heading_leash_rad + heading_leash_per_rad * |turn| of the (calibrated) odometry's. A ramp's
+    # ground line, which the level laser meets as the car tips down onto it, turned random patch 27
+    # 15 degrees in a second while the wheels went straight. Random patches, aligned ATE median / p90
+    # / worst: the 30 seeds it was chosen on 7.2 / 17.8 / 96.3 -> 7.2 / 16.2 / 26.1 cm; 30 held out
+    # (seed 0) 9.7 / 20.7 / 42.8 -> 9.3 / 16.8 / 25.3; the named scenes unchanged. 1.4 degrees + 5 %
+    # held random-16 to a wrong heading (11 -> 123 cm), 3.4 degrees + 15 % held less.
+    heading_leash: bool = True
+    heading_leash_rad: float = 0.035
+    heading_leash_per_rad: float = 0.1
     turn_search_min_rad: float = 0.03
     turn_search_base_rad: float = 0.05
     turn_search_per_rad: float = 0.5
@@ -247,6 +257,36 @@ class _AlongTrack:
         self.steps.append((t_ns, excess, length))
         self.excess += excess
         self.length += length
+        return fix
+
+
+class _Heading:
+    """How far the matched heading turned against the (calibrated) odometry's turn over the last
+    `window_s`: held within `rad + per_rad * |turned|`. Steering odometry's heading drifts by a
+    degree or two in 10 s, but it does not turn 15 degrees in one second when the car went straight."""
+
+    def __init__(self, window_s: float, rad: float, per_rad: float) -> None:
+        self.window_ns, self.rad, self.per_rad = window_s * 1e9, rad, per_rad
+        self.steps: deque[tuple[int, float, float]] = deque()
+        self.excess = self.turned = 0.0
+        self.held = 0
+
+    def hold(self, t_ns: int, odometry_dth: float, matched_dth: float) -> float:
+        while self.steps and self.steps[0][0] < t_ns - self.window_ns:
+            _, e, turned = self.steps.popleft()
+            self.excess -= e
+            self.turned -= turned
+        excess = matched_dth - odometry_dth
+        budget = self.rad + self.per_rad * (self.turned + abs(odometry_dth))
+        total = self.excess + excess
+        fix = 0.0
+        if abs(total) > budget:
+            fix = math.copysign(budget, total) - total
+            excess += fix
+            self.held += 1
+        self.steps.append((t_ns, excess, abs(odometry_dth)))
+        self.excess += excess
+        self.turned += abs(odometry_dth)
         return fix
 
 
@@ -506,6 +546,8 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
         if s.with_car and prior_dxy is not None else None
     cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
     along = _AlongTrack(s.leash_s, s.leash_m, s.leash_per_m) if s.leash and prior_dxy is not None else None
+    heading = _Heading(s.leash_s, s.heading_leash_rad, s.heading_leash_per_rad) \
+        if s.heading_leash and prior_dxy is not None else None
     raw = (0.0, 0.0, 0.0)
     fresh = 0   # the first scan to carry the prior's current value (see _from_anchor)
     for i in range(n):
@@ -598,6 +640,11 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                     norm = math.hypot(ref_step[0], ref_step[1])
                     x += fix * (c0 * ref_step[0] - s0 * ref_step[1]) / norm
                     y += fix * (s0 * ref_step[0] + c0 * ref_step[1]) / norm
+            if heading is not None:
+                turn_fix = heading.hold(stamp_list[i], dth, th - pth)
+                if turn_fix != 0.0:
+                    held_scans[i] = True
+                    th += turn_fix
             # the smaller eigenvalue of the position block, in closed form (eigvalsh costs 40 us a scan)
             h = H.ravel().tolist()
             a_, b_, c_ = h[0], h[1], h[4]
