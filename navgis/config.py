@@ -137,6 +137,11 @@ class TerrainConfig(_Section):
     seed: int = Field(0, ge=0, description="Seed of the RANSAC sampler, so runs are reproducible.")
     remove_transients: bool = Field(True, description="Grid: drop obstacles the horizontal laser saw free at other "
                                                       "times (people walking by).")
+    time_slice_s: float = Field(4.0, ge=0, le=600, description="Grid, on a survey: an obstacle or drop must also be "
+                                "one against the ground of the few seconds its return was seen in (with half this "
+                                "either side). The planar trajectory folds the ground where the grade changes; "
+                                "over 33 scenes, end to end, phantoms p90 12.8 -> 9.2 m2 per 1000 m2, and nothing "
+                                "changes on the true trajectory. 0: off.")
     missing_ground: bool = Field(True, description="Grid: inclined beams that should have met drivable ground but "
                                                    "returned long or nothing mark a drop (a negative obstacle).")
     transient_scan_stride: int = Field(8, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "

@@ -254,6 +254,12 @@ def map_terrain(survey: Survey, trajectory: Trajectory, config: NavgisConfig,
     step("terrain", 0.0)
     labels = terrain(cloud, config)
     grid = config.terrain.method == "grid"
+    if grid and config.terrain.time_slice_s > 0:
+        from .process.terrain_grid import consistent_in_time
+
+        v = config.vehicle
+        labels = consistent_in_time(cloud, labels, v.max_step_m, v.max_slope_deg, config.terrain.time_slice_s,
+                                    config.terrain.time_slice_s / 2, v.height_m)
     if grid and config.terrain.remove_transients:
         labels = without_transients(cloud, labels, survey, trajectory, config)
     if grid and config.terrain.missing_ground:

@@ -303,3 +303,30 @@ def test_an_obstacle_is_the_cells_its_returns_fill_not_their_convex_hull():
     assert any(o.polygon.contains(shapely.Point(1.5, 1.5)) for o in convex)  # the hull fills the corner
     assert len(cells) == 2 and all(o.kind == "positive" for o in cells)     # the row is one obstacle
     assert sorted(o.point_count for o in cells) == [300, 3000]
+
+
+def test_a_planar_trajectory_s_fold_at_a_ramp_is_ground_in_its_own_time_slice(tmp_path):
+    """On the ramp scene placed with the car level (the planar trajectory navgis localises), the
+    ramp's foot and crest fold the ground into phantom obstacles; labelled against the ground of
+    the few seconds each return was seen in, most go, and on the true trajectory nothing changes."""
+    from navgis import pipeline
+    from navgis.config import load_config
+    from navgis.evaluate import evaluate
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="ramp", seed=0, duration_s=60.0))
+    tt = truth.trajectory
+    planar = Trajectory(tt.stamp_ns, np.column_stack([tt.xyz_m[:, :2], np.zeros(len(tt))]),
+                        np.column_stack([np.zeros((len(tt), 2)), tt.rpy_rad[:, 2]]), tt.quality, "planar truth")
+    scores, labels = {}, {}
+    for name, tr in (("true", tt), ("planar", planar)):
+        for sl in (0, 4):
+            cfg = load_config(None, [f"terrain.time_slice_s={sl}"])
+            cloud, labels[name, sl], layers = pipeline.map_terrain(survey, tr, cfg)
+            pipeline.export(pipeline.Result(tr, cloud, labels[name, sl], layers, truth.georef, cfg, "x"), survey,
+                            [tmp_path / f"{name}{sl}.gpkg"])
+            scores[name, sl] = evaluate(tmp_path / f"{name}{sl}.gpkg", truth)
+    assert scores["planar", 0].aligned_false_obstacle_area_m2 > 0.5
+    assert scores["planar", 4].aligned_false_obstacle_area_m2 < 0.4 * scores["planar", 0].aligned_false_obstacle_area_m2
+    assert scores["planar", 4].aligned_obstacle_recall >= scores["planar", 0].aligned_obstacle_recall
+    assert (labels["true", 4].labels == labels["true", 0].labels).mean() > 0.999

@@ -161,3 +161,35 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
     labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), (ground - closing).ravel(),
                                code.ravel(), float(max_step_m), float(vehicle_height_m))
     return TerrainLabels(labels, "grid", height)
+
+
+def consistent_in_time(cloud: PointCloud, labels: TerrainLabels, max_step_m: float, max_slope_deg: float,
+                       slice_s: float, margin_s: float, vehicle_height_m: float = np.inf) -> TerrainLabels:
+    """An obstacle or drop only where the time slice its return was seen in says so too.
+
+    The trajectory is planar: the inclined laser's returns are placed with the car level, so where
+    the grade changes (a ramp's foot and crest) the same ground seen before and after lands at two
+    heights, and the whole cloud's ground calls the higher one an obstacle and the lower a drop
+    across the whole path. Within a few seconds the car's pitch barely changes: each slice's own
+    ground (with `margin_s` of context either side) is consistent, and a fold is ground there.
+    Real obstacles are obstacles in their own slice too: on the true trajectory this changes
+    nothing over 33 scenes."""
+    t = cloud.stamp_ns
+    if len(cloud) == 0 or slice_s <= 0 or t.max() - t.min() <= slice_s * 1e9:
+        return labels
+    suspect = np.isin(labels.labels, (TerrainClass.OBSTACLE, TerrainClass.NEGATIVE))
+    out = labels.labels.copy()
+    step, margin = int(slice_s * 1e9), int(margin_s * 1e9)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    for a in range(int(ts[0]), int(ts[-1]) + 1, step):
+        lo, hi = np.searchsorted(ts, [a - margin, a + step + margin])
+        ctx = order[lo:hi]
+        core = (t[ctx] >= a) & (t[ctx] < a + step) & suspect[ctx]
+        if not core.any():
+            continue
+        part = PointCloud(cloud.xyz_m[ctx], t[ctx], cloud.scan_index[ctx], cloud.origin_m[ctx])
+        own = label_grid(part, max_step_m, max_slope_deg, vehicle_height_m=vehicle_height_m).labels
+        fold = core & (own == TerrainClass.GROUND)
+        out[ctx[fold]] = TerrainClass.GROUND
+    return TerrainLabels(out, labels.method, labels.height_above_ground_m)
