@@ -93,8 +93,11 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
         ground = GroundInputs(survey.inclined, survey.rig.inclined)
     gps = _gps_on_plane(survey, config) if loc.gps_priors else None
-    result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
-    if _another_robots_odometry(survey) and loc.pose_odometry_time_offset_s is None:
+    clock = _another_robots_odometry(survey) and loc.pose_odometry_time_offset_s is None
+    # reading the odometry's clock may take a second pass: each fills half the bar, not all of it twice
+    result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground,
+                              _part(progress, 0.0, 0.5) if clock else progress)
+    if clock:
         fit = fit_clock(survey.horizontal.stamp_ns, result.trajectory.interpolate(survey.horizontal.stamp_ns)[1][:, 2],
                         survey.pose_odometry)
         if fit is not None and abs(fit.offset_s) >= CLOCK_MIN_S and fit.gain >= CLOCK_MIN_GAIN:
@@ -102,13 +105,23 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
                  f"the laser's (its turning agrees with the matched turning {100 * fit.gain:.0f} % better so); localised "
                  f"again with it restamped (set localisation.pose_odometry_time_offset_s to fix it, 0 to trust the stamps)")
             odometry = _pose_prior(survey, fit.offset_s, loc.rate_hz, t0, t1)
-            result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground, progress)
+            result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground,
+                                      _part(progress, 0.5, 1.0))
+        if progress is not None:
+            progress("localise", 1.0)
     if result.report.get("odometry_released"):
         warn(f"localisation: the match disagreed with the odometry's distance on "
              f"{100 * result.report['odometry_held_share']:.0f} % of the scans, so it was left free of it: the "
              "odometry's scale is likely off (`navgis calibrate` measures it), or set "
              "localisation.odometry_distance_error")
     return result.trajectory
+
+
+def _part(progress: Progress | None, lo: float, hi: float) -> Progress | None:
+    """`progress` with the localise stage's fraction mapped into [lo, hi]."""
+    if progress is None:
+        return None
+    return lambda stage, f: progress(stage, lo + (hi - lo) * f if stage == "localise" else f)
 
 
 def _another_robots_odometry(survey: Survey) -> bool:

@@ -68,8 +68,12 @@ def test_the_localiser_finds_an_odometry_clock_running_ahead_and_says_so():
                          np.zeros(n), np.zeros(n))
     s = replace(survey, odometry=None, pose_odometry=ahead)
     said: list[str] = []
-    pipeline.localise(s, load_config(None, []), *s.time_span_ns(), None, said.append)
+    seen: list[float] = []
+    pipeline.localise(s, load_config(None, []), *s.time_span_ns(), lambda stage, f: seen.append(f), said.append)
     assert any("clock is 0.10 s ahead of the laser's" in w for w in said), said
+    # the two passes share one bar: it never goes back, and is full once, at the end
+    assert seen and all(b >= a for a, b in zip(seen, seen[1:])) and seen[-1] == 1.0 and seen.count(1.0) <= 2
+    assert any(0.4 < f < 0.6 for f in seen)
     said.clear()
     pipeline.localise(s, load_config(None, ["localisation.pose_odometry_time_offset_s=-0.1"]), *s.time_span_ns(), None,
                       said.append)

@@ -137,8 +137,9 @@ class MatcherSettings:
     # 15 degrees in a second while the wheels went straight. Random patches, aligned ATE median / p90
     # / worst: the 30 seeds it was chosen on 7.2 / 17.8 / 96.3 -> 7.2 / 16.2 / 26.1 cm; 30 held out
     # (seed 0) 9.7 / 20.7 / 42.8 -> 9.3 / 16.8 / 25.3; the named scenes unchanged. 1.4 degrees + 5 %
-    # held random-16 to a wrong heading (11 -> 123 cm), 3.4 degrees + 15 % held less.
-    heading_leash: bool = True
+    # held random-16 to a wrong heading (11 -> 123 cm), 3.4 degrees + 15 % held less. Off here: the
+    # pipeline holds only the rig's own speed-and-steering odometry (pipeline.matcher_settings).
+    heading_leash: bool = False
     heading_leash_rad: float = 0.035
     heading_leash_per_rad: float = 0.1
     turn_search_min_rad: float = 0.03
