@@ -42,6 +42,7 @@ class Scores:
     aligned_false_obstacle_area_m2: float
     aligned_phantom_people_area_m2: float  # of which where people walked, aligned
     aligned_negative_recall: float
+    aligned_reachable_iou: float      # navigable IoU against the truth's ground the path can reach
     observed_obstacles: int
     predicted_obstacles: int
 
@@ -60,9 +61,26 @@ class _TerrainScores:
     iou: float
     false_area: float
     phantom: float
+    reachable_iou: float
 
 
-def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
+def reachable_navigable(truth: SimTruth):  # noqa: ANN201 - a shapely geometry
+    """The truth's navigable ground the car can get to: the parts its path touches once the true
+    obstacles are grown by half its width. navgis exports only what the path can reach; the truth's
+    `navigable` also holds ground behind a kerb it cannot climb or a screen it cannot pass."""
+    grown = shapely.union_all([o.polygon for o in truth.obstacles]).buffer(truth.vehicle_width_m / 2, quad_segs=4)
+    free = overlay("difference", truth.navigable, grown)
+    path = shapely.LineString(truth.trajectory.xyz_m[:, :2])
+    return shapely.union_all([g for g in getattr(free, "geoms", [free]) if g.intersects(path)])
+
+
+def _iou(nav, obs, truth_nav) -> float:
+    pred = overlay("intersection", nav, obs)
+    union = overlay("union", pred, truth_nav).area
+    return float(overlay("intersection", pred, truth_nav).area / union) if union > 0 else float("nan")
+
+
+def _terrain_scores(predicted: list, nav, truth: SimTruth, reachable) -> _TerrainScores:  # noqa: ANN001
     tree = shapely.STRtree(predicted) if predicted else None
     observed = [o for o in truth.obstacles if o.inclined_hits >= MIN_HITS_OBSERVED]
 
@@ -77,9 +95,7 @@ def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
     obs = truth.observed
     true_ob = overlay("intersection", shapely.union_all([o.polygon for o in truth.obstacles]), obs)
     share = float(overlay("intersection", nav, true_ob).area / true_ob.area) if true_ob.area > 0 else float("nan")
-    pred_nav = overlay("intersection", nav, obs)
-    union = overlay("union", pred_nav, truth.navigable).area
-    iou = float(overlay("intersection", pred_nav, truth.navigable).area / union) if union > 0 else float("nan")
+    iou = _iou(nav, obs, truth.navigable)
     # Ground too steep to drive (a bank) is not drivable either: an obstacle drawn there is right, not a phantom.
     rest = overlay("difference", obs, overlay("union", truth.navigable, true_ob))
     steep = [g for g in getattr(rest, "geoms", [rest]) if g.area > 0.01]
@@ -90,7 +106,7 @@ def _terrain_scores(predicted: list, nav, truth: SimTruth) -> _TerrainScores:
     phantom = overlay("intersection", false_area, truth.people_swept)
     return _TerrainScores(recall(observed), recall([o for o in observed if o.kind == "positive"]),
                           recall([o for o in observed if o.kind == "negative"]), share, iou,
-                          float(false_area.area), float(phantom.area))
+                          float(false_area.area), float(phantom.area), _iou(nav, obs, reachable))
 
 
 def _read_layer(path: Path, layer: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -195,13 +211,15 @@ def evaluate(result_gpkg: str | Path, truth: SimTruth) -> Scores:
     predicted = [geometry_to_local(gm, tg) for gm in ob_geoms]
     nav_geoms, _ = _read_layer(path, "navigable")
     nav = shapely.union_all([geometry_to_local(gm, tg) for gm in nav_geoms]) if len(nav_geoms) else shapely.Polygon()
-    plain = _terrain_scores(predicted, nav, truth)
+    reachable = reachable_navigable(truth)
+    plain = _terrain_scores(predicted, nav, truth, reachable)
     if align is not None:
         moved_geoms = [shapely.transform(p, lambda xy: _apply(xy, align)) for p in predicted]
-        aligned = _terrain_scores(moved_geoms, shapely.transform(nav, lambda xy: _apply(xy, align)), truth)
+        aligned = _terrain_scores(moved_geoms, shapely.transform(nav, lambda xy: _apply(xy, align)), truth, reachable)
     else:
         aligned = plain
     n_observed = sum(1 for o in truth.obstacles if o.inclined_hits >= MIN_HITS_OBSERVED)
     return Scores(ate, ate_local, georef_err, plain.recall, plain.positive, plain.negative, plain.in_navigable,
                   plain.iou, plain.false_area, plain.phantom, aligned.recall, aligned.in_navigable, aligned.iou,
-                  aligned.false_area, aligned.phantom, aligned.negative, n_observed, len(predicted))
+                  aligned.false_area, aligned.phantom, aligned.negative, aligned.reachable_iou, n_observed,
+                  len(predicted))

@@ -330,3 +330,30 @@ def test_a_planar_trajectory_s_fold_at_a_ramp_is_ground_in_its_own_time_slice(tm
     assert scores["planar", 4].aligned_false_obstacle_area_m2 < 0.4 * scores["planar", 0].aligned_false_obstacle_area_m2
     assert scores["planar", 4].aligned_obstacle_recall >= scores["planar", 0].aligned_obstacle_recall
     assert (labels["true", 4].labels == labels["true", 0].labels).mean() > 0.999
+
+
+def test_the_reachable_truth_leaves_out_ground_behind_a_wall_the_path_never_crosses():
+    """navgis exports only what the path can reach; the truth's navigable also holds ground behind
+    a kerb or a screen. `reachable_navigable` is the part the path touches, obstacles grown by half
+    the car's width: here the strip beyond a wall that spans the whole site, and not a pole's
+    surroundings."""
+    import shapely
+    from shapely.geometry import MultiPolygon
+
+    from navgis.evaluate import reachable_navigable
+    from navgis.model import Georeference, Trajectory
+    from navgis.sim.truth import SimTruth, TruthObstacle
+
+    site = shapely.box(0, 0, 20, 10)
+    wall = TruthObstacle("wall", "positive", shapely.box(0, 6, 20, 6.2), 1.0, 100, 100)
+    pole = TruthObstacle("pole", "positive", shapely.Point(10, 4).buffer(0.1), 2.0, 50, 50)
+    navigable = site.difference(shapely.union_all([wall.polygon, pole.polygon]))
+    n = 50
+    path = Trajectory(np.arange(n, dtype=np.int64) * 10**9, np.column_stack([np.linspace(1, 19, n), np.full(n, 2.0),
+                      np.zeros(n)]), np.zeros((n, 3)), np.ones(n), "truth")
+    truth = SimTruth("constructed", 0, Georeference(40.63, -8.66), path, (wall, pole), MultiPolygon([site]),
+                     MultiPolygon(list(getattr(navigable, 'geoms', [navigable]))), MultiPolygon(), 0, 0, 0.0, 0.5)
+    reach = reachable_navigable(truth)
+    assert not reach.contains(shapely.Point(10, 8))                 # beyond the wall
+    assert reach.contains(shapely.Point(10, 1)) and reach.contains(shapely.Point(10, 4.5))
+    assert reach.area == pytest.approx(20 * 6 - 20 * 0.25 - np.pi * 0.35 ** 2, rel=0.02)

@@ -388,6 +388,7 @@ def _score_table(d: dict) -> str:
         "aligned_false_obstacle_area_m2": "false obstacle area, aligned (m2)",
         "aligned_phantom_people_area_m2": "  of which from people, aligned (m2)",
         "aligned_negative_recall": "negative obstacle recall, aligned",
+        "aligned_reachable_iou": "navigable IoU, aligned, of reachable ground",
         "observed_obstacles": "observed true obstacles",
         "predicted_obstacles": "exported obstacles",
     }

@@ -31,6 +31,9 @@ from distributions import readme_block  # noqa: E402
 GOALS = {"obstacle recall": ("higher", 0.95), "obstacle area in navigable": ("lower", 0.01),
          "phantom m² per 1000 m²": ("lower", 1.0), "negative recall": ("higher", 0.95),
          "navigable IoU": ("higher", 0.93), "people phantom m² per person": ("lower", 0.2)}
+# Not the issue's: its IoU's truth holds ground the car cannot get to (behind a kerb it cannot climb,
+# a screen it cannot pass), which navgis does not export as navigable. Reported beside it.
+EXTRA = {"navigable IoU, reachable ground": ("higher", 0.93)}
 
 
 def scores_of(sc, truth, people: int) -> dict[str, float]:
@@ -39,7 +42,8 @@ def scores_of(sc, truth, people: int) -> dict[str, float]:
     return {"obstacle recall": sc.aligned_obstacle_recall, "obstacle area in navigable": sc.aligned_obstacle_in_navigable,
             "phantom m² per 1000 m²": 1000.0 * sc.aligned_false_obstacle_area_m2 / observed,
             "negative recall": sc.aligned_negative_recall, "navigable IoU": sc.aligned_navigable_iou,
-            "people phantom m² per person": sc.aligned_phantom_people_area_m2 / people}
+            "people phantom m² per person": sc.aligned_phantom_people_area_m2 / people,
+            "navigable IoU, reachable ground": sc.aligned_reachable_iou}
 
 
 def one(scene: str, seed: int, tmp: Path) -> dict:
@@ -78,7 +82,9 @@ def table(runs: list[dict]) -> str:
     lines = [f"Over {n_random} random patches and the three named scenes ({len(runs)} surveys): median / 90th percentile "
              "(the 10th for scores that should be high) / worst.", "",
              "| score | goal (90th pct) | terrain alone | end to end | met end to end |", "|---|---|---|---|---|"]
-    for name, (better, goal) in GOALS.items():
+    for name, (better, goal) in (GOALS | EXTRA).items():
+        if name not in runs[0]["end to end"]:   # a run saved before the score existed
+            continue
         cells = []
         for mode in ("terrain alone", "end to end"):
             med, p90, worst = _dist([r[mode][name] for r in runs], better)
