@@ -270,7 +270,7 @@ def remove_transients(cloud: PointCloud, labels: TerrainLabels, lasers: list[Las
     if moved.any():
         moved[np.flatnonzero(moved)[_stops_beams(p[moved], ground[moved], max_step_m, sources, ratio)]] = False
     # every scan now: a person's moment in a cell is a run of hits, and the horizontal laser sees their body
-    every = [(scan_frames(s, m, trajectory, 1), s.spec) for s, m, _ in usable]
+    every = [src if k == 1 else (scan_frames(s, m, trajectory, 1), s.spec) for src, (s, m, k) in zip(sources, usable)]
     if moved.any():
         spread = _evidence(p[moved], ground[moved], max_step_m, CELL_M, every)
         static = ((spread.hits >= SPREAD_MIN_HITS) & (spread.z > SPREAD_MIN_Z))[spread.inverse]

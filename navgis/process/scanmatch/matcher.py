@@ -225,70 +225,65 @@ def voxel_filter(pts: np.ndarray, cell_m: float) -> np.ndarray:
     return np.ascontiguousarray(pts[kernels_numpy.voxel_first(pts, cell_m, None, 0, 0)])
 
 
-class _AlongTrack:
+class _Window:
+    """A running excess over the last `window_s`, held within `base + per * amount` (the amount the
+    odometry moved or turned in that window): the clamp both leashes share."""
+
+    def __init__(self, window_s: float, base: float, per: float) -> None:
+        self.window_ns, self.base, self.per = window_s * 1e9, base, per
+        self.steps: deque[tuple[int, float, float]] = deque()   # stamp, excess, amount
+        self.excess = self.amount = 0.0
+        self.held = 0
+
+    def clamp(self, t_ns: int, excess: float, amount: float, holdable: bool = True) -> float:
+        """The correction to add to this step's excess so that the window's stays within budget."""
+        while self.steps and self.steps[0][0] < t_ns - self.window_ns:
+            _, e, a = self.steps.popleft()
+            self.excess -= e
+            self.amount -= a
+        budget = self.base + self.per * (self.amount + amount)
+        total = self.excess + excess
+        fix = 0.0
+        if abs(total) > budget and holdable:
+            fix = math.copysign(budget, total) - total
+            excess += fix
+            self.held += 1
+        self.steps.append((t_ns, excess, amount))
+        self.excess += excess
+        self.amount += amount
+        return fix
+
+
+class _AlongTrack(_Window):
     """How far the matched steps went along the odometry's, against how far the odometry went,
     over the last `window_s`: a wheel's distance is good to a few per cent whatever the heading
     (which drifts), so a match that runs ahead of it or lags (a ramp's ground line that moves, a
     row of posts one spacing off) is held within `m + per_m * distance` of it."""
 
     def __init__(self, window_s: float, m: float, per_m: float) -> None:
-        self.window_ns, self.m, self.per_m = window_s * 1e9, m, per_m
-        self.steps: deque[tuple[int, float, float]] = deque()   # stamp, excess, odometry length
-        self.excess = self.length = 0.0
-        self.held = 0
+        super().__init__(window_s, m, per_m)
 
     def hold(self, t_ns: int, step: tuple[float, float], matched: tuple[float, float]) -> float:
         """The along-track correction (m, to add along the odometry's step) for a matched step;
         both steps in the previous pose's frame."""
-        while self.steps and self.steps[0][0] < t_ns - self.window_ns:
-            _, e, length = self.steps.popleft()
-            self.excess -= e
-            self.length -= length
         length = math.hypot(step[0], step[1])
         excess = 0.0
         if length > 1e-6:
             excess = (matched[0] * step[0] + matched[1] * step[1]) / length - length
-        budget = self.m + self.per_m * (self.length + length)
-        total = self.excess + excess
-        fix = 0.0
-        if abs(total) > budget and length > 1e-6:   # standing still, there is no track to hold it along
-            fix = math.copysign(budget, total) - total
-            excess += fix
-            self.held += 1
-        self.steps.append((t_ns, excess, length))
-        self.excess += excess
-        self.length += length
-        return fix
+        # standing still, there is no track to hold it along
+        return self.clamp(t_ns, excess, length, holdable=length > 1e-6)
 
 
-class _Heading:
+class _Heading(_Window):
     """How far the matched heading turned against the (calibrated) odometry's turn over the last
     `window_s`: held within `rad + per_rad * |turned|`. Steering odometry's heading drifts by a
     degree or two in 10 s, but it does not turn 15 degrees in one second when the car went straight."""
 
     def __init__(self, window_s: float, rad: float, per_rad: float) -> None:
-        self.window_ns, self.rad, self.per_rad = window_s * 1e9, rad, per_rad
-        self.steps: deque[tuple[int, float, float]] = deque()
-        self.excess = self.turned = 0.0
-        self.held = 0
+        super().__init__(window_s, rad, per_rad)
 
     def hold(self, t_ns: int, odometry_dth: float, matched_dth: float) -> float:
-        while self.steps and self.steps[0][0] < t_ns - self.window_ns:
-            _, e, turned = self.steps.popleft()
-            self.excess -= e
-            self.turned -= turned
-        excess = matched_dth - odometry_dth
-        budget = self.rad + self.per_rad * (self.turned + abs(odometry_dth))
-        total = self.excess + excess
-        fix = 0.0
-        if abs(total) > budget:
-            fix = math.copysign(budget, total) - total
-            excess += fix
-            self.held += 1
-        self.steps.append((t_ns, excess, abs(odometry_dth)))
-        self.excess += excess
-        self.turned += abs(odometry_dth)
-        return fix
+        return self.clamp(t_ns, matched_dth - odometry_dth, abs(odometry_dth))
 
 
 class Mapper:
