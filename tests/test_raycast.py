@@ -74,3 +74,23 @@ def test_person_walks_back_and_forth():
     p = Person((0.0, 0.0), (10.0, 0.0), speed_mps=1.0)
     xy = p.position(np.array([0.0, 5.0, 10.0, 15.0, 20.0]))
     assert xy[:, 0] == pytest.approx([0.0, 5.0, 10.0, 5.0, 0.0])
+
+
+def test_a_survey_cast_in_windows_is_the_survey_cast_in_the_whole_raster(monkeypatch, short_sim):
+    """A campus is too big to rasterise whole at 2 cm: it is cast in windows around the car. Forced on
+    a small scene, with windows barely bigger than the lasers' reach, every range comes out the same."""
+    import navgis.sim.raycast as raycast
+    from navgis.sim.simulate import SimOptions, simulate
+
+    built = []
+    real = raycast.rasterise
+    monkeypatch.setattr(raycast, "WHOLE_SCENE_MAX_CELLS", 0)
+    monkeypatch.setattr(raycast, "WINDOW_MARGIN_M", 2.0)
+    monkeypatch.setattr(raycast, "rasterise", lambda *a, **k: built.append(a[2]) or real(*a, **k))
+    survey, truth = simulate(SimOptions(scene="plaza", seed=3, duration_s=20.0))
+    whole, whole_truth = short_sim
+    assert len(built) >= 4   # the car drove out of its window several times
+    assert None not in built   # never the whole scene
+    np.testing.assert_array_equal(survey.horizontal.ranges_m, whole.horizontal.ranges_m)
+    np.testing.assert_array_equal(survey.inclined.ranges_m, whole.inclined.ranges_m)
+    assert [o.inclined_hits for o in truth.obstacles] == [o.inclined_hits for o in whole_truth.obstacles]

@@ -42,32 +42,90 @@ class HeightRaster:
         return self.height[i, j], self.ids[i, j]
 
 
-def rasterise(scene: Scene, res: float = FINE_M) -> HeightRaster:
+def rasterise(scene: Scene, res: float = FINE_M, window: tuple[float, float, float, float] | None = None,
+              prisms: np.ndarray | None = None) -> HeightRaster:
+    """The scene's heights at `res`, or those of the part of it `window` (xmin, ymin, xmax, ymax) covers.
+
+    A window is cut from the whole scene's grid, its corner on a coarse block, so the cells it holds
+    and the coarse maxima over them are the whole raster's exactly and a ray cast in it ends where it
+    would in the whole one. `prisms`: indices of the prisms that may reach the window (all if None)."""
     xmin, ymin, xmax, ymax = scene.extent
-    nx, ny = int(np.ceil((xmax - xmin) / res)), int(np.ceil((ymax - ymin) / res))
-    xs = xmin + (np.arange(nx) + 0.5) * res
-    ys = ymin + (np.arange(ny) + 0.5) * res
+    nx_all, ny_all = int(np.ceil((xmax - xmin) / res)), int(np.ceil((ymax - ymin) / res))
+    j0 = i0 = 0
+    nx, ny = nx_all, ny_all
+    if window is not None:
+        step = res * BLOCK
+        j0 = max(int((window[0] - xmin) // step) * BLOCK, 0)
+        i0 = max(int((window[1] - ymin) // step) * BLOCK, 0)
+        nx = min(int(np.ceil((window[2] - xmin) / res)) + 1, nx_all) - j0
+        ny = min(int(np.ceil((window[3] - ymin) / res)) + 1, ny_all) - i0
+        if nx <= 0 or ny <= 0:
+            raise ValueError(f"window {window} lies outside the scene's extent {scene.extent}")
+    xs = xmin + (np.arange(j0, j0 + nx) + 0.5) * res
+    ys = ymin + (np.arange(i0, i0 + ny) + 0.5) * res
     height = np.empty((ny, nx), dtype=np.float32)
-    for i0 in range(0, ny, 256):  # rows in blocks to bound the temporaries
-        yy, xx = np.meshgrid(ys[i0:i0 + 256], xs, indexing="ij")
-        height[i0:i0 + 256] = scene.ground(xx, yy)
+    for r0 in range(0, ny, 256):  # rows in blocks to bound the temporaries
+        yy, xx = np.meshgrid(ys[r0:r0 + 256], xs, indexing="ij")
+        height[r0:r0 + 256] = scene.ground(xx, yy)
     ids = np.zeros((ny, nx), dtype=np.int16)
-    for k, prism in enumerate(scene.prisms):
+    for k in (range(len(scene.prisms)) if prisms is None else np.sort(prisms)):
+        prism = scene.prisms[k]
         bx0, by0, bx1, by1 = prism.footprint.bounds
-        j0, j1 = max(int((bx0 - xmin) / res), 0), min(int(np.ceil((bx1 - xmin) / res)) + 1, nx)
-        i0, i1 = max(int((by0 - ymin) / res), 0), min(int(np.ceil((by1 - ymin) / res)) + 1, ny)
-        if j0 >= j1 or i0 >= i1:
+        a0 = max(int((bx0 - xmin) / res), j0) - j0
+        a1 = min(int(np.ceil((bx1 - xmin) / res)) + 1, j0 + nx) - j0
+        b0 = max(int((by0 - ymin) / res), i0) - i0
+        b1 = min(int(np.ceil((by1 - ymin) / res)) + 1, i0 + ny) - i0
+        if a0 >= a1 or b0 >= b1:
             continue
-        yy, xx = np.meshgrid(ys[i0:i1], xs[j0:j1], indexing="ij")
+        yy, xx = np.meshgrid(ys[b0:b1], xs[a0:a1], indexing="ij")
         inside = shapely.contains_xy(prism.footprint, xx, yy)
-        sub = height[i0:i1, j0:j1]
+        sub = height[b0:b1, a0:a1]
         sub[inside] = scene.ground(xx[inside], yy[inside]) + prism.height_m
-        ids[i0:i1, j0:j1][inside] = k + 1
+        ids[b0:b1, a0:a1][inside] = k + 1
     cny, cnx = -(-ny // BLOCK), -(-nx // BLOCK)
     padded = np.full((cny * BLOCK, cnx * BLOCK), -np.inf, dtype=np.float32)
     padded[:ny, :nx] = height
     coarse = padded.reshape(cny, BLOCK, cnx, BLOCK).max(axis=(1, 3))
-    return HeightRaster(xmin, ymin, res, height, ids, coarse)
+    return HeightRaster(xmin + j0 * res, ymin + i0 * res, res, height, ids, coarse)
+
+
+WHOLE_SCENE_MAX_CELLS = 60_000_000   # 360 MB at 6 bytes a cell: a bigger scene is rasterised in windows
+WINDOW_MARGIN_M = 25.0               # how far a window reaches past what a chunk of scans needs
+
+
+class RasterWindows:
+    """The raster a chunk of rays needs: the whole scene when it is small, else a window around the
+    rays' origins grown by their range, kept while later chunks still fit in it (a campus at 2 cm
+    would be 3.6 GB for 600 x 400 m; a window of 110 m is 180 MB)."""
+
+    def __init__(self, scene: Scene, res: float = FINE_M) -> None:
+        self.scene, self.res = scene, res
+        xmin, ymin, xmax, ymax = scene.extent
+        self.whole = (xmax - xmin) * (ymax - ymin) / res ** 2 <= WHOLE_SCENE_MAX_CELLS
+        self._tree = None if self.whole else shapely.STRtree([p.footprint for p in scene.prisms])
+        self._current: HeightRaster | None = None
+        self.built = 0
+
+    def covering(self, origins: np.ndarray, reach_m: float) -> HeightRaster:
+        if self.whole:
+            if self._current is None:
+                self._current, self.built = rasterise(self.scene, self.res), 1
+            return self._current
+        lo, hi = origins[:, :2].min(axis=0) - reach_m, origins[:, :2].max(axis=0) + reach_m
+        r = self._current
+        if r is not None:
+            ny, nx = r.height.shape
+            x1, y1 = r.x0 + nx * r.res, r.y0 + ny * r.res
+            xmin, ymin, xmax, ymax = self.scene.extent
+            if (lo[0] >= r.x0 or r.x0 <= xmin) and (lo[1] >= r.y0 or r.y0 <= ymin) \
+                    and (hi[0] <= x1 or x1 >= xmax - self.res) and (hi[1] <= y1 or y1 >= ymax - self.res):
+                return r
+        window = (lo[0] - WINDOW_MARGIN_M, lo[1] - WINDOW_MARGIN_M, hi[0] + WINDOW_MARGIN_M, hi[1] + WINDOW_MARGIN_M)
+        near = self._tree.query(shapely.box(*window))
+        self._current = None   # free the old window before the new one is made
+        self._current = rasterise(self.scene, self.res, window, near)
+        self.built += 1
+        return self._current
 
 
 @numba.njit(cache=True, fastmath=False)

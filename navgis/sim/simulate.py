@@ -20,7 +20,7 @@ from ..formats.nmea import decode
 from ..geometry.raster import Grid, as_multipolygon, mask_to_polygon
 from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, Trajectory, WheelOdometry, atlas_2000
 from .gnss import gps_errors, nmea_epoch
-from .raycast import HeightRaster, cast_rays, rasterise
+from .raycast import RasterWindows, cast_rays
 from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, changed, rerouted, scene_named
 from .truth import SimTruth, TruthObstacle
 from ..model.rotation import rpy_matrices
@@ -79,16 +79,17 @@ def _interp_path(p: TruePath, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return xyz, rot
 
 
-def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: LaserMount, stamps_s: np.ndarray,
-                rng: np.random.Generator, opts: SimOptions, progress: Progress, label: str
+def _scan_laser(scene: Scene, rasters: RasterWindows, path: TruePath, mount: LaserMount, stamps_s: np.ndarray,
+                rng: np.random.Generator, opts: SimOptions, progress: Progress, label: str, ids_only: bool = False
                 ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Ranges (scans x beams, ROS conventions) and the true hit points (x, y, z, id, t) of each chunk."""
+    """Ranges (scans x beams, ROS conventions) and, per chunk, the true returns as (x, y, id) rows: what
+    the truth needs of them, kept small because a campus survey casts hundreds of millions of rays
+    (`ids_only`: what each return hit, and nothing else)."""
     spec = mount.spec
     beam_dir = np.column_stack([np.cos(spec.angles_rad), np.sin(spec.angles_rad), np.zeros(spec.beam_count)])
     beam_dt = np.arange(spec.beam_count) * spec.time_increment_s
     m_rot, m_t = mount.mount[:3, :3], mount.mount[:3, 3]
     people = scene.people if opts.people else ()
-    radii = np.array([p.radius_m for p in people])
     ranges = np.empty((len(stamps_s), spec.beam_count), dtype=np.float32)
     codes = np.array([0] + [EFFECT_CODES.get(p.kind, 0) for p in scene.prisms], dtype=np.int8)
     hits: list[np.ndarray] = []
@@ -97,13 +98,19 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
         pos, rot = _interp_path(path, t)
         origins = pos + rot @ m_t
         dirs = np.einsum("nij,jk,nk->ni", rot, m_rot, np.tile(beam_dir, (len(t) // spec.beam_count, 1)))
-        if people:
-            pxy = np.stack([p.position(t) for p in people], axis=1)
+        near = _people_within(people, t, origins, spec.range_max_m)
+        if len(near):
+            pxy = np.stack([people[k].position(t) for k in near], axis=1)
             base = scene.ground(pxy[..., 0], pxy[..., 1])
-            top = base + np.array([p.height_m for p in people])
+            top = base + np.array([people[k].height_m for k in near])
+            radii = np.array([people[k].radius_m for k in near])
         else:
-            pxy = base = top = None
+            pxy = base = top = radii = None
+        raster = rasters.covering(origins, spec.range_max_m + 0.1)
         r, hit = cast_rays(raster, origins, dirs, spec.range_min_m, spec.range_max_m, pxy, radii, base, top)
+        if len(near):   # a person's id is -(its index in the scene + 1), not in the chunk's list
+            person = hit < 0
+            hit[person & (hit != -32768)] = -(near[-hit[person & (hit != -32768)] - 1] + 1)
         hit_pts = origins + dirs * np.where(np.isfinite(r), r, 0.0)[:, None]
         if opts.sensor_effects:
             noisy = _sensor_effects(r, hit, spec, codes, rng)
@@ -111,7 +118,7 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
         else:
             seen = np.isfinite(r)
             noisy = r + rng.normal(0.0, spec.range_sigma_m, r.shape)
-        hits.append(np.column_stack([hit_pts, hit, t]).astype(np.float64)[seen])
+        hits.append(hit[seen].astype(np.int32) if ids_only else np.column_stack([hit_pts[:, :2], hit])[seen])
         noisy = np.round(noisy, 3)  # the sensor reports whole millimetres
         noisy[~np.isfinite(r) | (noisy > spec.range_max_m)] = np.inf
         noisy[noisy < spec.range_min_m] = -np.inf
@@ -119,6 +126,19 @@ def _scan_laser(scene: Scene, raster: HeightRaster, path: TruePath, mount: Laser
         ranges[c0:c0 + SCAN_CHUNK] = noisy.reshape(-1, spec.beam_count)
         progress(label, min(1.0, (c0 + SCAN_CHUNK) / len(stamps_s)))
     return ranges, hits
+
+
+def _people_within(people: tuple, t: np.ndarray, origins: np.ndarray, reach_m: float) -> np.ndarray:
+    """Indices of the people a chunk of rays could meet: on a campus most are far away, and every ray
+    is tested against every person it is given."""
+    if not people:
+        return np.zeros(0, dtype=np.int64)
+    lo, hi = origins[:, :2].min(axis=0) - reach_m - 1.0, origins[:, :2].max(axis=0) + reach_m + 1.0
+    ts = np.linspace(t[0], t[-1], 9)
+    keep = [k for k, p in enumerate(people)
+            if np.any(np.all((p.position(ts) >= lo - 2.0 * p.speed_mps * (ts[1] - ts[0]) - p.radius_m)
+                             & (p.position(ts) <= hi + 2.0 * p.speed_mps * (ts[1] - ts[0]) + p.radius_m), axis=1))]
+    return np.asarray(keep, dtype=np.int64)
 
 
 EFFECT_CODES = {"glass": 1, "car": 2, "hedge": 3}
@@ -160,7 +180,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)
     duration = float(path.t_s[-1])
     progress("drive", 1.0)
-    raster = rasterise(scene)
+    rasters = RasterWindows(scene)
     progress("scene", 1.0)
 
     def stamps(period: float, offset: float) -> np.ndarray:
@@ -170,16 +190,17 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     assert rig.horizontal is not None and rig.inclined is not None
     h_t = stamps(rig.horizontal.spec.scan_period_s, 0.0)
     i_t = stamps(rig.inclined.spec.scan_period_s, 0.013)
-    h_r, h_hits = _scan_laser(scene, raster, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser")
+    h_r, h_hits = _scan_laser(scene, rasters, path, rig.horizontal, h_t, rng, opts, progress, "horizontal laser",
+                              ids_only=True)
     if opts.knock_at_s is None:
-        i_r, i_hits = _scan_laser(scene, raster, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
+        i_r, i_hits = _scan_laser(scene, rasters, path, rig.inclined, i_t, rng, opts, progress, "inclined laser")
     else:
         from .miscalibrate import moved
 
         after = LaserMount(rig.inclined.sensor, rig.inclined.spec, moved(rig.inclined.mount, opts.knock[:3], opts.knock[3:]))
         k = int(np.searchsorted(i_t, opts.knock_at_s))
-        r0, h0 = _scan_laser(scene, raster, path, rig.inclined, i_t[:k], rng, opts, progress, "inclined laser")
-        r1, h1 = _scan_laser(scene, raster, path, after, i_t[k:], rng, opts, progress, "inclined laser")
+        r0, h0 = _scan_laser(scene, rasters, path, rig.inclined, i_t[:k], rng, opts, progress, "inclined laser")
+        r1, h1 = _scan_laser(scene, rasters, path, after, i_t[k:], rng, opts, progress, "inclined laser")
         i_r, i_hits = np.concatenate([r0, r1]), h0 + h1
     to_ns = lambda t: opts.start_ns + np.round(np.asarray(t) * 1e9).astype(np.int64)  # noqa: E731
     horizontal = LaserScans("horizontal", rig.horizontal.spec, to_ns(h_t), h_r, _intensities(h_r, rng))
@@ -268,15 +289,17 @@ def _truth(scene: Scene, path: TruePath, rig: Rig, i_hits: list[np.ndarray], h_h
     offset = scene.scene_to_en(np.array([[x0, y0]]))[0]
     georef = Georeference(AVEIRO_LAT_DEG, AVEIRO_LON_DEG, float(np.rad2deg(yaw0) + scene.rotation_deg),
                           float(offset[0]), float(offset[1]), 1.0, "simulator truth")
-    ih = np.concatenate(i_hits) if i_hits else np.zeros((0, 5))
-    hh = np.concatenate(h_hits) if h_hits else np.zeros((0, 5))
-    static = ih[ih[:, 3] >= 0]
+    ih = np.concatenate(i_hits) if i_hits else np.zeros((0, 3))
+    static = ih[ih[:, 2] >= 0]
+    n_ids = len(scene.prisms) + 1
+    i_count = np.bincount(static[:, 2].astype(np.int64), minlength=n_ids)
+    h_count = sum((np.bincount(np.clip(h, 0, None), minlength=n_ids) for h in h_hits),
+                  np.zeros(n_ids, dtype=np.int64))
     obstacles: list[TruthObstacle] = []
     for k, prism in enumerate(scene.prisms):
         obstacles.append(TruthObstacle(prism.name, "positive", poly_local(prism.footprint), prism.height_m,
-                                       int(np.count_nonzero(static[:, 3] == k + 1)),
-                                       int(np.count_nonzero(hh[:, 3] == k + 1))))
-    ground = static[static[:, 3] == 0]
+                                       int(i_count[k + 1]), int(h_count[k + 1])))
+    ground = static[static[:, 2] == 0]
     for dep in scene.depressions:
         inside = shapely.contains_xy(dep.footprint, ground[:, 0], ground[:, 1])
         obstacles.append(TruthObstacle(dep.name, "negative", poly_local(dep.footprint), dep.depth_m, int(inside.sum()), 0))
@@ -286,7 +309,7 @@ def _truth(scene: Scene, path: TruePath, rig: Rig, i_hits: list[np.ndarray], h_h
     observed = mask_to_polygon(grid.count(seen) > 0, grid)
     blocked = shapely.union_all([o.polygon for o in obstacles] + [poly_local(z) for z in scene.steep_zones])
     navigable = observed.difference(blocked)
-    people_hits = ih[ih[:, 3] < 0]
+    people_hits = ih[ih[:, 2] < 0]
     people_tracks = []
     for person in scene.people if opts.people else ():
         t = np.linspace(0.0, path.t_s[-1], 200)
