@@ -15,18 +15,19 @@ SCENE_NAMES = ("plaza", "ramp", "open")
 
 
 class SceneName(click.ParamType):
-    """A named scene or random-SEED (a random campus patch)."""
+    """A named scene, random-SEED (a random campus patch) or campus-SEED (a whole campus)."""
 
     name = "scene"
 
     def convert(self, value, param, ctx):  # noqa: ANN001, ANN201 - click's signature
-        if value in SCENE_NAMES or (str(value).startswith("random-") and str(value)[7:].isdigit()):
+        v = str(value)
+        if value in SCENE_NAMES or any(v.startswith(p) and v[len(p):].isdigit() for p in ("random-", "campus-")):
             return value
-        self.fail(f"{value!r}: expected one of {', '.join(SCENE_NAMES)} or random-SEED (a random campus patch, "
-                  "e.g. random-7)", param, ctx)
+        self.fail(f"{value!r}: expected one of {', '.join(SCENE_NAMES)}, random-SEED (a random campus patch, "
+                  "e.g. random-7) or campus-SEED (a whole campus, driven a block per survey with --route)", param, ctx)
 
     def get_metavar(self, param, ctx=None):  # noqa: ANN001, ANN201 - click's signature
-        return "[" + "|".join(SCENE_NAMES) + "|random-SEED]"
+        return "[" + "|".join(SCENE_NAMES) + "|random-SEED|campus-SEED]"
 ROLE_OPTIONS = ("horizontal_topic", "inclined_topic", "gps_topic", "odometry_topic")
 
 
@@ -80,6 +81,9 @@ def cli(debug: bool) -> None:
 @click.option("--start-at", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
               help="Start this far round the scene's loop (0.5: from its other end).")
 @click.option("--reverse", is_flag=True, help="Drive the loop the other way round.")
+@click.option("--route", type=click.IntRange(min=0), default=None, metavar="K",
+              help="A campus scene's K-th drive, once round one of its blocks (0-7; each shares a walkway with "
+                   "the one before it).")
 @click.option("--change", "changes", multiple=True, metavar="SPEC",
               help="Change the scene before this survey: 'move NAME DX,DY', 'remove NAME' or 'add NAME X,Y W,D H' "
                    "(metres, in the scene's frame). Repeatable.")
@@ -87,8 +91,8 @@ def cli(debug: bool) -> None:
 @click.option("-q", "--quiet", is_flag=True)
 @report_errors
 def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: int, sensor_effects: bool,
-             wrong_rig: int | None, days_later: float, start_at: float, reverse: bool, changes: tuple[str, ...],
-             overwrite: bool, quiet: bool) -> None:
+             wrong_rig: int | None, days_later: float, start_at: float, reverse: bool, route: int | None,
+             changes: tuple[str, ...], overwrite: bool, quiet: bool) -> None:
     """Simulate a survey of a campus scene, with its ground truth."""
     from ..formats.survey_mcap import write_survey
     from ..sim.simulate import SimOptions
@@ -98,10 +102,16 @@ def simulate(output: Path, scene: str, seed: int, duration: float | None, laps: 
     _check_outputs([output, truth_path_for(output)], [], overwrite)   # the truth beside it too, before simulating
     bar = StageBar(quiet)
     opts = SimOptions(scene=scene, seed=seed, duration_s=duration, laps=laps, sensor_effects=sensor_effects,
-                      days_later=days_later, start_fraction=start_at, reverse=reverse, changes=changes)
-    if changes:
-        from ..sim.scene import changed, scene_named
+                      days_later=days_later, start_fraction=start_at, reverse=reverse, changes=changes, route=route)
+    from ..sim.campus_scene import on_route
+    from ..sim.scene import changed, scene_named
 
+    if route is not None:
+        try:
+            on_route(scene_named(scene), route)
+        except ValueError as err:
+            raise click.BadParameter(str(err), param_hint="--route") from None
+    if changes:
         try:   # before simulating: a change that does not apply is the user's words, named
             changed(scene_named(scene), changes)
         except ValueError as err:

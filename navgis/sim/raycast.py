@@ -64,7 +64,11 @@ def rasterise(scene: Scene, res: float = FINE_M, window: tuple[float, float, flo
     xs = xmin + (np.arange(j0, j0 + nx) + 0.5) * res
     ys = ymin + (np.arange(i0, i0 + ny) + 0.5) * res
     height = np.empty((ny, nx), dtype=np.float32)
+    on_grid = getattr(scene.terrain, "on_grid", None)   # a terrain that can do a grid faster (a campus's)
     for r0 in range(0, ny, 256):  # rows in blocks to bound the temporaries
+        if on_grid is not None:
+            height[r0:r0 + 256] = on_grid(xs, ys[r0:r0 + 256])
+            continue
         yy, xx = np.meshgrid(ys[r0:r0 + 256], xs, indexing="ij")
         height[r0:r0 + 256] = scene.ground(xx, yy)
     ids = np.zeros((ny, nx), dtype=np.int16)
@@ -77,16 +81,33 @@ def rasterise(scene: Scene, res: float = FINE_M, window: tuple[float, float, flo
         b1 = min(int(np.ceil((by1 - ymin) / res)) + 1, i0 + ny) - i0
         if a0 >= a1 or b0 >= b1:
             continue
-        yy, xx = np.meshgrid(ys[b0:b1], xs[a0:a1], indexing="ij")
-        inside = shapely.contains_xy(prism.footprint, xx, yy)
-        sub = height[b0:b1, a0:a1]
-        sub[inside] = scene.ground(xx[inside], yy[inside]) + prism.height_m
-        ids[b0:b1, a0:a1][inside] = k + 1
+        inside = _inside(prism.footprint, xs[a0:a1], ys[b0:b1])
+        sub, sub_ids = height[b0:b1, a0:a1], ids[b0:b1, a0:a1]
+        if on_grid is not None:   # cells that still hold the bare ground are raised (float32: 0.1 mm at 1 km)
+            bare = inside & (sub_ids == 0)
+            sub[bare] += np.float32(prism.height_m)
+            sub_ids[bare] = k + 1
+            inside &= ~bare
+        if inside.any():
+            yy, xx = np.meshgrid(ys[b0:b1], xs[a0:a1], indexing="ij")
+            sub[inside] = scene.ground(xx[inside], yy[inside]) + prism.height_m
+        sub_ids[inside] = k + 1
     cny, cnx = -(-ny // BLOCK), -(-nx // BLOCK)
     padded = np.full((cny * BLOCK, cnx * BLOCK), -np.inf, dtype=np.float32)
     padded[:ny, :nx] = height
     coarse = padded.reshape(cny, BLOCK, cnx, BLOCK).max(axis=(1, 3))
     return HeightRaster(xmin + j0 * res, ymin + i0 * res, res, height, ids, coarse)
+
+
+def _inside(footprint: shapely.Polygon, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Which cell centres of the grid ys x xs lie inside the footprint (strictly, as contains_xy):
+    a box's from its bounds, which on a campus of buildings is most of the time spent."""
+    bx0, by0, bx1, by1 = footprint.bounds
+    if len(footprint.exterior.coords) == 5 and not footprint.interiors \
+            and abs(footprint.area - (bx1 - bx0) * (by1 - by0)) <= 1e-9 * max(footprint.area, 1e-9):
+        return ((ys > by0) & (ys < by1))[:, None] & ((xs > bx0) & (xs < bx1))[None, :]
+    yy, xx = np.meshgrid(ys, xs, indexing="ij")
+    return shapely.contains_xy(footprint, xx, yy)
 
 
 WHOLE_SCENE_MAX_CELLS = 60_000_000   # 360 MB at 6 bytes a cell: a bigger scene is rasterised in windows

@@ -77,6 +77,10 @@ class Scene:
     rotation_deg: float  # scene x axis, counter-clockwise from east
     shift_en_m: tuple[float, float] = (0.0, 0.0)
     steep_zones: tuple[Polygon, ...] = field(default_factory=tuple)
+    # A campus (sim/campus_scene.py) has many drives, one per survey (`path` is the first), and
+    # things that come and go from day to day (parked cars, by name).
+    routes: tuple[np.ndarray, ...] = ()
+    comes_and_goes: tuple[str, ...] = ()
 
     def ground(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Terrain height without prisms, including depressions."""
@@ -230,14 +234,31 @@ SCENES: dict[str, Callable[[], Scene]] = {"plaza": plaza, "ramp": ramp, "open": 
 
 
 def scene_named(name: str) -> Scene:
-    """A hand-made scene by name, or `random-SEED`: a random campus patch (sim/generator.py)."""
+    """A hand-made scene by name, `random-SEED`: a random campus patch (sim/generator.py), or
+    `campus-SEED`: a whole campus (sim/campus_scene.py)."""
     if name in SCENES:
         return SCENES[name]()
     if name.startswith("random-") and name[7:].isdigit():
         from .generator import random_scene
 
         return random_scene(int(name[7:]))
-    raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(SCENES)} or random-SEED (e.g. random-7)")
+    if name.startswith("campus-") and name[7:].isdigit():
+        from .campus_scene import campus_scene
+
+        return _cached_campus(int(name[7:]), campus_scene)
+    raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(SCENES)}, random-SEED (e.g. random-7) "
+                     "or campus-SEED (e.g. campus-0)")
+
+
+_CAMPUSES: dict[int, Scene] = {}
+
+
+def _cached_campus(seed: int, make: Callable[[int], Scene]) -> Scene:
+    """A campus takes seconds to lay out and every survey of it needs it: made once per process."""
+    if seed not in _CAMPUSES:
+        _CAMPUSES.clear()
+        _CAMPUSES[seed] = make(seed)
+    return _CAMPUSES[seed]
 
 
 def rerouted(scene: Scene, start_fraction: float = 0.0, reverse: bool = False) -> Scene:

@@ -19,6 +19,7 @@ from .. import __version__
 from ..formats.nmea import decode
 from ..geometry.raster import Grid, as_multipolygon, mask_to_polygon
 from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, Trajectory, WheelOdometry, atlas_2000
+from .campus_scene import on_day, on_route
 from .gnss import gps_errors, nmea_epoch
 from .raycast import RasterWindows, cast_rays
 from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, changed, rerouted, scene_named
@@ -58,6 +59,8 @@ class SimOptions:
     start_fraction: float = 0.0
     reverse: bool = False
     changes: tuple[str, ...] = ()
+    # A campus scene's drive, round one of its blocks (None: its first).
+    route: int | None = None
 
     @property
     def start(self) -> dt.datetime:
@@ -174,7 +177,10 @@ def _intensities(ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress) -> tuple[Survey, SimTruth]:
-    scene = rerouted(changed(scene_named(opts.scene), opts.changes), opts.start_fraction, opts.reverse)
+    scene = scene_named(opts.scene)
+    if opts.route is not None:
+        scene = on_route(scene, opts.route)
+    scene = rerouted(changed(on_day(scene, opts.days_later), opts.changes), opts.start_fraction, opts.reverse)
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
     path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)
@@ -256,6 +262,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
         "laps": opts.laps,
         "duration_s": round(duration, 3),
         "start_utc": opts.start.isoformat(),
+        **({"route": opts.route} if opts.route is not None else {}),
         **({"changes": "; ".join(opts.changes)} if opts.changes else {}),
     }
     survey = Survey(rig, horizontal, inclined, nmea, gps, odometry, provenance)
