@@ -101,3 +101,17 @@ def test_the_command_line_names_a_route_a_campus_does_not_have(tmp_path):
     assert out.exit_code == 2 and "routes 0-7" in out.output
     out = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.mcap"), "--scene", "plaza", "--route", "1"])
     assert out.exit_code == 2 and "campus scene" in out.output
+
+
+def test_a_campus_change_names_things_whose_names_have_spaces(campus):
+    from navgis.sim.scene import changed
+
+    bench = next(p for p in campus.prisms if p.kind == "bench")
+    assert " " in bench.name
+    after = changed(campus, (f"move {bench.name} 1.5,0", "add new box 1,2 0.8,0.8 0.6", f"remove {campus.comes_and_goes[0]}"))
+    moved = next(p for p in after.prisms if p.name == bench.name)
+    assert moved.footprint.centroid.x == pytest.approx(bench.footprint.centroid.x + 1.5)
+    assert any(p.name == "new box" for p in after.prisms)
+    assert not any(p.name == campus.comes_and_goes[0] for p in after.prisms)
+    with pytest.raises(ValueError, match="has no 'bench 99999'"):
+        changed(campus, ("move bench 99999 1,0",))

@@ -132,6 +132,9 @@ def _rounded_loop(x0: float, y0: float, x1: float, y1: float, r: float, step: fl
     return np.asarray(pts)
 
 
+CLOSE_PAST_M = 30.0   # a surveyor drives on past where the loop began, so that its end overlaps its start
+
+
 def route_order(n_blocks_x: int, n_blocks_y: int) -> list[tuple[int, int]]:
     """The blocks in a snake: every block after the first shares a walkway with the one before it."""
     out = []
@@ -306,7 +309,7 @@ def campus_scene(seed: int) -> Scene:
                      f"{len(people)} people"),
         extent=extent, terrain=terrain, prisms=tuple(prisms), depressions=tuple(depressions), people=people,
         path=routes[0], rotation_deg=float(u(0.0, 360.0)), shift_en_m=(float(u(-200, 200)), float(u(-200, 200))),
-        routes=routes, comes_and_goes=tuple(parked),
+        routes=routes, comes_and_goes=tuple(parked), close_past_m=CLOSE_PAST_M,
     )
 
 

@@ -81,6 +81,7 @@ class Scene:
     # things that come and go from day to day (parked cars, by name).
     routes: tuple[np.ndarray, ...] = ()
     comes_and_goes: tuple[str, ...] = ()
+    close_past_m: float = 0.0   # drive on this far past the loop's start (driven_past)
 
     def ground(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Terrain height without prisms, including depressions."""
@@ -276,6 +277,17 @@ def rerouted(scene: Scene, start_fraction: float = 0.0, reverse: bool = False) -
     return replace(scene, path=np.ascontiguousarray(path))
 
 
+def driven_past(scene: Scene) -> Scene:
+    """The loop driven on `close_past_m` past where it began (after `rerouted`, which needs it closed)."""
+    from dataclasses import replace
+
+    if scene.close_past_m <= 0.0:
+        return scene
+    path = scene.path
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    return replace(scene, path=np.concatenate([path, path[1:int(np.searchsorted(s, scene.close_past_m))]]))
+
+
 def changed(scene: Scene, changes: tuple[str, ...]) -> Scene:
     """The scene after works between two surveys, each change one of
     `move NAME DX,DY` (metres, scene frame), `remove NAME`, `add NAME X,Y W,D H` (a box W x D, H high)."""
@@ -284,21 +296,25 @@ def changed(scene: Scene, changes: tuple[str, ...]) -> Scene:
     prisms = {p.name: p for p in scene.prisms}
     for spec in changes:
         words = spec.split()
-        try:
-            if words[0] == "move" and len(words) == 3:
-                dx, dy = (float(v) for v in words[2].split(","))
-                p = prisms[words[1]]
+        name = ""
+        try:   # a name may have spaces (a campus's "bench 164"): it is what lies between the verb and the numbers
+            if words[0] == "move" and len(words) >= 3:
+                name = " ".join(words[1:-1])
+                dx, dy = (float(v) for v in words[-1].split(","))
+                p = prisms[name]
                 prisms[p.name] = replace(p, footprint=shapely.affinity.translate(p.footprint, dx, dy))
-            elif words[0] == "remove" and len(words) == 2:
-                del prisms[words[1]]
-            elif words[0] == "add" and len(words) == 5 and words[1] not in prisms:
-                x, y = (float(v) for v in words[2].split(","))
-                w, d = (float(v) for v in words[3].split(","))
-                prisms[words[1]] = Prism(words[1], _rect(x, y, w, d), float(words[4]), "box")
+            elif words[0] == "remove" and len(words) >= 2:
+                name = " ".join(words[1:])
+                del prisms[name]
+            elif words[0] == "add" and len(words) >= 5 and " ".join(words[1:-3]) not in prisms:
+                name = " ".join(words[1:-3])
+                x, y = (float(v) for v in words[-3].split(","))
+                w, d = (float(v) for v in words[-2].split(","))
+                prisms[name] = Prism(name, _rect(x, y, w, d), float(words[-1]), "box")
             else:
                 raise ValueError
         except KeyError:
-            raise ValueError(f"scene change {spec!r}: {scene.name} has no {words[1]!r} "
+            raise ValueError(f"scene change {spec!r}: {scene.name} has no {name!r} "
                              f"(it has {', '.join(sorted(prisms)[:8])}, ...)") from None
         except (ValueError, IndexError):
             raise ValueError(f"scene change {spec!r}: expected 'move NAME DX,DY', 'remove NAME' or "

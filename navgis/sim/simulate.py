@@ -22,7 +22,7 @@ from ..model import Georeference, LaserMount, LaserScans, NmeaLog, Rig, Survey, 
 from .campus_scene import on_day, on_route
 from .gnss import gps_errors, nmea_epoch
 from .raycast import RasterWindows, cast_rays
-from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, changed, rerouted, scene_named
+from .scene import AVEIRO_LAT_DEG, AVEIRO_LON_DEG, Scene, changed, driven_past, rerouted, scene_named
 from .truth import SimTruth, TruthObstacle
 from ..model.rotation import rpy_matrices
 from .vehicle import RATE_HZ, TruePath, drive
@@ -180,7 +180,7 @@ def simulate(opts: SimOptions = SimOptions(), progress: Progress = _no_progress)
     scene = scene_named(opts.scene)
     if opts.route is not None:
         scene = on_route(scene, opts.route)
-    scene = rerouted(changed(on_day(scene, opts.days_later), opts.changes), opts.start_fraction, opts.reverse)
+    scene = driven_past(rerouted(changed(on_day(scene, opts.days_later), opts.changes), opts.start_fraction, opts.reverse))
     rig: Rig = atlas_2000()
     rng = np.random.default_rng(opts.seed)
     path = drive(scene, opts.duration_s, rig.wheelbase_m, rig.track_m, laps=opts.laps)
