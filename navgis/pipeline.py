@@ -92,7 +92,7 @@ def localise(survey: Survey, config: NavgisConfig, t0: int, t1: int, progress: P
     ground = None
     if loc.ground_filter and survey.inclined is not None and survey.rig.inclined is not None and len(survey.inclined):
         ground = GroundInputs(survey.inclined, survey.rig.inclined)
-    gps = _gps_on_plane(survey, config) if loc.gps_priors else None
+    gps = _gps_on_plane(survey, config)   # priors in the graph only with gps_priors; else a check on wide loop closures
     clock = _another_robots_odometry(survey) and loc.pose_odometry_time_offset_s is None
     # reading the odometry's clock may take a second pass: each fills half the bar, not all of it twice
     result = localise_offline(survey.horizontal, survey.rig.horizontal, odometry, gps, settings, ground,

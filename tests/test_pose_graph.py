@@ -180,3 +180,50 @@ def test_the_first_scan_is_found_again_in_the_final_map(plaza_full):
         found.append(_first_scan_in_map(fe, fe.poses, m.mount[:2, 3], st))
     assert found[0] is not None and found[1] is not None
     assert np.hypot(found[0][0] - found[1][0] - 0.22, found[0][1] - found[1][1] + 0.15) < 0.01
+
+
+def test_a_wide_search_finds_a_revisit_metres_off_and_keeps_it_only_where_two_agree(plaza_full):
+    """A campus block brings the front end back metres from where it began: the wide round searches
+    as far as the path between the visits could have drifted, and keeps what two closures agree on."""
+    from dataclasses import replace
+
+    from navgis.process.scanmatch.loop_closure import LoopSettings, find_loop_closures
+
+    survey, _ = plaza_full
+    fe = front_end(survey.horizontal, survey.rig.horizontal)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(fe.poses[:, :2], axis=0).T))])
+    drift = np.column_stack([2.5 * s / s[-1], -1.0 * s / s[-1], np.zeros_like(s)])   # 2.7 m off by the lap's end
+    drifted = replace(fe, poses=fe.poses + drift)
+    ls = LoopSettings(wide_after_m=20.0, drift_per_m=0.05)
+    sensor = survey.rig.horizontal.mount[:2, 3]
+    assert find_loop_closures(drifted, sensor, ls=ls) == []          # the usual window is 0.8 m
+    wide = find_loop_closures(drifted, sensor, ls=ls, wide=True)
+    assert len(wide) >= 2
+    kp = drifted.poses[drifted.key_index]
+    for a, b, rel, hit in wide:
+        want = -(drift[drifted.key_index[b], :2] - drift[drifted.key_index[a], :2])
+        np.testing.assert_allclose(compose(kp[a], rel)[:2] - kp[b, :2], want, atol=0.12)
+        assert hit >= ls.min_hit_ratio
+    assert find_loop_closures(drifted, sensor, ls=replace(ls, agree_m=0.0), wide=True) == []
+
+
+def test_the_gps_misfit_of_a_track_grows_when_it_is_bent_and_not_with_outliers():
+    from navgis.process.scanmatch.loop_closure import LoopSettings
+    from navgis.process.scanmatch.offline import _gps_misfit_m
+
+    rng = np.random.default_rng(4)
+    truth = np.column_stack([np.linspace(0, 200, 201), np.zeros(201), np.zeros(201)])
+    k = np.arange(0, 200, 2)
+    en = truth[k, :2] @ np.array([[0.6, 0.8], [-0.8, 0.6]]) + (50.0, -20.0) + rng.normal(0, 0.8, (len(k), 2))
+    en[::17] += 20.0   # outliers
+    fixes = GpsPriors(k, np.zeros(len(k)), en, 2.5, np.zeros(2))
+    bent = truth.copy()
+    bent[100:, 1] = np.linspace(0, 10.0, 101)   # a false closure 10 m off, bending the second half
+    straight, wrong = _gps_misfit_m(truth, fixes), _gps_misfit_m(bent, fixes)
+    margin = 10 * LoopSettings().gps_worse_m   # what the wide round tolerates, ten times over
+    assert wrong > straight + margin
+    # each outlier counts as 3 sigma whatever the track (truncated), so it neither hides a bend nor
+    # makes one: without them the straight track fits to the receiver's noise
+    clean = GpsPriors(k[1::2], np.zeros(len(k[1::2])), en[1::2] - np.where(np.arange(len(k))[1::2, None] % 17 == 0, 20.0, 0.0),
+                      2.5, np.zeros(2))
+    assert _gps_misfit_m(truth, clean) < 1.3 < _gps_misfit_m(bent, clean) - margin

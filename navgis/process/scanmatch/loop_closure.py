@@ -11,7 +11,7 @@ match constrains all three directions (a corridor or an open field gives none).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +47,26 @@ class LoopSettings:
     # and the graph solved with all of them. Simulated scenes: the graph moves nothing that far,
     # and nothing changes.
     rounds: int = 2
+    # A long way round (a campus block, 600 m) brings the car back metres from where the front end
+    # thinks it began (0.7 degrees of heading per 100 m on the simulated campus), beyond any window
+    # above. With GPS, a wide round follows the first (offline.py): between visits more than
+    # `wide_after_m` of path apart, the radius and the window grow by `drift_per_m` of the path
+    # beyond it, the angle by `drift_deg_per_m`, up to `wide_max_m` and `wide_max_deg`. Searched on
+    # the coarse grid at its own cell first. A closure found that wide is kept only where another
+    # within `agree_path_m` of path agrees on the correction (`agree_m`, `agree_deg`), and the
+    # round's closures only if the graph with them fits the fixes no worse (by `gps_worse_m`): a
+    # straight walkway or two parallel facades match as well metres along, and on the Freiburg
+    # campus log, which has no GPS to say otherwise, wide closures 5 m off agreed with each other.
+    wide: bool = True
+    wide_after_m: float = 150.0
+    drift_per_m: float = 0.012
+    drift_deg_per_m: float = 0.012
+    wide_max_m: float = 8.0
+    wide_max_deg: float = 12.0
+    agree_path_m: float = 25.0
+    agree_m: float = 0.4
+    agree_deg: float = 1.0
+    gps_worse_m: float = 0.02
 
 
 def _path_length(poses: np.ndarray) -> np.ndarray:
@@ -73,6 +93,11 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
                                         math.radians(half_deg), math.radians(step_deg))[:3]
 
     x, y, th = guess[:3]
+    if ls.window_m > 2.0 and len(sub.levels) > 2:   # wide: the coarse grid at its own cell and 2 degrees first
+        coarse = sub.levels[0]
+        x, y, th = sub.k.correlative_search(coarse.prob, coarse.ox, coarse.oy, coarse.res, pts, x, y, th, ls.window_m,
+                                            coarse.res, math.radians(ls.window_deg), math.radians(2.0))[:3]
+        ls = replace(ls, window_m=coarse.res, window_deg=2.0)
     if ls.coarse_search and len(sub.levels) > 2:
         # The whole window on the coarse grid at 1 degree, then +-1 step of it on the next grid:
         # an eighth of the poses of one fine search.
@@ -101,12 +126,14 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
 
 def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings = MatcherSettings(),
                        ls: LoopSettings = LoopSettings(), key_poses: np.ndarray | None = None,
-                       skip: set[tuple[int, int]] | None = None, only: np.ndarray | None = None
+                       skip: set[tuple[int, int]] | None = None, only: np.ndarray | None = None, wide: bool = False
                        ) -> list[tuple[int, int, np.ndarray, float]]:
     """(key a, key b, pose of b seen from a, hit ratio) for each accepted closure, indices into fe.key_index.
 
     `key_poses`: the keyframes' poses to search from and draw the submaps at (default: the front
-    end's); `skip`: pairs (a, b) already closed; `only`: which keyframes to try (a mask)."""
+    end's); `skip`: pairs (a, b) already closed; `only`: which keyframes to try (a mask); `wide`:
+    only visits far apart along the path, searched as widely as the front end may have drifted
+    between them (LoopSettings.wide_after_m), kept where two agree."""
     keys = fe.key_index
     if len(keys) < 3:
         return []
@@ -122,23 +149,47 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         if len(old) == 0:
             continue
         d = np.hypot(kp[old, 0] - kp[b, 0], kp[old, 1] - kp[b, 1])
-        if d.min() > ls.search_radius_m:
+        extra = _drift_m(s_path[b] - s_path[old], ls) if wide else np.zeros(len(old))
+        fits = (d <= ls.search_radius_m + extra) & ((extra > 0) if wide else True)
+        if not fits.any():
             continue
         last_try = s_path[b]
-        a = int(old[np.argmin(d)])
+        a = int(old[fits][np.argmin(d[fits])])
         if skip is not None and (a, b) in skip:
             continue
+        here = ls
+        if wide:
+            gap = s_path[b] - s_path[a]
+            here = replace(ls, window_m=ls.window_m + float(_drift_m(np.array([gap]), ls)[0]),
+                           window_deg=ls.window_deg + min(ls.drift_deg_per_m * (gap - ls.wide_after_m), ls.wide_max_deg))
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         near = near[::ls.submap_stride]
-        found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, ls,
+        found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, here,
                                 centre=kp[a], joins=fe.joins_of(near))
         if found is None:
             continue
         pose, hit = found
-        if np.hypot(*(pose[:2] - kp[b, :2])) > ls.window_m * 1.5:
+        if np.hypot(*(pose[:2] - kp[b, :2])) > here.window_m * 1.5:
             continue
-        out.append((a, b, relative(kp[a], pose), hit))
-    return out
+        out.append((a, b, relative(kp[a], pose), hit, pose - kp[b], s_path[b]))
+    return [c[:4] for c in (_agreeing(out, ls) if wide else out)]
+
+
+def _drift_m(path_m: np.ndarray, ls: LoopSettings) -> np.ndarray:
+    """How far the front end may have drifted over `path_m` between two visits, beyond the usual radius."""
+    return np.clip((np.asarray(path_m, dtype=np.float64) - ls.wide_after_m) * ls.drift_per_m, 0.0, ls.wide_max_m)
+
+
+def _agreeing(found: list, ls: LoopSettings) -> list:
+    """The closures that another near them along the path agrees with on the correction."""
+    keep = []
+    for i, c in enumerate(found):
+        for j, e in enumerate(found):
+            if i != j and abs(c[5] - e[5]) <= ls.agree_path_m and np.hypot(*(c[4][:2] - e[4][:2])) <= ls.agree_m \
+                    and abs(math.remainder(c[4][2] - e[4][2], 2 * math.pi)) <= math.radians(ls.agree_deg):
+                keep.append(c)
+                break
+    return keep
 
 
 def loop_edges(closures: list[tuple[int, int, np.ndarray, float]], node_of_key: np.ndarray,

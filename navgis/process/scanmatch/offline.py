@@ -21,7 +21,7 @@ from ...model import LaserMount, LaserScans, Trajectory
 from .loop_closure import LoopSettings, find_loop_closures, loop_edges, match_in_submap
 from .ground import ReliefMap
 from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along
-from .pose_graph import Edge, GpsPriors, compose, optimise, relative, wrap
+from .pose_graph import Edge, GpsPriors, antenna_track, compose, initial_frame, optimise, relative, wrap
 
 Progress = Callable[[str, float], None]
 
@@ -155,6 +155,44 @@ def _moved(before: np.ndarray, after: np.ndarray, ls: LoopSettings) -> np.ndarra
     """Keyframes the graph moved from the front end's pose by more than half the closure search window."""
     return (np.hypot(*(after[:, :2] - before[:, :2]).T) > ls.window_m / 2) \
         | (np.abs(wrap(after[:, 2] - before[:, 2])) > math.radians(ls.window_deg) / 2)
+
+
+def _wide_closures(fe: FrontEnd, mount: LaserMount, st: OfflineSettings, found: list, node_of_key: np.ndarray,
+                   edges: list[Edge], priors: GpsPriors | None, fixes: GpsPriors, result):  # noqa: ANN001, ANN202
+    """The closures a wide search finds between visits far apart along the path (LoopSettings.wide),
+    with the graph solved with them, or None: none found, or the trajectory with them fits the GPS
+    fixes worse than without (`_gps_misfit_m`, by more than gps_worse_m). The fixes only judge the
+    shape here: whether they are priors in the graph is `use_gps`'s to say."""
+    # only where the first round closed nothing near: where it did, the drift there is known and small
+    # (a survey of ten laps closes on its last lap everywhere, and a wide search costs tens of narrow ones)
+    s_path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(fe.poses[fe.key_index, :2], axis=0).T))])
+    closed = s_path[[b for _, b, _, _ in found]]
+    open_keys = np.array([not np.any(np.abs(closed - s) <= st.loops.agree_path_m) for s in s_path], dtype=bool)
+    more = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops, None,
+                              {(a, b) for a, b, _, _ in found}, open_keys, wide=True)
+    if not more:
+        return None
+    with_wide = optimise(result.poses, edges + loop_edges(found + more, node_of_key, st.loops), priors)
+    if _gps_misfit_m(with_wide.poses, fixes) > _gps_misfit_m(result.poses, fixes) + st.loops.gps_worse_m:
+        return None
+    return found + more, with_wide
+
+
+def _gps_misfit_m(poses: np.ndarray, fixes: GpsPriors) -> float:
+    """How far the fixes lie from the antenna's track placed on them rigidly (RMS, each clipped at
+    3 sigma, fitted again without those beyond: a receiver's outliers are tens of metres)."""
+    keep = np.ones(len(fixes.k), dtype=bool)
+    cap = 3.0 * fixes.sigma_m
+    for _ in range(3):
+        sub = replace(fixes, k=fixes.k[keep], frac=fixes.frac[keep], en_m=fixes.en_m[keep])
+        gamma, e, n = initial_frame(poses, sub)
+        c, s = math.cos(gamma), math.sin(gamma)
+        a = antenna_track(poses, fixes)
+        res = np.hypot(c * a[:, 0] - s * a[:, 1] + e - fixes.en_m[:, 0], s * a[:, 0] + c * a[:, 1] + n - fixes.en_m[:, 1])
+        if (res < cap).sum() < 3:
+            break
+        keep = res < cap
+    return float(np.sqrt(np.mean(np.minimum(res, cap) ** 2)))
 
 
 def _spread(fe: FrontEnd, nodes: np.ndarray, optimised: np.ndarray) -> np.ndarray:
@@ -325,7 +363,8 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
         edges += _odometry_edges(prior, stamps, st)
     closures, candidates = [], 0
     final = last_pass or _level(fe, st)
-    priors = _gps_priors(gps, stamps) if (gps is not None and st.use_gps) else None
+    fixes = _gps_priors(gps, stamps) if gps is not None else None
+    priors = fixes if st.use_gps else None
     closing = st.loop_closure and len(fe.key_index) >= 3 and (final or not st.closures_final_pass_only)
     if not closing:
         result = optimise(fe.poses[nodes], edges, priors)
@@ -353,6 +392,11 @@ def _one_pass(scans: LaserScans, mount: LaserMount, prior: Trajectory | None, gp
             start_poses = fe.poses[nodes] if r == 0 else result.poses
             result = optimise(start_poses, edges + closures, priors)
             poses = _spread(fe, nodes, result.poses)
+            if r == 0 and fixes is not None and st.loops.wide:
+                wide = _wide_closures(fe, mount, st, found, node_of_key, edges, priors, fixes, result)
+                if wide is not None:
+                    found, result = wide
+                    poses = _spread(fe, nodes, result.poses)
         candidates = len(found)
     report_progress(0.92)
     # The first scan's position in this pass's map: where re-matching it finds it, else where the

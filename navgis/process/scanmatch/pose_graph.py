@@ -65,7 +65,7 @@ def compose(a: np.ndarray, d: np.ndarray) -> np.ndarray:
                      a[..., 2] + d[..., 2]], axis=-1)
 
 
-def _antenna(poses: np.ndarray, g: GpsPriors) -> np.ndarray:
+def antenna_track(poses: np.ndarray, g: GpsPriors) -> np.ndarray:
     a, b = poses[g.k], poses[np.minimum(g.k + 1, len(poses) - 1)]
     f = g.frac[:, None]
     xy = a[:, :2] * (1 - f) + b[:, :2] * f
@@ -77,7 +77,7 @@ def _antenna(poses: np.ndarray, g: GpsPriors) -> np.ndarray:
 
 def initial_frame(poses: np.ndarray, g: GpsPriors) -> np.ndarray:
     """Least-squares rotation and offset of the antenna track onto the fixes (Kabsch)."""
-    a = _antenna(poses, g)
+    a = antenna_track(poses, g)
     ca, cb = a.mean(axis=0), g.en_m.mean(axis=0)
     h = (a - ca).T @ (g.en_m - cb)
     gamma = np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
@@ -189,7 +189,7 @@ def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None
         out = [(r_edges * inv_sigma).ravel(), (poses[0] - anchor) * 1e3]
         if gps is not None:
             c, s = np.cos(frame[0]), np.sin(frame[0])
-            a = _antenna(poses, gps)
+            a = antenna_track(poses, gps)
             pred = np.column_stack([c * a[:, 0] - s * a[:, 1] + frame[1], s * a[:, 0] + c * a[:, 1] + frame[2]])
             out.append(((pred - gps.en_m) / gps.sigma_m).ravel())
         return np.concatenate(out)
