@@ -40,6 +40,10 @@ Progress = Callable[[str, float], None]
 SURVEY_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 DEFAULT_TILE_M = NavgisConfig().export.tile_m
 BEND_M = 0.05   # a survey the piecewise registration bends by more than this is mapped again along its bent path
+# A group of surveys spread this far (RMS of its paths about their centre) is also turned by what all
+# their GPS says: its heading came from the first survey's own fixes, and over a campus 0.3 degrees
+# is 3 m at its far side. Closer together, the fixes say nothing of the heading that survey's do not.
+TURN_MIN_SPREAD_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -269,12 +273,15 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
 
     run, tried = runs[k], []
     overlaps = {j: _overlap(other, run) for j, other in placed.items()}
-    for j, other in sorted(placed.items(), key=lambda kv: -overlaps[kv[0]]):
-        if overlaps[j] <= 0:
-            break
+    ordered = [(j, other) for j, other in sorted(placed.items(), key=lambda kv: -overlaps[kv[0]]) if overlaps[j] > 0]
+    for j, other in ordered:
+        # onto the one it overlaps most, with every other it overlaps in the same map: a campus block
+        # shares a walkway with each of its neighbours, and bent onto one alone it parts from the rest
+        also = tuple((_keyframes_of(o.name, o.run), o.run.trajectory, o.georef) for i, o in ordered if i != j)
         try:
             reg = register((_keyframes_of(other.name, other.run), other.run.trajectory, other.georef),
-                           (_keyframes_of(items[k].name, run), run.trajectory, run.own_georef), window_m=window_m)
+                           (_keyframes_of(items[k].name, run), run.trajectory, run.own_georef), window_m=window_m,
+                           also=also)
         except InputError as err:
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue
@@ -305,14 +312,20 @@ def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[f
         joined = [k for k, p in enumerate(placed) if p.group == group]
         if len(joined) < 2 or any(_hand_placed(placed[k]) for k in joined):
             continue
-        shift = _gps_mean(placed, joined)
-        for k in joined:
-            g = placed[k].georef
-            out[k] = replace(placed[k], georef=replace(g, offset_e_m=g.offset_e_m + shift[0],
-                                                          offset_n_m=g.offset_n_m + shift[1],
-                                                          method=f"{g.method}; GPS of {len(joined)} surveys"))
+        turned = _gps_rigid(placed, joined)
+        if turned is not None:
+            for k in joined:
+                out[k] = turned[k]
+            shift = (0.0, 0.0)
+        else:
+            shift = _gps_mean(placed, joined)
+            for k in joined:
+                g = placed[k].georef
+                out[k] = replace(placed[k], georef=replace(g, offset_e_m=g.offset_e_m + shift[0],
+                                                              offset_n_m=g.offset_n_m + shift[1],
+                                                              method=f"{g.method}; GPS of {len(joined)} surveys"))
         if group == placed[0].group:
-            first = shift
+            first = shift if turned is None else _moved_mean(placed, out, joined)
     return out, first
 
 
@@ -328,6 +341,53 @@ def _gps_mean(placed: list[PlacedSurvey], joined: list[int]) -> tuple[float, flo
         w.append(max(1, p.run.usable_fixes))
     shift = np.average(np.asarray(d), axis=0, weights=np.asarray(w, float))
     return float(shift[0]), float(shift[1])
+
+
+def _gps_rigid(placed: list[PlacedSurvey], joined: list[int]) -> dict[int, PlacedSurvey] | None:
+    """The group turned and moved as one by the rigid motion that best puts every survey's path where
+    its own GPS puts it (weighted by usable fixes), or None when the group is too small to turn."""
+    from .geometry.align import weighted_similarity
+    from .geometry.georef import local_to_lonlat, lonlat_to_local
+
+    plane = Georeference(placed[joined[0]].georef.origin_lat_deg, placed[joined[0]].georef.origin_lon_deg)
+    at, to, w = [], [], []
+    for k in joined:
+        p = placed[k]
+        xy = p.run.trajectory.xyz_m[::10, :2]
+        if not len(xy):
+            continue
+        at.append(lonlat_to_local(local_to_lonlat(xy, p.georef), plane))
+        to.append(lonlat_to_local(local_to_lonlat(xy, p.own_georef), plane))
+        w.append(np.full(len(xy), max(1, p.run.usable_fixes) / len(xy)))
+    if not at:
+        return None
+    a, b, weights = np.concatenate(at), np.concatenate(to), np.concatenate(w)
+    if np.sqrt(np.average(np.sum((a - np.average(a, axis=0, weights=weights)) ** 2, axis=1), weights=weights)) \
+            < TURN_MIN_SPREAD_M:
+        return None
+    r, t, _ = weighted_similarity(a, b, weights)
+    turn = float(np.arctan2(r[1, 0], r[0, 0]))
+    out = {}
+    for k in joined:
+        p, g = placed[k], placed[k].georef
+        centre = p.run.trajectory.xyz_m[:, :2].mean(axis=0, keepdims=True)
+        now = lonlat_to_local(local_to_lonlat(centre, g), plane)[0]
+        want = r @ now + t
+        g1 = replace(g, gamma_deg=g.gamma_deg + float(np.rad2deg(turn)), method=f"{g.method}; GPS of {len(joined)} surveys")
+        got = lonlat_to_local(local_to_lonlat(centre, g1), plane)[0]
+        out[k] = replace(p, georef=replace(g1, offset_e_m=g1.offset_e_m + float(want[0] - got[0]),
+                                           offset_n_m=g1.offset_n_m + float(want[1] - got[1])))
+    return out
+
+
+def _moved_mean(before: list[PlacedSurvey], after: list[PlacedSurvey], joined: list[int]) -> tuple[float, float]:
+    """How far the group's paths moved on average (east, north), as the campus reports its GPS shift."""
+    from .geometry.georef import local_to_projected
+
+    d = [np.mean(local_to_projected(before[k].run.trajectory.xyz_m[:, :2], after[k].georef)
+                 - local_to_projected(before[k].run.trajectory.xyz_m[:, :2], before[k].georef), axis=0) for k in joined]
+    m = np.mean(np.asarray(d), axis=0)
+    return float(m[0]), float(m[1])
 
 
 def _hand_placed(p: PlacedSurvey) -> bool:

@@ -170,3 +170,26 @@ def test_kept_keyframes_register_as_the_recordings_do(drives, tmp_path):
     assert np.array_equal(moved.points_xy, kb.points_xy) and np.abs(moved.poses - kb.poses).max() > 0.1
     with pytest.raises(ValueError, match="offsets"):
         KeyframeScans(kb.points_xy, kb.offsets[:-1], kb.stamp_ns, kb.poses, kb.walls, kb.sensor_xy)
+
+
+def test_a_survey_is_bent_onto_every_survey_it_overlaps_drawn_into_one_map(drives):
+    """On a campus a block shares a walkway with each neighbour. Two placed surveys drawn into one map
+    (`also`) are the map of both: the earlier drive cut in two halves registers a drifted later drive
+    as the whole earlier drive does. (Its first half alone does as well here: from the plaza's middle
+    the 30 m laser sees all of it. The campus benchmark is where it tells.)"""
+    from dataclasses import replace
+
+    (sa, ta, ra), (sb, tb, rb) = drives
+    tr = ra.trajectory
+    mid = len(tr) // 2
+    half = lambda sl: replace(tr, stamp_ns=tr.stamp_ns[sl], xyz_m=tr.xyz_m[sl], rpy_rad=tr.rpy_rad[sl],  # noqa: E731
+                              quality=tr.quality[sl])
+    first, second = half(slice(None, mid)), half(slice(mid, None))
+    bent = _bent(rb.trajectory, 3.0)
+    whole = register((sa, tr, ra.georef), (sb, bent, rb.georef))
+    both = register((sa, first, ra.georef), (sb, bent, rb.georef), also=((sa, second, ra.georef),))
+    err = {k: _misplaced_m(r, ta, tb, ra.georef) for k, r in (("whole", whole), ("both", both))}
+    assert np.percentile(err["both"], 90) < 0.06 and np.median(err["both"]) < 0.02
+    assert abs(np.median(err["both"]) - np.median(err["whole"])) < 0.005
+    assert abs(np.percentile(err["both"], 90) - np.percentile(err["whole"], 90)) < 0.005
+    assert both.pieces[0] == whole.pieces[0]

@@ -109,8 +109,11 @@ def _to_map(xy_local: np.ndarray, g: Georeference, map_crs: str) -> np.ndarray:
 
 def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
              other: tuple[Survey | KeyframeScans, Trajectory, Georeference],
-             window_m: float = 8.0, window_deg: float = 10.0) -> Registration:
-    """Where `other` lies on `ref`'s map; each is (the survey or its keyframes, its trajectory, its georeference)."""
+             window_m: float = 8.0, window_deg: float = 10.0,
+             also: tuple[tuple[Survey | KeyframeScans, Trajectory, Georeference], ...] = ()) -> Registration:
+    """Where `other` lies on `ref`'s map; each is (the survey or its keyframes, its trajectory, its georeference).
+    `also`: more surveys already placed, whose keyframes near `other` are drawn into the same map, so
+    that a survey overlapping several is bent onto all of them, not onto one and away from the rest."""
     from ..geometry.georef import to_wgs84
 
     ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
@@ -120,7 +123,13 @@ def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
     pts_a, poses_a = ka.scans(), ka.poses
     pts_b, poses_b, stamps_b = kb.scans(), kb.poses, kb.stamp_ns
     # the earlier survey's map, in its projected CRS (poses: position and heading on the map)
-    grid = _map_of(ka.sensor_xy, pts_a, poses_a, ga, ms, window_m)
+    if also:
+        near = _to_map(poses_b[:, :2], gb, crs)
+        parts = [(pts_a, poses_a, ga)] + [_near(_keys(s, t), g, crs, near, REGISTER_RANGE_M + window_m) + (g,)
+                                          for s, t, g in also]
+        grid = _map_of_parts(ka.sensor_xy, parts, crs, ms, window_m)
+    else:
+        grid = _map_of(ka.sensor_xy, pts_a, poses_a, ga, ms, window_m)
     # the later survey's points on the same map, as one rigid scan about their centroid: only those its
     # own map confirms, as walls are. A laser tilted with the car on a ramp meets the ground a few
     # metres ahead, at places later beams pass over, and where a drive the other way never looks.
@@ -208,6 +217,33 @@ def _map_of(sensor_xy: tuple[float, float], pts: list[np.ndarray], poses: np.nda
                   half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
     for q, (x, y), th in zip(pts, w, heads):
         grid.update(q.astype(np.float64), np.array([x, y, th]))
+    return grid
+
+
+def _near(keys: KeyframeScans, g: Georeference, crs: str, near_xy: np.ndarray, reach_m: float
+          ) -> tuple[list[np.ndarray], np.ndarray]:
+    """A placed survey's keyframes (points, local poses) within reach_m of any of `near_xy` (map CRS)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(near_xy).query(_to_map(keys.poses[:, :2], g, crs))
+    keep = np.flatnonzero(d <= reach_m)
+    pts = keys.scans()
+    return [pts[i] for i in keep], keys.poses[keep]
+
+
+def _map_of_parts(sensor_xy: tuple[float, float], parts: list[tuple[list[np.ndarray], np.ndarray, Georeference]],
+                  crs: str, ms: MatcherSettings, margin_m: float) -> Mapper:
+    """One occupancy grid, in `crs`, of several placed surveys' keyframes (points, local poses, placement)."""
+    placed = [(pts, _to_map(poses[:, :2], g, crs), poses[:, 2] + math.radians(g.gamma_deg))
+              for pts, poses, g in parts if len(poses)]
+    w = np.concatenate([xy for _, xy, _ in placed])
+    lo, hi = w.min(axis=0) - ms.max_range_m, w.max(axis=0) + ms.max_range_m
+    centre = (lo + hi) / 2
+    grid = Mapper(ms, np.asarray(sensor_xy), centre=(float(centre[0]), float(centre[1])),
+                  half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
+    for pts, xy, heads in placed:
+        for q, (x, y), th in zip(pts, xy, heads):
+            grid.update(q.astype(np.float64), np.array([x, y, th]))
     return grid
 
 

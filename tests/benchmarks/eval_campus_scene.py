@@ -10,7 +10,8 @@ Scores, each against the simulator's truth:
 - placement: where the campus draws each survey's true path minus where it was (RMS per survey),
   and the same by each survey's own GPS;
 - obstacle recall: each obstacle as the newest survey that looked at it saw it, found in the fused
-  map (within 0.15 m, in that survey's own frame); doubled: drawn more than once where that
+  map (within 0.15 m, after the one rigid motion that best puts all the drawn paths on the true
+  ones: the map's consistency, not its georeference); doubled: drawn more than once where that
   survey's own map draws it once;
 - changes: every parked car that came or went between two surveys that both saw its place, and the
   revisit's moved bench and new box, found in `changes` with the surveys before and after;
@@ -121,10 +122,25 @@ def _poly(truth: SimTruth, name: str):  # noqa: ANN202
     return next((o for o in truth.obstacles if o.name == name), None)
 
 
-def obstacles(campus, truths) -> tuple[float, float, int]:  # noqa: ANN001
+def aligned(campus, drawn):  # noqa: ANN001, ANN202
+    """A function carrying campus-frame geometry by the one rigid motion that best puts every survey's
+    drawn path on its true one: what is left is the map's own inconsistency, not its georeference."""
+    from navgis.evaluate import _se2
+
+    r, t = _se2(np.concatenate([d for _, d, _ in drawn]), np.concatenate([tr for tr, _, _ in drawn]))
+    matrix = [r[0, 0], r[0, 1], r[1, 0], r[1, 1], t[0], t[1]]
+    return lambda geom: shapely.affinity.affine_transform(geom, matrix)
+
+
+def _in_campus(campus, truth: SimTruth, poly):  # noqa: ANN001, ANN202 - a truth footprint in the campus frame
+    return geometry_to_local(geometry_to_lonlat(poly, truth.georef), campus.georef)
+
+
+def obstacles(campus, truths, move) -> tuple[float, float, int]:  # noqa: ANN001
     """(recall, doubled share, how many scored) of each positive obstacle as the newest survey that saw it
-    saw it, unless a later survey saw its place empty."""
-    fused = campus.fused.layers.obstacles
+    saw it, unless a later survey saw its place empty; the fused map carried by `move` (aligned)."""
+    fused = [move(o.polygon) for o in campus.fused.layers.obstacles]
+    tree = shapely.STRtree(fused)
     latest: dict[str, int] = {}
     for k, truth in enumerate(truths):
         for o in truth.obstacles:
@@ -135,14 +151,12 @@ def obstacles(campus, truths) -> tuple[float, float, int]:  # noqa: ANN001
         mine = [name for name, last in latest.items() if last == k]
         if not mine:
             continue
-        here = [geometry_to_local(geometry_to_lonlat(o.polygon, campus.georef), p.georef) for o in fused]
-        tree = shapely.STRtree(here)
-        own = in_frame(p.run.layers, p.georef, p.georef).obstacles
-        own_tree = shapely.STRtree([o.polygon for o in own])
+        own = [move(o.polygon) for o in in_frame(p.run.layers, p.georef, campus.georef).obstacles]
+        own_tree = shapely.STRtree(own)
         for name in mine:
             if any(_poly(later, name) is None and _gone(later, truth, name) for later in truths[k + 1:]):
                 continue
-            poly = _poly(truth, name).polygon.buffer(0.15)
+            poly = _in_campus(campus, truth, _poly(truth, name).polygon).buffer(0.15)
             n = len(tree.query(poly, predicate="intersects"))
             seen += 1
             hit += n > 0
@@ -163,7 +177,8 @@ def true_changes(truths, opts, comes_and_goes) -> list[tuple[str, str, int, int,
     for truth in truths:
         for o in truth.obstacles:
             footprint.setdefault(o.name, geometry_to_lonlat(o.polygon, truth.georef))
-    names = [n for n in comes_and_goes] + ["newbox"] + [c.split()[1] for c in opts[-1].changes if c.startswith("move")]
+    names = [n for n in comes_and_goes] + ["newbox"] + [" ".join(c.split()[1:-1]) for c in opts[-1].changes
+                                                          if c.startswith("move")]
     out = []
     for name in names:
         state: list[tuple[int, bool, object]] = []   # (survey, stands there, where)
@@ -181,18 +196,19 @@ def true_changes(truths, opts, comes_and_goes) -> list[tuple[str, str, int, int,
                 out.append((name, "disappeared", k0, k1, w0))
             elif s1 and not s0:
                 out.append((name, "appeared", k0, k1, w1))
-            elif s0 and s1 and not w0.buffer(-0.05).intersects(w1):
+            elif s0 and s1 and not w0.buffer(-1e-7).intersects(w1):
                 out += [(name, "disappeared", k0, k1, w0), (name, "appeared", k0, k1, w1)]
     return out
 
 
-def changes(campus, truths, opts, comes_and_goes) -> tuple[int, int, int]:  # noqa: ANN001
-    """(found with the right surveys, true, false reported)."""
-    truth = true_changes(truths, opts, comes_and_goes)
-    got = [(c.change, c.before, c.after, geometry_to_lonlat(c.polygon, campus.georef)) for c in campus.fused.changes]
+def changes(campus, truths, opts, comes_and_goes, move) -> tuple[int, int, int]:  # noqa: ANN001
+    """(found with the right surveys, true, false reported), the fused changes carried by `move`."""
+    truth = [(n, kind, b, a, geometry_to_local(poly, campus.georef))
+             for n, kind, b, a, poly in true_changes(truths, opts, comes_and_goes)]
+    got = [(c.change, c.before, c.after, move(c.polygon)) for c in campus.fused.changes]
     found = sum(any(kind == ck and b == cb and a == ca and poly.intersects(cp) for ck, cb, ca, cp in got)
                 for _, kind, b, a, poly in truth)
-    false = sum(not any(ck == kind and cp.intersects(poly.buffer(1e-5)) for _, kind, _, _, poly in truth)
+    false = sum(not any(ck == kind and cp.intersects(poly.buffer(0.15)) for _, kind, _, _, poly in truth)
                 for ck, _, _, cp in got)
     return found, len(truth), false
 
@@ -203,6 +219,9 @@ def main() -> None:
     ap.add_argument("--surveys", type=int, default=8)
     ap.add_argument("--cache", type=Path, default=None, help="Keep the simulated recordings here.")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("-o", "--output", type=Path, action="append", default=[],
+                    help="Also export the campus (.gpkg, .kmz, .kml, .png), as navgis export would.")
+    ap.add_argument("--dump", type=Path, default=None, help="Pickle the campus and its truths here, to look into.")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.cache or Path(tmp)
@@ -221,10 +240,19 @@ def main() -> None:
         camp = [rms(d - tr) for tr, d, _ in drawn]
         own = [rms(o - tr) for tr, _, o in drawn]
         pairs = alignment(drawn)
-        recall, doubled, scored = obstacles(campus, truths)
-        found, expected, false = changes(campus, truths, opts, scene_named(f"campus-{args.seed}").comes_and_goes)
+        move = aligned(campus, drawn)
+        recall, doubled, scored = obstacles(campus, truths, move)
+        found, expected, false = changes(campus, truths, opts, scene_named(f"campus-{args.seed}").comes_and_goes, move)
         for p in campus.surveys:
             print(f"  {p.name}: {p.placed_by}{' (bent)' if p.bent else ''}")
+        if args.dump:
+            import pickle
+
+            args.dump.write_bytes(pickle.dumps((campus, truths, opts)))
+        if args.output:
+            from navgis.campus_export import export_campus
+
+            export_campus(campus, NavgisConfig(), args.output)
         print(f"| campus-{args.seed} | {len(paths)} | {driving / 60:.0f} min | {spread(pairs, '.3f')} ({len(pairs)} pairs) | "
               f"{spread(camp, '.2f')} | {spread(own, '.2f')} | {recall:.3f} ({scored}) | {doubled:.3f} | "
               f"{found}/{expected} | {false} | {took:.0f} s | {driving / took:.0f}× | {mem.peak_kib / 1024:,.0f} MiB |")
