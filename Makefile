@@ -36,6 +36,7 @@ bench: install
 	$(BIN)/python tests/benchmarks/eval_register.py
 	$(BIN)/python tests/benchmarks/eval_campus.py
 	$(BIN)/python tests/benchmarks/bench_campus_scale.py
+	$(BIN)/python tests/benchmarks/eval_campus_scene.py
 	QT_QPA_PLATFORM=offscreen $(BIN)/python tests/benchmarks/bench_gui.py
 
 system:
