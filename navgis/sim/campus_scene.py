@@ -22,7 +22,7 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from .generator import _kinds
-from .scene import Depression, Person, Prism, Scene, _circle, _flat, _rect
+from .scene import Depression, Person, Prism, Scene, _circle, _flat
 
 WALK_HALF_M = 2.5        # walkways are 5 m wide
 CLEAR_M = 2.6            # nothing stands nearer a walkway's centre line than this
