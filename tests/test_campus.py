@@ -269,3 +269,55 @@ def test_adding_a_survey_rebuilds_only_the_tiles_it_touches(tmp_path):
         assert "again" in json.loads(after[n][0])["surveys"]
     assert any("open" in json.loads(after[n][0])["surveys"] for n in kept)
     assert validate_kml(zipfile.ZipFile(kmz).read("doc.kml")) == []
+
+
+def _placed_group(spread_m: float, turn_deg: float):
+    """Three surveys on a line of blocks `spread_m` apart, placed together 0.5 m off and turned by
+    `turn_deg` about the first one (its own GPS's heading), each one's own GPS 0.3 m off a different way."""
+    from dataclasses import replace as _replace
+
+    from shapely.geometry import MultiPolygon
+
+    from navgis.campus import PlacedSurvey
+    from navgis.formats.campus_store import StoredRun
+    from navgis.model import Georeference, MapLayers, Trajectory
+
+    truth = Georeference(40.63, -8.66, 30.0, 0.0, 0.0)
+    bias = [(0.3, 0.0), (-0.15, 0.26), (-0.15, -0.26)]
+    out = []
+    for k in range(3):
+        t = np.linspace(0.0, 100.0, 201)
+        x = k * spread_m + 20.0 * np.cos(t / 16.0)
+        y = 20.0 * np.sin(t / 16.0)
+        trajectory = Trajectory.planar((t * 1e9).astype(np.int64), x, y, t / 16.0 + np.pi / 2)
+        own = _replace(truth, offset_e_m=bias[k][0], offset_n_m=bias[k][1], method="auto")
+        # the campus's placement: the truth turned about the first survey's origin and shifted
+        placed = _replace(truth, gamma_deg=truth.gamma_deg + turn_deg, offset_e_m=0.5, offset_n_m=0.0)
+        run = StoredRun("h", trajectory, MapLayers((), MultiPolygon(), MultiPolygon()), own, {}, 0, 100, 100)
+        out.append(PlacedSurvey(f"s{k}", f"k{k}", run, placed, "registered", group=0))
+    return truth, out
+
+
+@pytest.mark.parametrize("spread_m", [300.0, 30.0])
+def test_a_campus_spread_wide_is_turned_by_all_its_gps_and_a_small_one_only_shifted(spread_m):
+    from navgis.campus import TURN_MIN_SPREAD_M, _campus_gps
+    from navgis.geometry.georef import local_to_lonlat, lonlat_to_local
+
+    truth, placed = _placed_group(spread_m, 0.5)
+    moved, _ = _campus_gps(placed)
+
+    def err(group):   # the worst distance of any survey's path from where it truly is (m)
+        worst = 0.0
+        for p in group:
+            xy = p.run.trajectory.xyz_m[:, :2]
+            drawn = lonlat_to_local(local_to_lonlat(xy, p.georef), truth)
+            worst = max(worst, float(np.max(np.hypot(*(drawn - xy).T))))
+        return worst
+
+    assert err(placed) > (2.5 if spread_m > TURN_MIN_SPREAD_M else 0.5)
+    if spread_m > TURN_MIN_SPREAD_M:   # 0.5 degrees is 5 m across 600 m: taken out, the biases averaged
+        assert err(moved) < 0.35
+        assert all(abs(p.georef.gamma_deg - truth.gamma_deg) < 0.05 for p in moved)
+    else:                              # too small to tell a heading: shifted by the mean, not turned
+        assert all(p.georef.gamma_deg == q.georef.gamma_deg for p, q in zip(moved, placed))
+        assert err(moved) < err(placed)
