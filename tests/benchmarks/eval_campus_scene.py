@@ -7,12 +7,16 @@ block again from its other end with a bench moved and a box added, all built int
 Scores, each against the simulator's truth:
 - overlap alignment: where two surveys drove the same walkway, how far apart their placements draw
   the same true place (RMS over the shared path, per pair; median / p90 / worst over pairs);
-- placement: where the campus draws each survey's true path minus where it was (RMS per survey),
-  and the same by each survey's own GPS;
-- obstacle recall: each obstacle as the newest survey that looked at it saw it, found in the fused
-  map (within 0.15 m, after the one rigid motion that best puts all the drawn paths on the true
-  ones: the map's consistency, not its georeference); doubled: drawn more than once where that
-  survey's own map draws it once;
+- placement: where the campus draws each survey's true path minus where it was (RMS per survey);
+  the same once the whole campus is carried by its one best rigid motion (how far the map bends);
+  how far all the surveys' own GPS is off on average (what GPS alone could place a campus that
+  does not bend to); and each survey placed by its own GPS;
+- obstacle recall: each obstacle as the newest survey that looked at it saw it (5 inclined returns,
+  found within 0.25 m: as `navgis evaluate` scores one survey), found in the fused map after the one
+  rigid motion that best puts all the drawn paths on the true ones (the map's consistency, not its
+  georeference), and in that survey's own map after its own best rigid motion (what fusion starts
+  from); then the same counted strictly (one return, within 0.15 m); doubled: drawn more than once
+  where that survey's own map draws it once;
 - changes: every parked car that came or went between two surveys that both saw its place, and the
   revisit's moved bench and new box, found in `changes` with the surveys before and after;
 - build time, real-time factor, peak memory of the process tree.
@@ -25,6 +29,7 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +41,7 @@ from distributions import spread  # noqa: E402
 
 from navgis.campus import SurveyInput, build_campus, in_frame  # noqa: E402
 from navgis.config import NavgisConfig  # noqa: E402
+from navgis.evaluate import MATCH_TOLERANCE_M, MIN_HITS_OBSERVED  # noqa: E402
 from navgis.formats.campus_store import CampusStore  # noqa: E402
 from navgis.formats.survey_mcap import write_survey  # noqa: E402
 from navgis.geometry.georef import geometry_to_local, geometry_to_lonlat, local_to_lonlat, lonlat_to_local  # noqa: E402
@@ -122,12 +128,31 @@ def _poly(truth: SimTruth, name: str):  # noqa: ANN202
     return next((o for o in truth.obstacles if o.name == name), None)
 
 
-def aligned(campus, drawn):  # noqa: ANN001, ANN202
-    """A function carrying campus-frame geometry by the one rigid motion that best puts every survey's
-    drawn path on its true one: what is left is the map's own inconsistency, not its georeference."""
+def _rigid(drawn, own: bool = False):  # noqa: ANN001, ANN202 - (R, t) onto the truth, see aligned
     from navgis.evaluate import _se2
 
-    r, t = _se2(np.concatenate([d for _, d, _ in drawn]), np.concatenate([tr for tr, _, _ in drawn]))
+    return _se2(np.concatenate([o if own else d for _, d, o in drawn]), np.concatenate([tr for tr, _, _ in drawn]))
+
+
+def shape_errors(drawn) -> list[float]:  # noqa: ANN001
+    """Per survey, the RMS of its drawing error once the whole campus is carried by its one best rigid
+    motion: how far the map bends, whatever its georeference."""
+    r, t = _rigid(drawn)
+    return [float(np.sqrt(np.mean(np.sum((d @ r.T + t - tr) ** 2, axis=1)))) for tr, d, _ in drawn]
+
+
+def gps_bound(drawn) -> float:  # noqa: ANN001
+    """How far off every survey's own GPS is on average over all their poses: where a campus with no
+    error of its own would be placed by averaging all the GPS (the receiver's bias, 1.5 m with a 90 s
+    correlation time, averages out only as the square root of the driving time)."""
+    return float(np.hypot(*np.concatenate([o - tr for tr, _, o in drawn]).mean(axis=0)))
+
+
+def aligned(campus, drawn, own: bool = False):  # noqa: ANN001, ANN202
+    """A function carrying campus-frame geometry by the one rigid motion that best puts every survey's
+    drawn path (by its own georeference: `own`) on its true one: what is left is the map's own
+    inconsistency, not its georeference."""
+    r, t = _rigid(drawn, own)
     matrix = [r[0, 0], r[0, 1], r[1, 0], r[1, 1], t[0], t[1]]
     return lambda geom: shapely.affinity.affine_transform(geom, matrix)
 
@@ -136,32 +161,45 @@ def _in_campus(campus, truth: SimTruth, poly):  # noqa: ANN001, ANN202 - a truth
     return geometry_to_local(geometry_to_lonlat(poly, truth.georef), campus.georef)
 
 
-def obstacles(campus, truths, move) -> tuple[float, float, int]:  # noqa: ANN001
-    """(recall, doubled share, how many scored) of each positive obstacle as the newest survey that saw it
-    saw it, unless a later survey saw its place empty; the fused map carried by `move` (aligned)."""
+@dataclass(frozen=True)
+class Recall:
+    fused: float      # found in the fused map
+    own: float        # found in that survey's own map, in its own frame against its own truth
+    doubled: float    # drawn more than once by the fusion where the survey's own map draws it once
+    scored: int
+
+
+def obstacles(campus, truths, move, drawn, min_hits: int = MIN_HITS_OBSERVED, within_m: float = MATCH_TOLERANCE_M
+              ) -> Recall:  # noqa: ANN001
+    """Recall of each positive obstacle as the newest survey that saw it (at least `min_hits` inclined
+    returns, as `navgis evaluate` counts one survey's) saw it, unless a later survey saw its place
+    empty: in the fused map carried by `move` (aligned), and in that survey's own map and frame."""
     fused = [move(o.polygon) for o in campus.fused.layers.obstacles]
     tree = shapely.STRtree(fused)
     latest: dict[str, int] = {}
     for k, truth in enumerate(truths):
         for o in truth.obstacles:
-            if o.observed and o.kind == "positive":
+            if o.inclined_hits >= min_hits and o.kind == "positive":
                 latest[o.name] = k
-    seen = hit = doubled = 0
+    seen = hit = own_hit = doubled = 0
     for k, (p, truth) in enumerate(zip(campus.surveys, truths)):
         mine = [name for name, last in latest.items() if last == k]
         if not mine:
             continue
         own = [move(o.polygon) for o in in_frame(p.run.layers, p.georef, campus.georef).obstacles]
         own_tree = shapely.STRtree(own)
+        mv = aligned(campus, drawn[k:k + 1], own=True)   # that survey alone, by its own best rigid motion
+        alone = shapely.STRtree([mv(o.polygon) for o in in_frame(p.run.layers, p.own_georef, campus.georef).obstacles])
         for name in mine:
             if any(_poly(later, name) is None and _gone(later, truth, name) for later in truths[k + 1:]):
                 continue
-            poly = _in_campus(campus, truth, _poly(truth, name).polygon).buffer(0.15)
+            poly = _in_campus(campus, truth, _poly(truth, name).polygon).buffer(within_m)
             n = len(tree.query(poly, predicate="intersects"))
             seen += 1
             hit += n > 0
+            own_hit += len(alone.query(poly, predicate="intersects")) > 0
             doubled += n > 1 and len(own_tree.query(poly, predicate="intersects")) <= 1
-    return hit / max(seen, 1), doubled / max(seen, 1), seen
+    return Recall(hit / max(seen, 1), own_hit / max(seen, 1), doubled / max(seen, 1), seen)
 
 
 def _gone(later: SimTruth, truth: SimTruth, name: str) -> bool:
@@ -239,9 +277,11 @@ def main() -> None:
         rms = lambda d: float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))  # noqa: E731
         camp = [rms(d - tr) for tr, d, _ in drawn]
         own = [rms(o - tr) for tr, _, o in drawn]
+        shape = shape_errors(drawn)
         pairs = alignment(drawn)
         move = aligned(campus, drawn)
-        recall, doubled, scored = obstacles(campus, truths, move)
+        rec = obstacles(campus, truths, move, drawn)
+        strict = obstacles(campus, truths, move, drawn, min_hits=1, within_m=0.15)
         found, expected, false = changes(campus, truths, opts, scene_named(f"campus-{args.seed}").comes_and_goes, move)
         for p in campus.surveys:
             print(f"  {p.name}: {p.placed_by}{' (bent)' if p.bent else ''}")
@@ -254,7 +294,8 @@ def main() -> None:
 
             export_campus(campus, NavgisConfig(), args.output)
         print(f"| campus-{args.seed} | {len(paths)} | {driving / 60:.0f} min | {spread(pairs, '.3f')} ({len(pairs)} pairs) | "
-              f"{spread(camp, '.2f')} | {spread(own, '.2f')} | {recall:.3f} ({scored}) | {doubled:.3f} | "
+              f"{spread(camp, '.2f')} | {spread(shape, '.2f')} | {gps_bound(drawn):.2f} | {spread(own, '.2f')} | {rec.fused:.3f} ({rec.scored}; own maps {rec.own:.3f}) | "
+              f"{strict.fused:.3f} ({strict.scored}; own maps {strict.own:.3f}) | {rec.doubled:.3f} | "
               f"{found}/{expected} | {false} | {took:.0f} s | {driving / took:.0f}× | {mem.peak_kib / 1024:,.0f} MiB |")
 
 
