@@ -45,6 +45,18 @@ def test_rig_dict_round_trip():
     assert np.rad2deg(again.inclined.pitch_rad) == pytest.approx(30.0)
 
 
+def test_a_rig_written_before_the_range_noise_model_takes_it_from_its_lasers_datasheet():
+    d = atlas_2000().to_dict()
+    for laser in ("horizontal", "inclined"):
+        del d[laser]["spec"]["range_sigma_per_m"]
+    d["horizontal"]["spec"]["range_sigma_m"] = 0.02          # what the file says still wins
+    old = type(atlas_2000()).from_dict(d)
+    assert old.horizontal.spec.range_sigma_per_m == 0.0025 and old.horizontal.spec.range_sigma_m == 0.02
+    np.testing.assert_allclose(old.horizontal.spec.range_sigma(np.array([2.0, 20.0])), [0.02, 0.05])
+    d["horizontal"]["spec"]["model"] = "someone's laser"        # unknown: the field's default, a constant noise
+    assert type(atlas_2000()).from_dict(d).horizontal.spec.range_sigma_per_m == 0.0
+
+
 def test_trajectory_interpolation_unwraps_yaw():
     t = Trajectory.planar(np.array([0, 10]), np.array([0.0, 1.0]), np.array([0.0, 0.0]), np.array([3.1, -3.1]))
     _, rpy = t.interpolate(np.array([5]))

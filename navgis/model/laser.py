@@ -22,6 +22,14 @@ class LaserSpec:
     scan_period_s: float
     time_increment_s: float
     range_sigma_m: float = 0.01
+    # The range noise grows with range where the maker says so: sigma(r) = max(range_sigma_m,
+    # range_sigma_per_m * r). The simulator draws its noise from it and the matcher leaves each
+    # ray's last sigmas uncarved (MatcherSettings.uncarved_sigmas).
+    range_sigma_per_m: float = 0.0
+
+    def range_sigma(self, r: np.ndarray) -> np.ndarray:
+        """The 1-sigma range noise at ranges `r` (m)."""
+        return np.maximum(self.range_sigma_m, self.range_sigma_per_m * np.asarray(r, dtype=np.float64))
 
     @property
     def angle_max_rad(self) -> float:
@@ -52,7 +60,10 @@ UTM_30LX = LaserSpec(
     range_max_m=30.0,
     scan_period_s=0.025,
     time_increment_s=0.025 / 1440,
+    # 10 mm, growing past 4 m: 50 mm at 20 m, 75 mm at 30 m (the datasheet: +-30 mm to 10 m,
+    # +-50 mm to 30 m)
     range_sigma_m=0.01,
+    range_sigma_per_m=0.0025,
 )
 
 # Hokuyo URG-04LX: 1024 steps per revolution, 100 ms per revolution, steps 44..725 with the
@@ -66,7 +77,9 @@ URG_04LX = LaserSpec(
     range_max_m=5.6,
     scan_period_s=0.1,
     time_increment_s=0.1 / 1024,
+    # as the UTM-30LX's; its datasheet says +-10 mm to 1 m and 1 % of the range beyond, worse than this
     range_sigma_m=0.01,
+    range_sigma_per_m=0.0025,
 )
 
 LASER_MODELS = {spec.model: spec for spec in (UTM_30LX, URG_04LX)}

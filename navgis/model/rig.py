@@ -75,7 +75,9 @@ class Rig:
         def laser(x: dict[str, Any] | None) -> LaserMount | None:
             if x is None:
                 return None
-            spec = LaserSpec(**x["spec"])
+            # a survey written before a field existed takes it from its model's datasheet, if known
+            known = LASER_MODELS.get(x["spec"].get("model"))
+            spec = LaserSpec(**{**(asdict(known) if known else {}), **x["spec"]})
             return LaserMount(x["sensor"], spec, np.asarray(x["mount"], dtype=np.float64))
 
         return cls(

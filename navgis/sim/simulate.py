@@ -152,7 +152,8 @@ def _sensor_effects(r: np.ndarray, hit: np.ndarray, spec, codes: np.ndarray, rng
 
     Glass returns 10 % of beams, dark car paint 70 %; foliage returns from up to 40 cm inside half
     the time; where neighbouring beams straddle an edge (a jump of over 30 cm) half of them return a
-    mixed pixel between the two surfaces; the noise grows with range past 4 m."""
+    mixed pixel between the two surfaces; the noise grows with range as the laser's spec says
+    (`LaserSpec.range_sigma`: past 4 m for both Hokuyos)."""
     out = np.array(r, dtype=np.float64)
     c = np.where(hit > 0, codes[np.clip(hit, 0, len(codes) - 1)], 0)
     out[(c == 1) & (rng.random(out.shape) < 0.9)] = np.inf
@@ -167,7 +168,7 @@ def _sensor_effects(r: np.ndarray, hit: np.ndarray, spec, codes: np.ndarray, rng
     mix = edge & (rng.random(rows.shape) < 0.5)
     w = rng.uniform(0.0, 1.0, int(mix.sum()))
     rows[mix] = rows[mix] * (1.0 - w) + nxt[mix] * w
-    sigma = spec.range_sigma_m * np.maximum(1.0, np.where(np.isfinite(out), out, 0.0) / 4.0)
+    sigma = spec.range_sigma(np.where(np.isfinite(out), out, 0.0))
     return out + rng.normal(0.0, 1.0, out.shape) * sigma
 
 
