@@ -20,7 +20,7 @@ def test_same_map_same_gauss_newton_same_search(short_sim):
         pts = voxel_filter(scan_xy(h, m, i), 0.1)
         rays = len(pts) if n % 2 else len(pts) // 2   # the rest: the last cells of their rays, as surface cells
         args = (a.ox, a.oy, a.res, pts, pos[i, 0], pos[i, 1], rpy[i, 2], m.mount[0, 3], m.mount[1, 3], -0.405, 2.197, 50.0,
-                rays, (0, 7, 40)[n % 3])
+                rays, (0, 7, 40)[n % 3], np.zeros(0, dtype=np.int64) if n % 2 else np.arange(len(pts)) % 3)
         compiled.update_map(a.logodds, a.prob, a.stamp, n + 1, *args)
         fallback.update_map(b.logodds, b.prob, b.stamp, n + 1, *args)
     assert np.array_equal(a.logodds, b.logodds) and np.array_equal(a.prob, b.prob) and (a.logodds > 1).sum() > 1000

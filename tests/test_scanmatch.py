@@ -133,3 +133,56 @@ def test_a_turn_the_odometry_got_wrong_by_15_degrees_is_found_by_the_turn_search
         searched += np.hypot(*(est[:2] - true[:2])) < 0.03 and abs(est[2] - true[2]) < np.deg2rad(0.5)
     assert searched / len(trials) >= 0.9
     assert plain / len(trials) <= 0.2   # the case is hard: without the search most trials fail
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_ray_leaves_its_last_cells_uncarved_when_told(backend):
+    from navgis.process.scanmatch.backend import kernels
+
+    k = kernels(backend)
+    cut = {}
+    for short in (np.zeros(0, dtype=np.int64), np.array([3], dtype=np.int64)):
+        g = GridLevel(0.1, -1.0, -1.0, 3.0, 1.0)
+        k.update_map(g.logodds, g.prob, g.stamp, 1, g.ox, g.oy, g.res, np.array([[2.05, 0.05]]), 0.0, 0.0, 0.0,
+                     0.05, 0.05, -0.4, 0.9, 50.0, 1, 0, short)
+        row = g.logodds[int((0.05 - g.oy) / g.res)]
+        cut[len(short)] = np.flatnonzero(row < 0)
+    whole, shortened = cut[0], cut[1]
+    assert len(whole) == 20 and np.array_equal(shortened, whole[:-3])   # the ray's last three cells kept
+    assert g.logodds[int((0.05 - g.oy) / g.res), int((2.05 - g.ox) / g.res)] > 0   # and its return marked
+
+
+def _wall_offset_mm(uncarved: float, seed: int) -> float:
+    """Drive 20 m along a wall 3 m to the left, its ranges as noisy as the UTM-30LX's, and return how
+    far outwards the finest map draws the wall 22-38 m from the start: seen only at grazing angles."""
+    from navgis.model.laser import UTM_30LX
+
+    rng = np.random.default_rng(seed)
+    m = Mapper(MatcherSettings(uncarved_sigmas=uncarved, range_noise=(UTM_30LX.range_sigma_m, UTM_30LX.range_sigma_per_m)),
+               np.zeros(2))
+    a = UTM_30LX.angles_rad
+    r = np.full(len(a), np.inf)
+    up = np.sin(a) > 0.01
+    r[up] = 3.0 / np.sin(a[up])
+    ok = r < 30.0
+    for x in np.arange(0.0, 20.0, 0.4):
+        rr = r[ok] + rng.normal(0.0, 1.0, ok.sum()) * UTM_30LX.range_sigma(r[ok])
+        m.update(np.column_stack([rr * np.cos(a[ok]), rr * np.sin(a[ok])]), np.array([x, 0.0, 0.0]))
+    g = m.levels[-1]
+    xs = g.ox + (np.arange(g.prob.shape[1]) + 0.5) * g.res
+    ys = g.oy + (np.arange(g.prob.shape[0]) + 0.5) * g.res
+    rows, cols = (ys > 2.5) & (ys < 3.5), (xs > 22.0) & (xs < 38.0)
+    w = np.clip(g.prob[np.ix_(rows, cols)].astype(np.float64) - 0.5, 0.0, None)
+    have = w.sum(axis=0) > 0
+    return float(((w * ys[rows, None]).sum(axis=0)[have] / w.sum(axis=0)[have]).mean() - 3.0) * 1000.0
+
+
+def test_a_far_wall_seen_at_grazing_angles_is_not_pushed_away_by_its_own_noise():
+    # Rays that overshoot a wall by their noise carve its near face, and far ahead, where every ray
+    # meets it at a grazing angle, the wall drifts away from the car (what turned the campus's blocks
+    # 0.7 degrees per 100 m). Leaving each ray's last sigmas uncarved takes some of that out (what
+    # is left, 10 mm, is not this: it shrinks only slowly with more sigmas left, 8 mm at five).
+    for seed in range(3):
+        carved = _wall_offset_mm(0.0, seed)
+        kept = _wall_offset_mm(MatcherSettings.uncarved_sigmas, seed)
+        assert carved > 10.0 and kept < carved - 1.5

@@ -81,7 +81,8 @@ def _dda_step(q, r, two_d, two_n):
 
 
 @numba.njit(cache=True)
-def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail):
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail,
+               short):
     """Ray-trace one scan into the log-odds grid: every cell a ray crosses is free once, every
     endpoint cell occupied once, and an endpoint beats a crossing (order-independent, so that the
     numpy fallback, which works on all cells of all rays at once, gives the same grid).
@@ -91,7 +92,9 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     (sx, sy): sensor origin in base_link. Keeps `prob` (1 - 1/(1+e^l)) current on touched cells only.
     Rays to the first `n_rays` points are traced whole; to the rest (surface cells filled in
     between returns) only over their last `tail` cells: what lies in front of a far wall between
-    two beams more than a cell apart, where no return's ray passes.
+    two beams more than a cell apart, where no return's ray passes. A ray's last
+    `short[k]` cells before its endpoint are not carved: its range may be that far off (an empty
+    array: none).
     """
     ny, nx = logodds.shape
     c, s = math.cos(th), math.sin(th)
@@ -121,12 +124,13 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
         if n == 0:
             continue
         first = 0 if k < n_rays else max(0, n - tail)
+        last = n - short[k] if short.shape[0] > 0 else n
         # floor((2 step d + n) / 2n) kept as quotient and remainder: no division per cell
         # (Python's // and %, which numba keeps: the remainder is never negative).
         two_n = 2 * n
         qj, rj = j0 + (2 * first * dj + n) // two_n, (2 * first * dj + n) % two_n
         qi, ri = i0 + (2 * first * di + n) // two_n, (2 * first * di + n) % two_n
-        for step in range(first, n):
+        for step in range(first, last):
             if step > first:
                 qj, rj = _dda_step(qj, rj, 2 * dj, two_n)
                 qi, ri = _dda_step(qi, ri, 2 * di, two_n)

@@ -137,7 +137,8 @@ def _endpoint_cells(pts, x, y, th, ox, oy, inv):
     return ej, ei
 
 
-def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail):
+def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy, l_free, l_occ, l_max, n_rays, tail,
+               short):
     """kernels.update_map on all cells of all rays at once: the same integer DDA, the same rule."""
     ny, nx = logodds.shape
     c, s = math.cos(th), math.sin(th)
@@ -154,6 +155,8 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     n = np.maximum(np.abs(dj), np.abs(di))
     first = np.where(whole, 0, np.maximum(n - tail, 0))
     count = n - first
+    if len(short):
+        count = np.maximum(n - short[inside] - first, 0)
     # The DDA's floor((2 step d + n) / 2n) is step * sign(d) along the major axis (|d| = n), so only
     # the minor axis needs it. In float64, not int64, whose division costs four times as much:
     # numerator and denominator are exact integers, so the correctly rounded quotient is exact

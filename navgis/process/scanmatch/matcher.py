@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from .backend import DEFAULT as DEFAULT_BACKEND
 from .backend import kernels
 
 Progress = Callable[[str, float], None]
+
+
+_NONE = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,19 @@ class MatcherSettings:
     max_speed_mps: float = 4.0        # constant-velocity prior: faster than this is a failed match, not motion
     max_yaw_rate_rps: float = 2.0
     prior_weight: float = 0.0         # pull towards the motion prior, per point (0: initial guess only)
+    # A ray's free space ends this many of its range's sigmas (LaserSpec.range_sigma) before its
+    # return: a beam that overshoots by its noise carves the near face of the wall it met, and far
+    # ahead, where every beam meets a facade at a grazing angle, the wall is eroded on the car's
+    # side. On the campus's straight walkways that turned the front end 0.7 degrees per 100 m. The
+    # UTM-30LX's three sigmas pass the finest 5 cm cell only beyond 6.7 m, and a constant 1 cm's
+    # (CARMEN's, a bag's) never do, so near rays and those logs are carved as before (0: to the return).
+    # Four campus blocks, front end alone, mean |heading error| 0.87 -> 0.39 degrees; 30 random
+    # patches and the named scenes, aligned ATE 7.1 / 16.4 / 25.3 -> 4.6 / 13.1 / 22.4 cm.
+    uncarved_sigmas: float = 3.0
+    # The laser's (sigma at short range, its growth per metre), from its LaserSpec: front_end and
+    # localise_offline take it from the scans when unset, so the loop closures' submaps are carved
+    # as the front end's map is.
+    range_noise: tuple[float, float] = (0.0, 0.0)
     ground_cell_m: float = 0.2
     ground_relief_m: float = 0.3      # a place the inclined laser saw with less relief cannot stop a level beam
     # cells of the 3x3 around a return that the inclined laser must have seen (its own always): its
@@ -292,6 +308,8 @@ class Mapper:
     def __init__(self, settings: MatcherSettings, sensor_xy: np.ndarray, centre: tuple[float, float] = (0.0, 0.0),
                  half_m: float = 40.0, grow: bool = True) -> None:
         self.s = settings
+        noise = settings.range_noise
+        self.noise = noise if settings.uncarved_sigmas > 0 and max(noise) > 0 else None
         cx, cy = centre
         self.levels = [GridLevel(r, cx - half_m, cy - half_m, cx + half_m, cy + half_m) for r in settings.resolutions_m]
         self.grow = grow
@@ -363,7 +381,15 @@ class Mapper:
             # coarse levels, and its ATE went from 0.12 to 3.8 m.
             self.k.update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
                        pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0,
-                       n_rays, int(math.ceil(self.s.surface_ray_m / level.res)))
+                       n_rays, int(math.ceil(self.s.surface_ray_m / level.res)), self._short(pts, level.res))
+
+    def _short(self, pts: np.ndarray, res: float) -> np.ndarray:
+        """Cells at the end of each ray left uncarved (see MatcherSettings.uncarved_sigmas)."""
+        if self.noise is None:
+            return _NONE
+        s0, per_m = self.noise
+        r = np.hypot(pts[:, 0] - self.sensor[0], pts[:, 1] - self.sensor[1])
+        return np.floor(self.s.uncarved_sigmas * np.maximum(s0, per_m * r) / res).astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -472,6 +498,13 @@ def localise(scans: LaserScans | None, mount: LaserMount | None, prior: Trajecto
     return fe.trajectory("scan matching" + (" + ground" if ground is not None else ""))
 
 
+def with_range_noise(settings: MatcherSettings, scans: LaserScans) -> MatcherSettings:
+    """`settings` with the laser's range noise (MatcherSettings.range_noise) from its spec, if unset."""
+    if settings.range_noise != (0.0, 0.0):
+        return settings
+    return replace(settings, range_noise=(float(scans.spec.range_sigma_m), float(scans.spec.range_sigma_per_m)))
+
+
 def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Trajectory | None = None,
               settings: MatcherSettings = MatcherSettings(), progress: Progress | None = None,
               ground: GroundInputs | None = None, relief: ReliefMap | None = None,
@@ -488,7 +521,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     """
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
-    s = settings
+    s = with_range_noise(settings, scans)
     mapper = Mapper(s, mount.mount[:2, 3])
     n = len(scans)
     poses = np.zeros((n, 3))
