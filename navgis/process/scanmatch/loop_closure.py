@@ -54,7 +54,9 @@ class LoopSettings:
     # beyond it, the angle by `drift_deg_per_m`, up to `wide_max_m` and `wide_max_deg`. Searched on
     # the coarse grid at its own cell first. A closure found that wide is kept only where another
     # within `agree_path_m` of path agrees on the correction (`agree_m`, `agree_deg`), and the
-    # round's closures only if the graph with them fits the fixes no worse (by `gps_worse_m`): a
+    # round's closures only if the graph with them fits the fixes no worse (by `gps_worse_m`, or
+    # `gps_worse_share` of the misfit without them, a receiver's wandering bias being metres: a
+    # campus block's 2.2 m moved 2.3 cm with ten good closures that took its ATE 0.85 -> 0.2 m): a
     # straight walkway or two parallel facades match as well metres along, and on the Freiburg
     # campus log, which has no GPS to say otherwise, wide closures 5 m off agreed with each other.
     wide: bool = True
@@ -67,6 +69,7 @@ class LoopSettings:
     agree_m: float = 0.4
     agree_deg: float = 1.0
     gps_worse_m: float = 0.02
+    gps_worse_share: float = 0.02
 
 
 def _path_length(poses: np.ndarray) -> np.ndarray:

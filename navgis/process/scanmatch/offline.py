@@ -20,7 +20,7 @@ from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
 from .loop_closure import LoopSettings, find_loop_closures, loop_edges, match_in_submap
 from .ground import ReliefMap
-from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along
+from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along, with_range_noise
 from .pose_graph import Edge, GpsPriors, antenna_track, compose, initial_frame, optimise, relative, wrap
 
 Progress = Callable[[str, float], None]
@@ -161,7 +161,7 @@ def _wide_closures(fe: FrontEnd, mount: LaserMount, st: OfflineSettings, found: 
                    edges: list[Edge], priors: GpsPriors | None, fixes: GpsPriors, result):  # noqa: ANN001, ANN202
     """The closures a wide search finds between visits far apart along the path (LoopSettings.wide),
     with the graph solved with them, or None: none found, or the trajectory with them fits the GPS
-    fixes worse than without (`_gps_misfit_m`, by more than gps_worse_m). The fixes only judge the
+    fixes worse than without (`_gps_misfit_m`, by more than LoopSettings allows). The fixes only judge the
     shape here: whether they are priors in the graph is `use_gps`'s to say."""
     # only where the first round closed nothing near: where it did, the drift there is known and small
     # (a survey of ten laps closes on its last lap everywhere, and a wide search costs tens of narrow ones)
@@ -173,7 +173,8 @@ def _wide_closures(fe: FrontEnd, mount: LaserMount, st: OfflineSettings, found: 
     if not more:
         return None
     with_wide = optimise(result.poses, edges + loop_edges(found + more, node_of_key, st.loops), priors)
-    if _gps_misfit_m(with_wide.poses, fixes) > _gps_misfit_m(result.poses, fixes) + st.loops.gps_worse_m:
+    before = _gps_misfit_m(result.poses, fixes)
+    if _gps_misfit_m(with_wide.poses, fixes) > before + max(st.loops.gps_worse_m, st.loops.gps_worse_share * before):
         return None
     return found + more, with_wide
 
@@ -246,7 +247,7 @@ def localise_offline(scans: LaserScans | None, mount: LaserMount | None, prior: 
                      ground: GroundInputs | None = None, progress: Progress | None = None) -> OfflineResult:
     if scans is None or mount is None or len(scans) == 0:
         raise InputError("scan matching needs the horizontal laser, and this survey has none")
-    st = settings
+    st = replace(settings, matcher=with_range_noise(settings.matcher, scans))   # the submaps' carving too
     passes = max(st.ground_passes, 1) if ground is not None else 1
     result = _one_pass(scans, mount, prior, gps, st, ground, None, progress, 0.0, 1.0 / passes, passes == 1)
     for k in range(1, passes):
