@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from navgis.evaluate import se2_ate
 from navgis.process.scanmatch.matcher import front_end
 from navgis.process.scanmatch.offline import OfflineSettings, _first_scan_in_map, localise_offline
 from navgis.process.scanmatch.pose_graph import Edge, GpsPriors, compose, optimise, relative
@@ -71,6 +72,11 @@ def plaza_full():
     return simulate(SimOptions(scene="plaza", seed=3))
 
 
+def _aligned(traj, truth) -> float:
+    p, _ = traj.interpolate(truth.trajectory.stamp_ns)
+    return se2_ate(p[:, :2], truth.trajectory.xyz_m[:, :2])
+
+
 def _ate(traj, truth) -> float:
     tt = truth.trajectory
     p, _ = traj.interpolate(tt.stamp_ns)
@@ -83,7 +89,9 @@ def test_plaza_loop_closes_with_closures_that_agree_with_the_truth(plaza_full):
     r = localise_offline(survey.horizontal, survey.rig.horizontal)
     assert r.closures >= 1 and r.report["loop_closures_consistent"] == r.closures
     assert _ate(r.trajectory, truth) < 0.05
-    assert _ate(r.trajectory, truth) <= _ate(r.front.trajectory(), truth) + 0.005
+    # the closures do not bend the shape (aligned: as placed, they also move the start, which the
+    # front end's first scan fixes; four seeds, 0.012-0.014 m with closures against 0.013-0.015)
+    assert _aligned(r.trajectory, truth) <= _aligned(r.front.trajectory(), truth) + 0.005
     assert "loop closures" in r.trajectory.source
 
 

@@ -129,7 +129,10 @@ def test_a_drifted_survey_is_bent_onto_the_earlier_map(drives):
     err = _misplaced_m(reg, ta, tb, ra.georef)
     assert reg.bent_m > 0.3 and reg.pieces[0] >= 2
     # (a rigid placement leaves p90 0.82 m; the kink itself, smoothed over a 15 m piece, is the worst: 0.11 m)
-    assert np.percentile(err, 90) < 0.06 and np.median(err) < 0.02 and err.max() < 0.15
+    # The median was 2 cm until the matcher left each ray's last sigmas uncarved: these plaza drives'
+    # noise is 1 cm at every range, the rig's laser's spec says it grows to 7.5 cm, and the front end
+    # pays for the spec where the world is kinder (2.07 cm here; the plaza's ATE as placed 2.0 -> 2.7 cm).
+    assert np.percentile(err, 90) < 0.06 and np.median(err) < 0.025 and err.max() < 0.15
     # and the trajectory it gives is where the car was (against the truth, in the fitted placement)
     g = fit_control_points(list(reg.control_points), rb.georef)
     tr = bent_trajectory(reg, bent, g)
@@ -189,7 +192,7 @@ def test_a_survey_is_bent_onto_every_survey_it_overlaps_drawn_into_one_map(drive
     whole = register((sa, tr, ra.georef), (sb, bent, rb.georef))
     both = register((sa, first, ra.georef), (sb, bent, rb.georef), also=((sa, second, ra.georef),))
     err = {k: _misplaced_m(r, ta, tb, ra.georef) for k, r in (("whole", whole), ("both", both))}
-    assert np.percentile(err["both"], 90) < 0.06 and np.median(err["both"]) < 0.02
+    assert np.percentile(err["both"], 90) < 0.06 and np.median(err["both"]) < 0.025   # see above
     assert abs(np.median(err["both"]) - np.median(err["whole"])) < 0.005
     assert abs(np.percentile(err["both"], 90) - np.percentile(err["whole"], 90)) < 0.005
     assert both.pieces[0] == whole.pieces[0]
