@@ -274,12 +274,13 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
     run, tried = runs[k], []
     overlaps = {j: _overlap(other, run) for j, other in placed.items()}
     ordered = [(j, other) for j, other in sorted(placed.items(), key=lambda kv: -overlaps[kv[0]]) if overlaps[j] > 0]
+    keyed = {j: (_keyframes_of(o.name, o.run), o.run.trajectory, o.georef) for j, o in ordered}
     for j, other in ordered:
         # onto the one it overlaps most, with every other it overlaps in the same map: a campus block
         # shares a walkway with each of its neighbours, and bent onto one alone it parts from the rest
-        also = tuple((_keyframes_of(o.name, o.run), o.run.trajectory, o.georef) for i, o in ordered if i != j)
+        also = tuple(keyed[i] for i, _ in ordered if i != j)
         try:
-            reg = register((_keyframes_of(other.name, other.run), other.run.trajectory, other.georef),
+            reg = register(keyed[j],
                            (_keyframes_of(items[k].name, run), run.trajectory, run.own_georef), window_m=window_m,
                            also=also)
         except InputError as err:

@@ -211,12 +211,20 @@ def _map_of(sensor_xy: tuple[float, float], pts: list[np.ndarray], poses: np.nda
 
     w = local_to_projected(poses[:, :2], g) if g is not None else poses[:, :2]
     heads = poses[:, 2] + (math.radians(g.gamma_deg) if g is not None else 0.0)
+    return _grid_of(sensor_xy, [(pts, w, heads)], ms, margin_m)
+
+
+def _grid_of(sensor_xy: tuple[float, float], placed: list[tuple[list[np.ndarray], np.ndarray, np.ndarray]],
+             ms: MatcherSettings, margin_m: float) -> Mapper:
+    """One fixed occupancy grid of keyframes already placed on a map: (points, positions, headings) each."""
+    w = np.concatenate([xy for _, xy, _ in placed])
     lo, hi = w.min(axis=0) - ms.max_range_m, w.max(axis=0) + ms.max_range_m
     centre = (lo + hi) / 2
     grid = Mapper(ms, np.asarray(sensor_xy), centre=(float(centre[0]), float(centre[1])),
                   half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
-    for q, (x, y), th in zip(pts, w, heads):
-        grid.update(q.astype(np.float64), np.array([x, y, th]))
+    for pts, xy, heads in placed:
+        for q, (x, y), th in zip(pts, xy, heads):
+            grid.update(q.astype(np.float64), np.array([x, y, th]))
     return grid
 
 
@@ -236,15 +244,7 @@ def _map_of_parts(sensor_xy: tuple[float, float], parts: list[tuple[list[np.ndar
     """One occupancy grid, in `crs`, of several placed surveys' keyframes (points, local poses, placement)."""
     placed = [(pts, _to_map(poses[:, :2], g, crs), poses[:, 2] + math.radians(g.gamma_deg))
               for pts, poses, g in parts if len(poses)]
-    w = np.concatenate([xy for _, xy, _ in placed])
-    lo, hi = w.min(axis=0) - ms.max_range_m, w.max(axis=0) + ms.max_range_m
-    centre = (lo + hi) / 2
-    grid = Mapper(ms, np.asarray(sensor_xy), centre=(float(centre[0]), float(centre[1])),
-                  half_m=float(max(hi - lo) / 2 + margin_m), grow=False)
-    for pts, xy, heads in placed:
-        for q, (x, y), th in zip(pts, xy, heads):
-            grid.update(q.astype(np.float64), np.array([x, y, th]))
-    return grid
+    return _grid_of(sensor_xy, placed, ms, margin_m)
 
 
 def _occupancy(grid: Mapper, x: np.ndarray, y: np.ndarray) -> np.ndarray:

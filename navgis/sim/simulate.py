@@ -112,8 +112,8 @@ def _scan_laser(scene: Scene, rasters: RasterWindows, path: TruePath, mount: Las
         raster = rasters.covering(origins, spec.range_max_m + 0.1)
         r, hit = cast_rays(raster, origins, dirs, spec.range_min_m, spec.range_max_m, pxy, radii, base, top)
         if len(near):   # a person's id is -(its index in the scene + 1), not in the chunk's list
-            person = hit < 0
-            hit[person & (hit != -32768)] = -(near[-hit[person & (hit != -32768)] - 1] + 1)
+            person = (hit < 0) & (hit != -32768)
+            hit[person] = -(near[-hit[person] - 1] + 1)
         hit_pts = origins + dirs * np.where(np.isfinite(r), r, 0.0)[:, None]
         if opts.sensor_effects:
             noisy = _sensor_effects(r, hit, spec, codes, rng)
@@ -138,10 +138,12 @@ def _people_within(people: tuple, t: np.ndarray, origins: np.ndarray, reach_m: f
         return np.zeros(0, dtype=np.int64)
     lo, hi = origins[:, :2].min(axis=0) - reach_m - 1.0, origins[:, :2].max(axis=0) + reach_m + 1.0
     ts = np.linspace(t[0], t[-1], 9)
-    keep = [k for k, p in enumerate(people)
-            if np.any(np.all((p.position(ts) >= lo - 2.0 * p.speed_mps * (ts[1] - ts[0]) - p.radius_m)
-                             & (p.position(ts) <= hi + 2.0 * p.speed_mps * (ts[1] - ts[0]) + p.radius_m), axis=1))]
-    return np.asarray(keep, dtype=np.int64)
+
+    def near(p) -> bool:  # noqa: ANN001 - a walker: within reach at one of the nine times, or between two
+        at, slack = p.position(ts), 2.0 * p.speed_mps * (ts[1] - ts[0]) + p.radius_m
+        return bool(np.any(np.all((at >= lo - slack) & (at <= hi + slack), axis=1)))
+
+    return np.asarray([k for k, p in enumerate(people) if near(p)], dtype=np.int64)
 
 
 EFFECT_CODES = {"glass": 1, "car": 2, "hedge": 3}

@@ -154,9 +154,7 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
     dj, di = ej - j0, ei - i0
     n = np.maximum(np.abs(dj), np.abs(di))
     first = np.where(whole, 0, np.maximum(n - tail, 0))
-    count = n - first
-    if len(short):
-        count = np.maximum(n - short[inside] - first, 0)
+    count = np.maximum(n - short[inside] - first, 0) if len(short) else n - first
     # The DDA's floor((2 step d + n) / 2n) is step * sign(d) along the major axis (|d| = n), so only
     # the minor axis needs it. In float64, not int64, whose division costs four times as much:
     # numerator and denominator are exact integers, so the correctly rounded quotient is exact

@@ -72,7 +72,7 @@ class LoopSettings:
     gps_worse_share: float = 0.02
 
 
-def _path_length(poses: np.ndarray) -> np.ndarray:
+def path_length(poses: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
 
 
@@ -142,7 +142,7 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         return []
     kp = fe.poses[keys] if key_poses is None else key_poses
     kt = fe.stamp_ns[keys] * 1e-9
-    s_path = _path_length(kp)
+    s_path = path_length(kp)
     out = []
     last_try = -np.inf
     for b in range(len(keys)):

@@ -308,8 +308,10 @@ class Mapper:
     def __init__(self, settings: MatcherSettings, sensor_xy: np.ndarray, centre: tuple[float, float] = (0.0, 0.0),
                  half_m: float = 40.0, grow: bool = True) -> None:
         self.s = settings
-        noise = settings.range_noise
-        self.noise = noise if settings.uncarved_sigmas > 0 and max(noise) > 0 else None
+        s0, per_m = settings.range_noise
+        # a constant noise whose sigmas stay inside the finest cell leaves every ray whole: no per-ray work
+        reaches = per_m > 0 or settings.uncarved_sigmas * s0 >= min(settings.resolutions_m)
+        self.noise = settings.range_noise if settings.uncarved_sigmas > 0 and reaches else None
         cx, cy = centre
         self.levels = [GridLevel(r, cx - half_m, cy - half_m, cx + half_m, cy + half_m) for r in settings.resolutions_m]
         self.grow = grow
@@ -373,6 +375,7 @@ class Mapper:
         self.updates += 1
         if self.grow:
             (x0, y0), (x1, y1) = column_min(w), column_max(w)
+        sigmas = self._uncarved_m(pts)
         for level in self.levels:
             if self.grow:
                 level.ensure(x0, y0, x1, y1)
@@ -381,15 +384,16 @@ class Mapper:
             # coarse levels, and its ATE went from 0.12 to 3.8 m.
             self.k.update_map(level.logodds, level.prob, level.stamp, self.updates, level.ox, level.oy, level.res, pts,
                        pose[0], pose[1], pose[2], self.sensor[0], self.sensor[1], self.l_free, self.l_occ, 50.0,
-                       n_rays, int(math.ceil(self.s.surface_ray_m / level.res)), self._short(pts, level.res))
+                       n_rays, int(math.ceil(self.s.surface_ray_m / level.res)),
+                       _NONE if sigmas is None else np.floor(sigmas / level.res).astype(np.int64))
 
-    def _short(self, pts: np.ndarray, res: float) -> np.ndarray:
-        """Cells at the end of each ray left uncarved (see MatcherSettings.uncarved_sigmas)."""
+    def _uncarved_m(self, pts: np.ndarray) -> np.ndarray | None:
+        """How far before its return each ray stops carving (see MatcherSettings.uncarved_sigmas)."""
         if self.noise is None:
-            return _NONE
+            return None
         s0, per_m = self.noise
         r = np.hypot(pts[:, 0] - self.sensor[0], pts[:, 1] - self.sensor[1])
-        return np.floor(self.s.uncarved_sigmas * np.maximum(s0, per_m * r) / res).astype(np.int64)
+        return self.s.uncarved_sigmas * np.maximum(s0, per_m * r)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ...errors import InputError
 from ...model import LaserMount, LaserScans, Trajectory
-from .loop_closure import LoopSettings, find_loop_closures, loop_edges, match_in_submap
+from .loop_closure import LoopSettings, find_loop_closures, loop_edges, match_in_submap, path_length
 from .ground import ReliefMap
 from .matcher import FrontEnd, GroundInputs, MatcherSettings, front_end, relief_along, with_range_noise
 from .pose_graph import Edge, GpsPriors, antenna_track, compose, initial_frame, optimise, relative, wrap
@@ -165,7 +165,7 @@ def _wide_closures(fe: FrontEnd, mount: LaserMount, st: OfflineSettings, found: 
     shape here: whether they are priors in the graph is `use_gps`'s to say."""
     # only where the first round closed nothing near: where it did, the drift there is known and small
     # (a survey of ten laps closes on its last lap everywhere, and a wide search costs tens of narrow ones)
-    s_path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(fe.poses[fe.key_index, :2], axis=0).T))])
+    s_path = path_length(fe.poses[fe.key_index])   # as find_loop_closures measures it
     closed = s_path[[b for _, b, _, _ in found]]
     open_keys = np.array([not np.any(np.abs(closed - s) <= st.loops.agree_path_m) for s in s_path], dtype=bool)
     more = find_loop_closures(fe, mount.mount[:2, 3], st.matcher, st.loops, None,
@@ -184,11 +184,11 @@ def _gps_misfit_m(poses: np.ndarray, fixes: GpsPriors) -> float:
     3 sigma, fitted again without those beyond: a receiver's outliers are tens of metres)."""
     keep = np.ones(len(fixes.k), dtype=bool)
     cap = 3.0 * fixes.sigma_m
+    a = antenna_track(poses, fixes)
     for _ in range(3):
         sub = replace(fixes, k=fixes.k[keep], frac=fixes.frac[keep], en_m=fixes.en_m[keep])
         gamma, e, n = initial_frame(poses, sub)
         c, s = math.cos(gamma), math.sin(gamma)
-        a = antenna_track(poses, fixes)
         res = np.hypot(c * a[:, 0] - s * a[:, 1] + e - fixes.en_m[:, 0], s * a[:, 0] + c * a[:, 1] + n - fixes.en_m[:, 1])
         if (res < cap).sum() < 3:
             break
