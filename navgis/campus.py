@@ -32,7 +32,7 @@ from .errors import InputError, NavgisError
 from .formats.campus_store import CampusStore, StoredRun
 from .geometry.campus_tiles import TileInput, assemble, campus_frame, fuse_tile, inputs_hash, survey_tiles
 from .geometry.fuse import Change, Fused
-from .model import Georeference, MapLayers, Obstacle, Survey
+from .model import Georeference, MapLayers, Obstacle, Survey, Trajectory
 from .model.keyframes import KeyframeScans
 
 Progress = Callable[[str, float], None]
@@ -188,7 +188,7 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     keys = [run_key(it) for it in items]
     runs, processed = process_all(items, keys, store, jobs, progress)
     state = None if (rebuild or store is None) else store.load_state()
-    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store)
+    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store, jobs)
     kept_frame = state is not None and state.get("tile_m") == tile_m
     frame = Georeference(**state["frame"]) if kept_frame else campus_frame(placed[0].georef)
     docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
@@ -201,7 +201,7 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
 
 
 def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[StoredRun], state: dict | None,
-           window_m: float, progress: Progress | None, store: CampusStore | None
+           window_m: float, progress: Progress | None, store: CampusStore | None, jobs: int = 1
            ) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
     """Oldest first. Surveys the store has placed stay where they are (so the tiles they alone touch stay
     as they were); the others are registered onto the placed surveys they overlap."""
@@ -216,22 +216,28 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
             placed[k] = PlacedSurvey(items[k].name, keys[k], run, Georeference(**s["georef"]), s["placed_by"],
                                      items[k].note, int(s["group"]), bool(s.get("bent")) and run is not runs[k])
     fresh = not placed
-    for n, k in enumerate(order):
-        if k in placed:
-            continue
-        if progress is not None:
-            progress("register", n / len(order))
-        it, run = items[k], runs[k]
-        if not placed:
-            placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
-            continue
-        georef, onto, bent = _register(k, items, runs, placed, window_m, warnings)
-        group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
-        by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
-        if bent is not None and store is not None:
-            store.save_run(bent_key(keys[k]), bent)
-        placed[k] = PlacedSurvey(it.name, keys[k], bent or run, georef, by + (", bent onto it" if bent else ""),
-                                 it.note, group, bent is not None)
+    with _BentMaps(jobs) as remap:
+        for n, k in enumerate(order):
+            if k in placed:
+                continue
+            if progress is not None:
+                progress("register", n / len(order))
+            it, run = items[k], runs[k]
+            if not placed:
+                placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
+                continue
+            georef, onto, bent = _register(k, items, runs, placed, window_m, warnings)
+            group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
+            by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
+            if bent is not None:   # its layers follow (registration reads only its trajectory)
+                remap.submit(k, it, bent)
+                run = replace(run, trajectory=bent)
+            placed[k] = PlacedSurvey(it.name, keys[k], run, georef, by + (", bent onto it" if bent else ""),
+                                     it.note, group, bent is not None)
+        for k, layers in remap.results():
+            placed[k] = replace(placed[k], run=replace(placed[k].run, layers=layers))
+            if store is not None:
+                store.save_run(bent_key(keys[k]), placed[k].run)
     out = [placed[k] for k in order]
     if fresh:
         out, shift = _campus_gps(out)
@@ -250,12 +256,49 @@ def _keyframes_of(name: str, run: StoredRun) -> KeyframeScans:
     return run.keyframes
 
 
-def _survey(item: SurveyInput) -> Survey:
-    """The recording itself: to map a bent survey again along its bent path (the only reading of a
-    recording after the workers)."""
+def _bent_layers(item: SurveyInput, trajectory: Trajectory) -> MapLayers:
+    """A bent survey's layers, mapped again along its bent path (the only reading of a recording after
+    the workers; top level, so it pickles)."""
     from .formats.detect import open_survey
 
-    return item.survey if item.survey is not None else open_survey(item.path, item.config)
+    survey = item.survey if item.survey is not None else open_survey(item.path, item.config)
+    return pipeline.map_terrain(survey, trajectory, item.config)[2]
+
+
+class _BentMaps:
+    """Bent surveys mapped again while registration goes on: in one spawned worker when there is a
+    core to spare and the survey is a recording (registration runs in this process), else here.
+    Which it is changes nothing but the time: registration never reads a placed survey's layers
+    but its own run's (see _overlap)."""
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs, self.pool, self.pending = jobs, None, []
+
+    def __enter__(self) -> "_BentMaps":
+        return self
+
+    def submit(self, k: int, item: SurveyInput, trajectory: Trajectory) -> None:
+        if self.jobs > 1 and item.survey is None:
+            if self.pool is None:
+                import multiprocessing as mp
+
+                self.pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+            self.pending.append((k, item, self.pool.submit(_bent_layers, item, trajectory)))
+        else:
+            self.pending.append((k, item, _bent_layers(item, trajectory)))
+
+    def results(self) -> list[tuple[int, MapLayers]]:
+        out = []
+        for k, item, job in self.pending:
+            try:
+                out.append((k, job.result() if hasattr(job, "result") else job))
+            except NavgisError as err:
+                raise type(err)(f"{item.path}: {err}") from None
+        return out
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 def bent_key(key: str) -> str:
@@ -264,15 +307,15 @@ def bent_key(key: str) -> str:
 
 def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], placed: dict[int, PlacedSurvey],
               window_m: float, warnings: list[str]
-              ) -> tuple[Georeference, PlacedSurvey | None, StoredRun | None]:
+              ) -> tuple[Georeference, PlacedSurvey | None, Trajectory | None]:
     """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it. A
-    survey whose own trajectory drifted is bent onto the other's map piece by piece and mapped again
-    along its bent path (the third value; None when it did not need it)."""
+    survey whose own trajectory drifted is bent onto the other's map piece by piece, to be mapped
+    again along its bent path (the third value; None when it did not need it)."""
     from .geometry.control_points import fit_control_points
     from .process.register import bent_trajectory, register
 
     run, tried = runs[k], []
-    overlaps = {j: _overlap(other, run) for j, other in placed.items()}
+    overlaps = {j: _overlap(runs[j], other.georef, run) for j, other in placed.items()}
     ordered = [(j, other) for j, other in sorted(placed.items(), key=lambda kv: -overlaps[kv[0]]) if overlaps[j] > 0]
     keyed = {j: (_keyframes_of(o.name, o.run), o.run.trajectory, o.georef) for j, o in ordered}
     for j, other in ordered:
@@ -289,20 +332,18 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
         g = fit_control_points(list(reg.control_points), run.own_georef)
         if reg.bent_m <= BEND_M:
             return g, other, None
-        survey = _survey(items[k])
-        trajectory = bent_trajectory(reg, run.trajectory, g)
-        _, _, layers = pipeline.map_terrain(survey, trajectory, items[k].config)
-        return g, other, replace(run, trajectory=trajectory, layers=layers)
+        return g, other, bent_trajectory(reg, run.trajectory, g)
     why = "; ".join(tried) if tried else "it overlaps no other survey where their GPS put them"
     warnings.append(f"{items[k].name}: placed by its own GPS only, so where it overlaps others their obstacles may be "
                     f"drawn twice and no changes are looked for ({why})")
     return run.own_georef, None, None
 
 
-def _overlap(p: PlacedSurvey, run: StoredRun) -> float:
-    """Area (m²) shared by the two surveys' coverage where their placements put them (convex hulls)."""
-    b = carried(run.layers.coverage.convex_hull, run.own_georef, p.georef)
-    return float(shapely.intersection(p.run.layers.coverage.convex_hull, b).area)
+def _overlap(placed: StoredRun, g: Georeference, run: StoredRun) -> float:
+    """Area (m²) shared by the two surveys' coverage where their placements put them (convex hulls;
+    `placed` as processed, not as bent, whose layers may still be being mapped: the hull barely moves)."""
+    b = carried(run.layers.coverage.convex_hull, run.own_georef, g)
+    return float(shapely.intersection(placed.layers.coverage.convex_hull, b).area)
 
 
 def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[float, float]]:

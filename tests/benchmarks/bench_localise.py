@@ -74,6 +74,39 @@ def main() -> None:
     mr, r = timed(lambda: localise_offline(ramp.horizontal, ramp.rig.horizontal, ground=rg), args.runs)
     print(f"whole localisation on the ramp, two laps ({ramp.duration_s:.0f} s, {r.report['passes']} passes): {mr:.2f} s = "
           f"{ramp.duration_s / mr:.0f}x real time, {r.closures} closures, ATE {100 * ate(r.trajectory, ramp_truth.trajectory):.1f} cm")
+    wide_search(survey, truth, args.runs)
+
+
+def wide_search(survey, truth, runs: int) -> None:  # noqa: ANN001
+    """A campus registration's window (±8 m, ±10° at 0.5°, whole 0.2 m cells): the plaza's second half
+    sought on its first half's map, by branch and bound and by the brute force, in this process."""
+    from navgis.process.scanmatch import kernels
+    from navgis.process.scanmatch.matcher import Mapper, MatcherSettings, scan_xy, voxel_filter
+
+    h, mount = survey.horizontal, survey.rig.horizontal
+    xyz, rpy = truth.trajectory.interpolate(h.stamp_ns)
+    ms = MatcherSettings()
+    grid = Mapper(ms, mount.mount[:2, 3], centre=(0.0, 0.0), half_m=60.0, grow=False)
+    half = len(h) // 2
+    for i in range(0, half, 20):
+        grid.update(scan_xy(h, mount, i, ms).astype(np.float64), np.array([xyz[i, 0], xyz[i, 1], rpy[i, 2]]))
+    world = []
+    for i in range(half, len(h), 40):
+        q, c, s = scan_xy(h, mount, i, ms), np.cos(rpy[i, 2]), np.sin(rpy[i, 2])
+        world.append(np.column_stack([xyz[i, 0] + c * q[:, 0] - s * q[:, 1], xyz[i, 1] + s * q[:, 0] + c * q[:, 1]]))
+    pts = np.concatenate(world)
+    centre = pts.mean(axis=0)
+    rel = voxel_filter(pts - centre, 0.1)
+    lv = grid.levels[0]
+    args = (lv.prob, lv.ox, lv.oy, lv.res, rel, float(centre[0]) + 1.3, float(centre[1]) - 2.1, 0.05, 8.0, lv.res,
+            np.radians(10.0), np.radians(0.5))
+    kernels.correlative_search(*args)   # compile
+    kernels.brute_force_search(*args)
+    fast, a = timed(lambda: kernels.correlative_search(*args), runs)
+    slow, b = timed(lambda: kernels.brute_force_search(*args), runs)
+    print(f"wide correlative search ({len(rel)} points, +-8 m, +-10 deg on {lv.res:g} m cells): branch and bound "
+          f"{1000 * fast:.0f} ms, brute force {1000 * slow:.0f} ms ({slow / fast:.0f}x); same pose: {a == b}, "
+          f"{100 * np.hypot(a[0] - centre[0], a[1] - centre[1]):.0f} cm from the truth")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,12 @@ import math
 import numba
 import numpy as np
 
+from .branch_bound import search as _branch_and_bound
+
+# whole-cell windows of at least this many cells each way are searched by branch and bound: narrower,
+# the bounds' tables cost more than the brute force
+BRANCH_AND_BOUND_FROM = 4
+
 
 @numba.njit(cache=True, inline="always")
 def _sample(prob, fx, fy):
@@ -154,8 +160,18 @@ def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_
     """Brute-force best pose on a window around (x, y, th): the sum of occupancy at the endpoints.
 
     Olson's correlative matching, used where Gauss-Newton cannot be trusted to converge: a loop
-    closure starts from a guess that can be off by a metre after a long drive.
+    closure starts from a guess that can be off by a metre after a long drive. A wide window in
+    whole cells is searched by branch and bound instead (branch_bound.py: the same answer).
     """
+    n_xy = int(round(half_xy / step_xy))
+    if step_xy == res and n_xy >= BRANCH_AND_BOUND_FROM and pts.shape[0] > 0:
+        return _branch_and_bound(prob, ox, oy, res, pts, x, y, th, n_xy, int(round(half_th / step_th)), step_th)
+    return brute_force_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th)
+
+
+@numba.njit(cache=True)
+def brute_force_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th):
+    """Every pose of the window scored: the first of the best in the order angle, x, y."""
     ny, nx = prob.shape
     inv = 1.0 / res
     best, bx, by, bth = -1.0, x, y, th
