@@ -329,3 +329,25 @@ def test_a_campus_spread_wide_is_turned_by_all_its_gps_and_a_small_one_only_shif
     else:                              # too small to tell a heading: shifted by the mean, not turned
         assert all(p.georef.gamma_deg == q.georef.gamma_deg for p, q in zip(moved, placed))
         assert err(moved) < err(placed)
+
+
+def test_a_bent_drive_mapped_in_a_worker_as_here(tmp_path, monkeypatch):
+    """A drive bent onto the earlier is mapped again along its bent path: in a spawned worker beside
+    registration when there are two jobs, in this process with one. The same layers either way."""
+    import navgis.campus as campus_module
+    from navgis.formats.survey_mcap import write_survey
+
+    for name, opts in (("a", SimOptions(scene="plaza", seed=3, duration_s=40)),
+                       ("b", SimOptions(scene="plaza", seed=4, duration_s=40, **LATER))):
+        write_survey(simulate(opts)[0], tmp_path / f"{name}.mcap")
+    items = [SurveyInput(n, NavgisConfig(), path=tmp_path / f"{n}.mcap") for n in ("a", "b")]
+    own = build_campus(items, jobs=1).surveys[1]
+    monkeypatch.setattr(campus_module, "BEND_M", 0.0)   # bend whatever the registration moves
+    here, there = build_campus(items, jobs=1), build_campus(items, jobs=2)
+    assert not own.bent and [p.bent for p in here.surveys] == [p.bent for p in there.surveys] == [False, True]
+    a, b = here.surveys[1].run, there.surveys[1].run
+    assert not np.array_equal(a.trajectory.xyz_m, own.run.trajectory.xyz_m)
+    assert not a.layers.navigable.equals(own.run.layers.navigable)   # mapped again along the bent path
+    assert np.array_equal(a.trajectory.xyz_m, b.trajectory.xyz_m)
+    assert a.layers.navigable.equals(b.layers.navigable) and len(a.layers.obstacles) == len(b.layers.obstacles) > 5
+    assert all(p.polygon.equals(q.polygon) for p, q in zip(a.layers.obstacles, b.layers.obstacles))
