@@ -132,3 +132,22 @@ def test_a_walker_whose_legs_the_inclined_laser_glimpsed_goes_and_a_low_box_seen
     inclined = LaserScans("inclined", UTM_30LX, scans.stamp_ns, scans.ranges_m)
     out = remove_transients(cloud, labels, [(inclined, mount, 8)], still, max_step_m=0.15)
     assert (out.labels[:300] == TerrainClass.OBSTACLE).all()
+
+
+def test_a_parked_car_s_side_seen_along_it_stays():
+    """random-3's car 4 is seen down its long side, the beams nearly along it: aimed at the 20 cm
+    cells' centres, half of which lie outside the car, they went on past and called 279 of its points
+    moved, and 0.45 m² of the car navigable. Aimed at where each cell's points are, it stays."""
+    import shapely
+
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+    from navgis.geometry.raster import overlay
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="random-3", seed=3, sensor_effects=True))
+    cloud, labels, layers = pipeline.map_terrain(survey, truth.trajectory, NavgisConfig())
+    car = next(o for o in truth.obstacles if o.name == "car 4").polygon
+    on = shapely.contains_xy(car.buffer(0.05), cloud.xyz_m[:, 0], cloud.xyz_m[:, 1])
+    assert on.sum() > 500 and (labels.labels[on] == TerrainClass.TRANSIENT).sum() < 30
+    assert overlay("intersection", layers.navigable, car).area < 0.02

@@ -125,7 +125,11 @@ def _cells(p: np.ndarray, ground: np.ndarray, max_step_m: float, cell_m: float):
     np.maximum.at(top, inverse, p[:, 2])
     base = np.full(len(cells), np.inf)
     np.minimum.at(base, inverse, ground)
-    return (cells + 0.5) * cell_m, base + max_step_m, top - TOP_MARGIN_M, inverse
+    # aimed at where the cell's points are, not at its centre: a face crossing the cell leaves half of
+    # it free, and a beam along the face aimed at that half passes by the face (a parked car's side)
+    n = np.bincount(inverse, minlength=len(cells)).astype(np.float64)
+    at = np.column_stack([np.bincount(inverse, p[:, 0], len(cells)), np.bincount(inverse, p[:, 1], len(cells))]) / n[:, None]
+    return at, base + max_step_m, top - TOP_MARGIN_M, inverse
 
 
 def scan_frames(scans: LaserScans, mount: LaserMount, trajectory: Trajectory, stride: int = 1, sub: int = 8):
