@@ -81,3 +81,57 @@ def test_a_pit_seen_from_afar_is_negative_where_the_beams_passed_under_its_edge(
     # negative from where the beams would have met level ground (1.66 m straight ahead) to the far wall
     assert set(range(17, 22)) <= set(bins.tolist())
     assert (new[:, 0] > 1.3).all() and (new[:, 0] < 2.25).all()  # and not the ground seen before it
+
+
+def _swept(pit: bool, slopes=(0.06, 0.09, 0.12, 0.15)) -> PointCloud:
+    """A laser 0.7 m up driven along x (every 5 cm from x = -2 to 1), its beams falling forward at
+    each of `slopes` (metres per metre) across y = -1.5..1.5, onto level ground with either a pit
+    0.7 m deep at x 3.0-3.8, |y| <= 0.6, or a 10 cm step down at x = 3 that stays down."""
+    x0, s, y = (a.ravel() for a in np.meshgrid(np.arange(-2.0, 1.0, 0.05), slopes, np.arange(-1.5, 1.5, 0.05)))
+    x = x0 + 0.7 / s                                   # where each beam meets z = 0
+    if pit:
+        over = (x >= 3.0) & (x <= 3.8) & (np.abs(y) <= 0.6)
+        z = np.where(over, 0.7 - s * (3.8 - x0), 0.0)  # on the far wall (every beam here falls < 0.7)
+        x = np.where(over, 3.8, x)
+    else:
+        down = x >= 3.0
+        x = np.where(down, x0 + 0.8 / s, x)
+        z = np.where(down, -0.1, 0.0)
+    n = len(x)
+    return PointCloud(np.column_stack([x, y, z]), np.arange(n, dtype=np.int64), np.zeros(n, np.int32),
+                      np.column_stack([x0, y, np.full(n, 0.7)]))
+
+
+def test_a_pit_seen_only_by_its_far_wall_is_a_hole_and_a_step_down_is_not():
+    """Beams falling 6-15 cm per metre pass a 0.8 m pit's near rim and end within a step of its rim
+    on its far wall: every return is labelled ground. far_walls fills the shadow in front of that
+    wall with NEGATIVE points; where the ground steps down 10 cm and stays down, nothing."""
+    from navgis.process.far_walls import far_walls
+    from navgis.process.terrain_grid import label_grid
+
+    cloud = _swept(pit=True)
+    labels = label_grid(cloud, 0.15, 15.0)
+    inside = (cloud.xyz_m[:, 0] > 2.9) & (cloud.xyz_m[:, 0] < 3.9) & (np.abs(cloud.xyz_m[:, 1]) < 0.6)
+    assert inside.sum() > 100 and not (labels.labels[inside] == TerrainClass.NEGATIVE).any()   # the case: all ground
+    xyz, *_, depth = far_walls(cloud, labels)
+    assert len(xyz) > 50
+    assert ((xyz[:, 0] > 2.95) & (xyz[:, 0] < 3.85) & (np.abs(xyz[:, 1]) < 0.65)).all()   # only in the pit
+    assert (depth >= 0).all() and np.isclose(np.median(xyz[:, 2]), 0.0, atol=0.02)       # at its rim's level
+    step = _swept(pit=False)
+    assert len(far_walls(step, label_grid(step, 0.15, 15.0))[0]) == 0
+
+
+def test_random_20_s_small_pit_is_not_navigable():
+    """random-20's pit (0.9 × 0.9 m, 0.7 m deep) is seen by the inclined laser only on its far wall's
+    top: 0.39 m² of its 0.39 m² observed were navigable before far walls were read, none now."""
+    from navgis import pipeline
+    from navgis.config import NavgisConfig
+    from navgis.geometry.raster import overlay
+    from navgis.sim.simulate import SimOptions, simulate
+
+    survey, truth = simulate(SimOptions(scene="random-20", seed=20, sensor_effects=True))
+    _, labels, layers = pipeline.map_terrain(survey, truth.trajectory, NavgisConfig())
+    pit = next(o for o in truth.obstacles if o.name == "pit0")
+    seen = overlay("intersection", pit.polygon, truth.observed)
+    assert seen.area > 0.3 and pit.inclined_hits <= 5     # observed, yet hardly a return from inside it
+    assert overlay("intersection", layers.navigable, seen).area < 0.02

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..model import LaserMount, LaserScans, PointCloud, TerrainClass, TerrainLabels, Trajectory
 from ..model.rotation import rpy_matrices
+from .far_walls import far_walls
 
 MARGIN_M = 0.3  # range noise, and ground a little rougher than a plane
 CELL_M = 0.2
@@ -119,15 +120,18 @@ def add_missing_ground(cloud: PointCloud, labels: TerrainLabels, scans: LaserSca
     if scans is None or mount is None or len(scans) == 0 or len(trajectory) < 2 or labels.height_above_ground_m is None:
         return cloud, labels
     long = missing_ground_points(scans, mount, trajectory, max_slope_deg)
-    xyz, t, si, origin, depth = (np.concatenate(pair) for pair in zip(long, beneath_beams(cloud, labels)))
+    parts = (long, beneath_beams(cloud, labels), far_walls(cloud, labels))
+    xyz, t, si, origin, depth = (np.concatenate(group) for group in zip(*parts))
     if len(xyz) == 0:
         return cloud, labels
+    # a far wall's shadow is a hole however little the beam fell into it (far_walls.py)
+    deep = np.concatenate([depth[:len(parts[0][0]) + len(parts[1][0])] > max_step_m, np.ones(len(parts[2][0]), bool)])
     def cell_keys(xy: np.ndarray) -> np.ndarray:
         ij = np.floor(xy / CELL_M).astype(np.int64) + (1 << 30)
         return ij[:, 0] * (1 << 31) + ij[:, 1]
 
     seen = cloud.xyz_m[labels.labels == TerrainClass.GROUND, :2].astype(np.float64)
-    keep = ~np.isin(cell_keys(xyz[:, :2]), cell_keys(seen)) & (depth > max_step_m)
+    keep = ~np.isin(cell_keys(xyz[:, :2]), cell_keys(seen)) & deep
     if not keep.any():
         return cloud, labels
     merged = PointCloud(np.vstack([cloud.xyz_m, xyz[keep]]), np.concatenate([cloud.stamp_ns, t[keep]]),
