@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..columns import column_max, column_min
 from ..model import PointCloud, TerrainClass, TerrainLabels
 from . import morphology
 
@@ -41,20 +42,21 @@ def _grid(xy: np.ndarray, lo: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 def far_walls(cloud: PointCloud, labels: TerrainLabels) -> tuple[np.ndarray, ...]:
     """(xyz, stamp_ns, scan index, sensor origin, depth) of NEGATIVE points in the shadows in front of
     pits' far walls, every STEP_M along each beam that ended on one."""
-    xyz = cloud.xyz_m.astype(np.float64)
-    finite = np.all(np.isfinite(xyz), axis=1)
+    xyz = cloud.xyz_m   # float32: the few candidates are taken to float64 below, not the whole cloud
+    finite = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])   # column by column: 5x faster
     ground = np.flatnonzero((labels.labels == TerrainClass.GROUND) & finite)
     empty = (np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros(0))
     if len(ground) == 0:
         return empty
-    lo = xyz[finite, :2].min(axis=0) - 2 * CELL_M
-    hi = xyz[finite, :2].max(axis=0) + 2 * CELL_M
+    pts = xyz[finite]
+    lo = column_min(pts[:, :2]).astype(np.float64) - 2 * CELL_M
+    hi = column_max(pts[:, :2]).astype(np.float64) + 2 * CELL_M
     nx, ny = (np.floor((hi - lo) / CELL_M).astype(int) + 1)
     top = np.full(ny * nx, -np.inf)
-    np.maximum.at(top, _grid(xyz[finite, :2], lo, (ny, nx)), xyz[finite, 2])
+    np.maximum.at(top, _grid(pts[:, :2], lo, (ny, nx)), pts[:, 2].astype(np.float64))   # same dtype: ufunc.at's fast path
     zmin = np.full(ny * nx, np.inf)
     gc = _grid(xyz[ground, :2], lo, (ny, nx))
-    np.minimum.at(zmin, gc, xyz[ground, 2])
+    np.minimum.at(zmin, gc, xyz[ground, 2].astype(np.float64))
     # ground is a cell with a few returns: a lone mixed pixel in a wall's shadow is no rim
     zmin[np.bincount(gc, minlength=ny * nx) < MIN_GROUND_POINTS] = np.inf
     observed = np.isfinite(zmin).reshape(ny, nx)
@@ -63,11 +65,13 @@ def far_walls(cloud: PointCloud, labels: TerrainLabels) -> tuple[np.ndarray, ...
     # a cell the beam fell over is a shadow unless something there came back at the ground's level: a
     # pit's mixed pixels and wall tops, all below its rim, do not make it ground
     seen = top >= rim - MARGIN_M
+    low = np.flatnonzero(rim[gc] - xyz[ground, 2] > MARGIN_M)   # the few returns below the rim: from here on
+    ground, gc = ground[low], gc[low]
     below = rim[gc] - xyz[ground, 2]
     origin = cloud.origin_m[ground].astype(np.float64)
-    run = np.hypot(*(xyz[ground, :2] - origin[:, :2]).T)
+    run = np.hypot(*(xyz[ground, :2].astype(np.float64) - origin[:, :2]).T)
     fall = origin[:, 2] - xyz[ground, 2]
-    cand = (below > MARGIN_M) & (run > 1e-3) & (fall > 1e-3) & np.all(np.isfinite(origin), axis=1)
+    cand = (run > 1e-3) & (fall > 1e-3) & np.all(np.isfinite(origin), axis=1)
     idx = np.flatnonzero(cand)
     if len(idx) == 0:
         return empty
