@@ -291,7 +291,7 @@ class _BentMaps:
         out = []
         for k, item, job in self.pending:
             try:
-                out.append((k, job.result() if hasattr(job, "result") else job))
+                out.append((k, job if isinstance(job, MapLayers) else job.result()))
             except NavgisError as err:
                 raise type(err)(f"{item.path}: {err}") from None
         return out

@@ -22,9 +22,9 @@ import numpy as np
 from ..columns import column_max, column_min
 from ..model import PointCloud, TerrainClass, TerrainLabels
 from . import morphology
+from .terrain_grid import CLOSING_M
 
 CELL_M = 0.2
-CLOSING_M = 2.6          # as the grid terrain's: a pit up to this wide is filled to its rim's level
 MARGIN_M = 0.05          # below the rim by more than the URG's noise and a ground's roughness
 BEYOND_M = 0.3           # where the far rim is looked for, past the return along its beam
 MIN_SHADOW_M = 0.2       # a shadow shorter than a cell is a beam's chance miss, not a hole

@@ -120,12 +120,13 @@ def add_missing_ground(cloud: PointCloud, labels: TerrainLabels, scans: LaserSca
     if scans is None or mount is None or len(scans) == 0 or len(trajectory) < 2 or labels.height_above_ground_m is None:
         return cloud, labels
     long = missing_ground_points(scans, mount, trajectory, max_slope_deg)
-    parts = (long, beneath_beams(cloud, labels), far_walls(cloud, labels))
+    walls = far_walls(cloud, labels)
+    parts = (long, beneath_beams(cloud, labels), walls)
     xyz, t, si, origin, depth = (np.concatenate(group) for group in zip(*parts))
     if len(xyz) == 0:
         return cloud, labels
     # a far wall's shadow is a hole however little the beam fell into it (far_walls.py)
-    deep = np.concatenate([depth[:len(parts[0][0]) + len(parts[1][0])] > max_step_m, np.ones(len(parts[2][0]), bool)])
+    deep = (depth > max_step_m) | (np.arange(len(depth)) >= len(depth) - len(walls[0]))
     def cell_keys(xy: np.ndarray) -> np.ndarray:
         ij = np.floor(xy / CELL_M).astype(np.int64) + (1 << 30)
         return ij[:, 0] * (1 << 31) + ij[:, 1]

@@ -157,7 +157,7 @@ def update_map(logodds, prob, stamp, scan_id, ox, oy, res, pts, x, y, th, sx, sy
 
 @numba.njit(cache=True)
 def correlative_search(prob, ox, oy, res, pts, x, y, th, half_xy, step_xy, half_th, step_th):
-    """Brute-force best pose on a window around (x, y, th): the sum of occupancy at the endpoints.
+    """The best pose on a window around (x, y, th): the sum of occupancy at the endpoints.
 
     Olson's correlative matching, used where Gauss-Newton cannot be trusted to converge: a loop
     closure starts from a guess that can be off by a metre after a long drive. A wide window in
