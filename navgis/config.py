@@ -144,6 +144,9 @@ class TerrainConfig(_Section):
                                 "changes on the true trajectory. 0: off.")
     missing_ground: bool = Field(True, description="Grid: inclined beams that should have met drivable ground but "
                                                    "returned long or nothing mark a drop (a negative obstacle).")
+    reachable_levels: bool = Field(True, description="Grid: ground the vehicle cannot drive onto from its path (a "
+                                                    "platform behind a kerb higher than max_step_m, a sunken court's "
+                                                    "floor) is an obstacle or a drop, not navigable.")
     transient_scan_stride: int = Field(8, ge=1, le=100, description="Grid: use every n-th horizontal scan to test "
                                                                      "for free space (8: 5 Hz of a 40 Hz laser; "
                                                                      "the inclined laser's scans are all used).")

@@ -280,6 +280,11 @@ def map_terrain(survey: Survey, trajectory: Trajectory, config: NavgisConfig,
 
         cloud, labels = add_missing_ground(cloud, labels, survey.inclined, survey.rig.inclined, trajectory,
                                            config.vehicle.max_slope_deg, config.vehicle.max_step_m)
+    if grid and config.terrain.reachable_levels:
+        from .process.reachable_levels import unreachable_levels
+
+        labels = unreachable_levels(cloud, labels, trajectory, config.vehicle.max_step_m,
+                                    slice_s=config.terrain.time_slice_s)
     step("polygons", 0.0)
     if grid:  # the new model: grown obstacles and reachability
         layers = build_layers(cloud, labels, config.polygons, config.vehicle.width_m / 2, trajectory.xyz_m[:, :2])

@@ -8,7 +8,8 @@
   ground precision / recall / F1.
 - Obstacle clustering: navgis's 8-connected grid components against open3d's `cluster_dbscan`
   on the same obstacle points: time, and agreement (adjusted Rand index) between the two.
-- The whole terrain stage (labels, transient removal, missing ground), points per second on one core.
+- The whole terrain stage (labels, transient removal, missing ground, unreachable levels), points
+  per second on one core; and the unreachable levels' pass against the labels alone.
 Medians of `--runs`, after a warm-up (numba compiles once).
 """
 
@@ -85,14 +86,18 @@ def main() -> None:
     report["ground_sim_plaza"] = {"points": len(cloud), "navgis_grid_s": round(t_grid, 4), "open3d_segment_plane_s": round(t_o3d, 4),
                                   "speedup": round(t_o3d / t_grid, 1)}
     from navgis.process.missing_ground import add_missing_ground
+    from navgis.process.reachable_levels import unreachable_levels
 
     def whole_stage():
         lab = pipeline.without_transients(cloud, label_grid(cloud, 0.15, 15.0), survey, truth.trajectory, cfg)
-        return add_missing_ground(cloud, lab, survey.inclined, survey.rig.inclined, truth.trajectory, 15.0, 0.15)
+        c, lab = add_missing_ground(cloud, lab, survey.inclined, survey.rig.inclined, truth.trajectory, 15.0, 0.15)
+        return unreachable_levels(c, lab, truth.trajectory, 0.15)
 
     t_all, _ = _median_time(whole_stage, args.runs)
+    t_reach, _ = _median_time(lambda: unreachable_levels(cloud, labels, truth.trajectory, 0.15), args.runs)
     report["terrain_stage_points_per_s"] = {"labels_only": round(len(cloud) / t_grid),
-                                            "labels_transients_missing_ground": round(len(cloud) / t_all)}
+                                            "labels_transients_missing_ground_levels": round(len(cloud) / t_all)}
+    report["unreachable_levels"] = {"s": round(t_reach, 4), "of_labels": round(t_reach / t_grid, 2)}
     obstacle = cloud.xyz_m[labels.labels == TerrainClass.OBSTACLE].astype(np.float64)
     t_ours, (ours, n_ours) = _median_time(lambda: cluster_points(obstacle[:, :2], cfg.polygons.cluster_cell_m), args.runs)
     po = o3d.geometry.PointCloud()

@@ -1,13 +1,15 @@
 """Terrain scores over random campus patches (and the three named scenes): distributions, not a best run.
 
-    python tests/benchmarks/eval_random_scenes.py [--scenes 30] [--readme] [--json out.json]
+    python tests/benchmarks/eval_random_scenes.py [--scenes 30] [--named-seeds 1,2,3] [--readme] [--json out.json]
 
 Each random patch (`random-SEED`, navgis/sim/generator.py) is simulated with the real Hokuyos' ways
 on (mixed pixels, glass, dark paint, foliage, range-dependent noise) and scored twice with
 navgis's defaults: the terrain stages alone on the true trajectory and georeference, and end to
 end (localisation and GPS included; every score after the trajectory's SE(2) alignment, as the
 issue asks for the obstacle area: as placed, the GPS receiver's bias would count real obstacles
-moved into where people walked as people's phantoms). Prints a markdown table of each score's median, 90th percentile and worst,
+moved into where people walked as people's phantoms). The named scenes run at the seed after the
+patches' and at `--named-seeds` too: a seed moves their people and the car's path, and open at
+seed 1 drew 37 % of its true obstacle area navigable where its own seed drew none. Prints a markdown table of each score's median, 90th percentile and worst,
 draws them (resources/random-scenes.png), and with --readme writes both into the README.
 """
 
@@ -57,7 +59,7 @@ def one(scene: str, seed: int, tmp: Path) -> dict:
     people = len(scene_named(scene).people)
     survey, truth = simulate(SimOptions(scene=scene, seed=seed, sensor_effects=random))
     cfg = NavgisConfig()
-    out = {"scene": scene, "description": survey.provenance.get("scene_description", ""), "people": people}
+    out = {"scene": scene, "seed": seed, "description": survey.provenance.get("scene_description", ""), "people": people}
     cloud, labels, layers = pipeline.map_terrain(survey, truth.trajectory, cfg)
     alone = pipeline.Result(truth.trajectory, cloud, labels, layers, truth.georef, cfg, "truth")
     pipeline.export(alone, survey, [tmp / f"{scene}-alone.gpkg"])
@@ -79,7 +81,9 @@ def _dist(values: list[float], better: str) -> tuple[float, float, float]:
 
 def table(runs: list[dict]) -> str:
     n_random = sum(r["scene"].startswith("random-") for r in runs)
-    lines = [f"Over {n_random} random patches and the three named scenes ({len(runs)} surveys): median / 90th percentile "
+    named = len(runs) - n_random
+    lines = [f"Over {n_random} random patches and the three named scenes"
+             + (f" at {named // 3} seeds each" if named > 3 else "") + f" ({len(runs)} surveys): median / 90th percentile "
              "(the 10th for scores that should be high) / worst.", "",
              "| score | goal (90th pct) | terrain alone | end to end | met end to end |", "|---|---|---|---|---|"]
     for name, (better, goal) in (GOALS | EXTRA).items():
@@ -119,17 +123,21 @@ def plot(runs: list[dict], path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", type=int, default=30, help="How many random patches (random-0 ...).")
+    ap.add_argument("--named-seeds", default="1,2,3",
+                    help="More seeds of the named scenes (comma-separated; empty: only the seed after the patches').")
     ap.add_argument("--readme", action="store_true", help="Write the table and the plot into the README.")
     ap.add_argument("--json", type=Path, default=None, help="Also write every survey's scores here.")
     ap.add_argument("--from-json", type=Path, default=None, help="Tabulate (and draw) a run saved with --json.")
     a = ap.parse_args()
-    names = [f"random-{k}" for k in range(a.scenes)] + ["plaza", "ramp", "open"]
+    named = ["plaza", "ramp", "open"]
+    surveys = [(f"random-{k}", k) for k in range(a.scenes)] + [(n, a.scenes + k) for k, n in enumerate(named)]
+    surveys += [(n, int(seed)) for seed in a.named_seeds.split(",") if seed.strip() for n in named]
     runs = json.loads(a.from_json.read_text()) if a.from_json else []
     with tempfile.TemporaryDirectory() as tmp:
-        for k, scene in enumerate(names if not a.from_json else []):
-            runs.append(one(scene, k, Path(tmp)))
+        for scene, seed in surveys if not a.from_json else []:
+            runs.append(one(scene, seed, Path(tmp)))
             e = runs[-1]["end to end"]
-            print(f"{scene}: recall {e['obstacle recall']:.2f}, phantom {e['phantom m² per 1000 m²']:.2f}/1000 m², "
+            print(f"{scene} (seed {seed}): recall {e['obstacle recall']:.2f}, phantom {e['phantom m² per 1000 m²']:.2f}/1000 m², "
                   f"IoU {e['navigable IoU']:.3f}", file=sys.stderr, flush=True)
     if a.json:
         a.json.write_text(json.dumps(runs, indent=1, default=float))
