@@ -144,6 +144,22 @@ def test_fuse_rules_on_constructed_layers():
     assert not f.layers.navigable.intersects(box(6.1, 0.1, 6.5, 0.5))
 
 
+def test_a_car_seen_front_and_back_on_two_days_is_one_obstacle():
+    """A parked car (4.5 × 1.8 m): the older drive saw its back, the newer its front, and neither the
+    ground under it. 1.2 m apart, the two pieces are one object, drawn as one polygon over the body
+    no one saw into; two posts 1.2 m apart with the ground between them seen stay two."""
+    car = box(0, 0, 4.5, 1.8)
+    back, front = box(0, 0, 1.5, 1.8), box(2.7, 0, 4.5, 1.8)
+    around = box(-6, -6, 12, 6)
+    older = _layers([back, box(8, 0, 8.2, 0.2)], around.difference(box(1.5, 0, 4.5, 1.8)))
+    newer = _layers([front, box(9.4, 0, 9.6, 0.2)],    # not the older post's place, but the ground beside it
+                    box(1, -6, 12, 6).difference(box(0, 0, 2.7, 1.8)).difference(box(7.5, -0.5, 8.5, 0.7)))
+    polys = [o.polygon for o in fuse([older, newer]).layers.obstacles]
+    on_car = [p for p in polys if p.intersects(car)]
+    assert len(on_car) == 1 and on_car[0].area > 0.95 * car.area
+    assert sum(p.intersects(box(7.9, -0.1, 9.7, 0.3)) for p in polys) == 2
+
+
 def test_the_cli_builds_a_campus_and_adds_a_survey(tmp_path):
     run = CliRunner()
     for name, args in (("a", ["--seed", "3"]), ("b", ["--seed", "4", "--days-later", "3", "--start-at", "0.5",

@@ -4,8 +4,10 @@ Surveys come oldest first. Each one's observed area is its laser coverage with i
 older obstacle beside a newer one is the same object: it is drawn from the newer survey, with what
 of it no newer survey looked at merged in (the same object seen from another side), so it is drawn
 once. An older obstacle whose place a newer survey saw (most of it, and around it) with nothing
-there is gone. Any other older obstacle is kept whole, with the date of the survey that saw it:
-a newer survey's glimpse of part of it does not cut it in pieces.
+there is gone. One further off (up to 1.5 m) is still its other side when the car could not have
+driven between the two (a parked car seen front and back on two days: its body hid the ground
+under it), and is drawn joined to it over what of the gap nobody drew navigable. Any other older obstacle is kept whole, with the date of
+the survey that saw it: a newer survey's glimpse of part of it does not cut it in pieces.
 
 Changes are found between each survey and the one before it that observed the same place: an
 obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
@@ -28,6 +30,8 @@ from ..model import MapLayers, Obstacle
 from .raster import as_multipolygon
 
 SAME_OBJECT_M = 0.15     # an older piece this close to a newer obstacle is part of it (registration is good to ~2 cm)
+JOIN_M = 1.5             # an older piece this close is part of it too when the car could not drive between them
+DRIVABLE_SHARE = 0.15    # "could not drive between": at most this much of the gap between the two was navigable
 SLIVER_M = 0.03          # pieces thinner than twice this are coverage-edge slivers, not objects
 MIN_PIECE_M2 = 0.02      # smaller leftovers of an older obstacle are dropped
 MIN_CHANGE_M2 = 0.1      # smaller obstacles, or ones from fewer points, are not reported as changes: a person
@@ -88,6 +92,7 @@ def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]
     whole, with its own survey: a newer survey's glimpse of part of it does not cut it in pieces."""
     out = list(surveys[-1].obstacles)
     seen = [len(surveys) - 1] * len(out)
+    drivable = STRtree([p for s in surveys for p in shapely.get_parts(s.navigable)])
     for i in range(len(surveys) - 2, -1, -1):
         tree = STRtree([o.polygon for o in out]) if out else None
         merged: dict[int, list[Polygon]] = {}
@@ -99,7 +104,11 @@ def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]
                 if piece is not None:
                     merged.setdefault(int(min(near)), []).append(piece)
             elif not any(_seen(observed[j], ob.polygon) for j in range(i + 1, len(surveys))):
-                added.append(ob)
+                joined = _joined(ob.polygon, out, tree, drivable)
+                if joined is None:
+                    added.append(ob)
+                else:
+                    merged.setdefault(joined[0], []).append(joined[1])
         for k, pieces in merged.items():
             o = out[k]
             whole = shapely.union_all([o.polygon] + pieces)
@@ -108,6 +117,28 @@ def _fused_obstacles(surveys: Sequence[MapLayers], newer: list[shapely.Geometry]
         out.extend(added)
         seen.extend([i] * len(added))
     return out, seen
+
+
+def _joined(polygon: Polygon, out: list[Obstacle], tree: STRtree | None, drivable: STRtree
+            ) -> tuple[int, shapely.Geometry] | None:
+    """The drawn obstacle within JOIN_M that `polygon` is another side of, and `polygon` bridged to
+    it: the nearest one the car could not have driven between (a parked car seen front and back on
+    two days, its body hiding the ground under it). The bridge is the gap between the two that no
+    survey drew navigable, so that one polygon is drawn where the car cannot go anyway."""
+    if tree is None:
+        return None
+    for k in sorted(tree.query(polygon, predicate="dwithin", distance=JOIN_M), key=lambda k: out[k].polygon.distance(polygon)):
+        both = shapely.union(out[k].polygon, polygon)
+        gap = shapely.difference(shapely.convex_hull(both), both)
+        if gap.area == 0:
+            continue
+        free = shapely.union_all([shapely.intersection(drivable.geometries[c], gap) for c in drivable.query(gap)])
+        if free.area > DRIVABLE_SHARE * gap.area:
+            continue
+        bridged = shapely.union(polygon, shapely.difference(gap, free))
+        if shapely.union(bridged, out[k].polygon).geom_type == "Polygon":
+            return int(k), bridged
+    return None
 
 
 def _leftover(polygon: Polygon, looked: shapely.Geometry) -> shapely.Geometry | None:
