@@ -93,20 +93,22 @@ def test_pipeline_option_uses_the_matcher(short_sim):
 
 def test_odometry_scale_and_steering_bias_are_learned_and_corrected(plaza60):
     """The simulator's wheel odometry reads 1 % long and steers 0.1 degree off; the front end
-    learns both from the steps the laser fixed well."""
+    learns both from the steps the laser fixed well: the scale, and the steering's turn per metre."""
     from navgis.process.dead_reckoning import dead_reckon
     from navgis.process.scanmatch.matcher import front_end
 
     survey, truth = plaza60
     h, opts = survey.horizontal, SimOptions()
     odo = dead_reckon(survey.odometry, survey.rig.wheelbase_m, 40.0, int(h.stamp_ns[0]), int(h.stamp_ns[-1]))
-    fe = front_end(h, survey.rig.horizontal, odo)
+    fe = front_end(h, survey.rig.horizontal, odo, MatcherSettings(turn_bias_per_m=True))
     assert fe.prior_scale == pytest.approx(1 / opts.odometry_scale, abs=0.003)
+    turn_bias = np.tan(np.deg2rad(opts.steering_bias_deg)) / survey.rig.wheelbase_m   # rad per metre
+    assert fe.prior_turn_bias == pytest.approx(-turn_bias, rel=0.3)
+    per_s = front_end(h, survey.rig.horizontal, odo)          # another robot's odometry: per second
     speed = truth.trajectory.length_m() / survey.duration_s
-    yaw_bias = speed * np.tan(np.deg2rad(opts.steering_bias_deg)) / survey.rig.wheelbase_m
-    assert fe.prior_yaw_bias_rps == pytest.approx(-yaw_bias, rel=0.3)
+    assert per_s.prior_turn_bias == pytest.approx(-turn_bias * speed, rel=0.3)
     off = front_end(h, survey.rig.horizontal, odo, MatcherSettings(calibrate_prior=False))
-    assert (off.prior_scale, off.prior_yaw_bias_rps) == (1.0, 0.0)
+    assert (off.prior_scale, off.prior_turn_bias) == (1.0, 0.0)
 
 
 def test_a_turn_the_odometry_got_wrong_by_15_degrees_is_found_by_the_turn_search(plaza60):

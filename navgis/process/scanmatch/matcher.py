@@ -115,6 +115,17 @@ class MatcherSettings:
     # 15 m window, 0.129 with 60: chaotic at that level).
     calibrate_prior: bool = True
     calibrate_m: float = 30.0
+    # Speed-and-steering odometry turns by its distance times its curvature: a wheel that reads
+    # long reads the turn long by as much, and a steering bias turns it by a constant amount per
+    # metre, not per second. With this, the turn is scaled with the distance and the bias learned
+    # per metre. Learned per second on the straights, the bias was wrong in the slow turns at a
+    # loop's end and the turn's own scale error not learned at all: random-16 turned 2.7 degrees too
+    # far in a U-turn where its scans were blind (0.51 -> 0.06 m). 60 random patches (their own seeds
+    # and seed 0), aligned ATE median / p90 / worst 6.7 / 17.0 / 56.8 -> 6.6 / 14.7 / 27.4 cm (15
+    # better, 13 worse by a centimetre). Another robot's pose odometry errs otherwise (MIT CSAIL's
+    # 5 Hz turns): on for the rig's own wheels only (pipeline.matcher_settings); for the CARMEN logs
+    # MIT CSAIL went 0.117 -> 0.459 m, Intel 0.091 -> 0.109 m with it.
+    turn_bias_per_m: bool = False
     # Tried and taken out: the odometry's random-walk variance, learned from the steps the laser
     # fixed well, as a Gauss-Newton prior in every match. Infinite Corridor 3.7 -> 0.64 m, but ACES
     # (whose wheels slip now and then) 0.054 -> 0.38 m; with a 3-sigma two-hypothesis test, ACES
@@ -222,8 +233,9 @@ def _confirm(pending: tuple[np.ndarray, np.ndarray, tuple[float, float, float], 
 
 
 def _calibration(cal: list[float]) -> tuple[float, float]:
-    """Odometry scale (within +-10 %) and yaw-rate bias from front_end's running sums; none until
-    a metre and five seconds of well-fixed steps are in."""
+    """Odometry scale (within +-10 %) and turn bias (per second, or per metre with
+    MatcherSettings.turn_bias_per_m) from front_end's running sums; none until a metre and five
+    seconds (metres) of well-fixed steps are in."""
     scale = max(0.9, min(1.1, cal[0] / cal[1])) if cal[1] > 1.0 else 1.0
     return scale, (cal[2] / cal[3] if cal[3] > 5.0 else 0.0)
 
@@ -477,7 +489,7 @@ class FrontEnd:
     key_joins: list[np.ndarray] = field(default_factory=list)  # key point k and k+1 from neighbouring beams
     transient_points: int = 0    # map points left out because a later scan saw through them
     prior_scale: float = 1.0     # what the odometry's length was multiplied by at the end (calibrate_prior)
-    prior_yaw_bias_rps: float = 0.0  # and what was added to its yaw rate
+    prior_turn_bias: float = 0.0  # and what was added to its turn: rad/s, or rad/m with turn_bias_per_m
     held_scans: np.ndarray | None = None   # (n,) scans whose progress was held to the odometry's (leash)
     ground_rise_m: float = 0.0   # how far the ground the inclined laser saw on the way rises (ReliefMap.rise_m)
 
@@ -577,7 +589,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
     transients = 0
     with_car = WithCar(directions, mount.mount[:2, 3], ok_lo, ok_hi, backend=s.backend) \
         if s.with_car and prior_dxy is not None else None
-    cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, yaw difference, time
+    cal = [0.0, 0.0, 0.0, 0.0]   # matched along odometry, odometry length, turn difference, time or length
     along = _AlongTrack(s.leash_s, s.leash_m, s.leash_per_m) if s.leash and prior_dxy is not None else None
     heading = _Heading(s.leash_s, s.heading_leash_rad, s.heading_leash_per_rad) \
         if s.heading_leash and prior_dxy is not None else None
@@ -601,9 +613,12 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                                                      (x1, y1, prior_th[i]), (px, py, pth))
                     fresh = i
                 raw = (dlx, dly, dth)
-                if s.calibrate_prior:
-                    scale, yaw_bias = _calibration(cal)
-                    dlx, dly, dth = dlx * scale, dly * scale, dth + yaw_bias * dt
+                if s.calibrate_prior and s.turn_bias_per_m:
+                    scale, turn_bias = _calibration(cal)
+                    dlx, dly, dth = dlx * scale, dly * scale, dth * scale + turn_bias * math.hypot(dlx, dly)
+                elif s.calibrate_prior:
+                    scale, turn_bias = _calibration(cal)
+                    dlx, dly, dth = dlx * scale, dly * scale, dth + turn_bias * dt
             else:
                 dlx, dly, dth = vx * dt, vy * dt, vth * dt
             c, sn = math.cos(pth), math.sin(pth)
@@ -705,8 +720,12 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                 decay = math.exp(-step_m / s.calibrate_m)
                 cal[0] = cal[0] * decay + (mdx * raw[0] + mdy * raw[1]) / max(step_m, 1e-9)
                 cal[1] = cal[1] * decay + step_m
-                cal[2] = cal[2] * decay + (mdth - raw[2])
-                cal[3] = cal[3] * decay + dt
+                if s.turn_bias_per_m:
+                    cal[2] = cal[2] * decay + (mdth - raw[2] * _calibration(cal)[0])
+                    cal[3] = cal[3] * decay + step_m
+                else:
+                    cal[2] = cal[2] * decay + (mdth - raw[2])
+                    cal[3] = cal[3] * decay + dt
         poses[i] = (x, y, th)
         px, py, pth = x, y, th
         moved = last_update is None or (math.hypot(x - last_update[0], y - last_update[1]) > s.update_distance_m
