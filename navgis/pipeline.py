@@ -159,7 +159,7 @@ def matcher_settings(survey: Survey, config: NavgisConfig):  # noqa: ANN201 - Ma
     return MatcherSettings(correction_per_rad=0.3 if per_turn else 0.0, correction_per_rad_m=0.2 if per_turn else 0.0,
                            prior_weight=loc.prior_weight if with_odometry else 0.0,
                            leash=distance_error > 0, leash_per_m=distance_error or MatcherSettings.leash_per_m,
-                           heading_leash=heading_error > 0, turn_bias_per_m=survey.odometry is not None,
+                           heading_leash=heading_error > 0,
                            heading_leash_rad=float(np.deg2rad(heading_error)) or MatcherSettings.heading_leash_rad,
                            update_distance_m=loc.map_update_distance_m, deskew=loc.deskew,
                            confirm_updates=loc.transient_filter, calibrate_prior=loc.calibrate_odometry,

@@ -191,8 +191,7 @@ def test_a_ramp_that_tips_the_level_laser_onto_the_ground_does_not_turn_the_car(
         tr = pipeline.localise(survey, load_config(None, [f"localisation.odometry_heading_error_deg={deg}"]), t0, t1)
         p, _ = tr.interpolate(tt.stamp_ns)
         ate[deg] = se2_ate(p[:, :2], tt.xyz_m[:, :2])
-    # Without the hold the match turns (0.6-1.0 m; 0.49 m once the wheels' turn was calibrated per
-    # metre); with it, 0.11-0.36 m, as chaotic in what the front end does elsewhere (0.16 m carving
-    # each ray to its return, 0.15, 0.36 and 0.11 m leaving two, three and four sigmas uncarved;
-    # 0.12 m with the turn per metre): the hold's own effect is what is barred here.
-    assert ate["2"] < 0.6 * ate["0"] and ate["0"] > 0.4
+    # Without the hold the match turns (0.6-1.0 m); with it, 0.11-0.36 m, as chaotic in what the
+    # front end does elsewhere (0.16 m carving each ray to its return, 0.15, 0.36 and 0.11 m leaving
+    # two, three and four sigmas uncarved): the hold's own effect is what is barred here.
+    assert ate["2"] < 0.6 * ate["0"] and ate["0"] > 0.5

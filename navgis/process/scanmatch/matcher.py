@@ -122,9 +122,11 @@ class MatcherSettings:
     # loop's end and the turn's own scale error not learned at all: random-16 turned 2.7 degrees too
     # far in a U-turn where its scans were blind (0.51 -> 0.06 m). 60 random patches (their own seeds
     # and seed 0), aligned ATE median / p90 / worst 6.7 / 17.0 / 56.8 -> 6.6 / 14.7 / 27.4 cm (15
-    # better, 13 worse by a centimetre). Another robot's pose odometry errs otherwise (MIT CSAIL's
-    # 5 Hz turns): on for the rig's own wheels only (pipeline.matcher_settings); for the CARMEN logs
-    # MIT CSAIL went 0.117 -> 0.459 m, Intel 0.091 -> 0.109 m with it.
+    # better, 13 worse by a centimetre); the 42 surveys' terrain end to end, recall p10 0.868 ->
+    # 0.924. Off: on the simulated campus two of the nine drives bent 0.37 -> 0.83 and 0.40 -> 0.95 m,
+    # overlap p90 0.093 -> 1.26 m, recall 0.975 -> 0.907, changes found 8 -> 6 of 8 (not understood
+    # yet; one drive alone, r6, 0.46 -> 0.62 m aligned). Another robot's pose odometry errs
+    # otherwise too: MIT CSAIL 0.117 -> 0.459 m, Intel 0.091 -> 0.109 m.
     turn_bias_per_m: bool = False
     # Tried and taken out: the odometry's random-walk variance, learned from the steps the laser
     # fixed well, as a Gauss-Newton prior in every match. Infinite Corridor 3.7 -> 0.64 m, but ACES
