@@ -615,12 +615,10 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                                                      (x1, y1, prior_th[i]), (px, py, pth))
                     fresh = i
                 raw = (dlx, dly, dth)
-                if s.calibrate_prior and s.turn_bias_per_m:
+                if s.calibrate_prior:
                     scale, turn_bias = _calibration(cal)
-                    dlx, dly, dth = dlx * scale, dly * scale, dth * scale + turn_bias * math.hypot(dlx, dly)
-                elif s.calibrate_prior:
-                    scale, turn_bias = _calibration(cal)
-                    dlx, dly, dth = dlx * scale, dly * scale, dth + turn_bias * dt
+                    dth = dth * scale + turn_bias * math.hypot(dlx, dly) if s.turn_bias_per_m else dth + turn_bias * dt
+                    dlx, dly = dlx * scale, dly * scale
             else:
                 dlx, dly, dth = vx * dt, vy * dt, vth * dt
             c, sn = math.cos(pth), math.sin(pth)
@@ -716,7 +714,7 @@ def front_end(scans: LaserScans | None, mount: LaserMount | None, prior: Traject
                     vx, vy = vx * (s.max_speed_mps / speed), vy * (s.max_speed_mps / speed)
                 vth = max(-s.max_yaw_rate_rps, min(s.max_yaw_rate_rps, vth))
             if s.calibrate_prior and prior_dxy is not None and quality[i] >= 0.5:
-                # the odometry's scale and yaw-rate bias, from steps the laser fixed well, over the
+                # the odometry's scale and turn bias, from steps the laser fixed well, over the
                 # last calibrate_m of travel (an exponential window)
                 step_m = math.hypot(raw[0], raw[1])
                 decay = math.exp(-step_m / s.calibrate_m)
