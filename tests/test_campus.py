@@ -144,6 +144,18 @@ def test_fuse_rules_on_constructed_layers():
     assert not f.layers.navigable.intersects(box(6.1, 0.1, 6.5, 0.5))
 
 
+def test_a_car_parked_on_one_day_only_came_and_went_and_a_person_who_stood_is_no_change():
+    """Three drives saw the same ground; only the middle one found a car's side (2.4 m long) and a
+    person (0.5 m across) on it. The car appeared and went; the person is a passer-by."""
+    ground = box(-6, -6, 12, 6)
+    car, person = box(0, 0, 2.4, 0.3), box(6, 0, 6.5, 0.5)
+    f = fuse([_layers([], ground), _layers([car, person], ground), _layers([], ground)])
+    assert sorted((c.change, c.before, c.after) for c in f.changes if c.polygon.equals(car)) == [
+        ("appeared", 0, 1), ("disappeared", 1, 2)]
+    assert not [c for c in f.changes if c.polygon.intersects(person)]
+    assert not f.layers.obstacles                     # the newest drive saw both places empty
+
+
 def test_a_car_seen_front_and_back_on_two_days_is_one_obstacle():
     """A parked car (4.5 × 1.8 m): the older drive saw its back, the newer its front, and neither the
     ground under it. 1.2 m apart, the two pieces are one object, drawn as one polygon over the body

@@ -196,3 +196,27 @@ def test_a_survey_is_bent_onto_every_survey_it_overlaps_drawn_into_one_map(drive
     assert abs(np.median(err["both"]) - np.median(err["whole"])) < 0.005
     assert abs(np.percentile(err["both"], 90) - np.percentile(err["whole"], 90)) < 0.005
     assert both.pieces[0] == whole.pieces[0]
+
+
+def test_a_piece_landed_one_parked_car_along_is_outvoted_by_its_neighbours():
+    """Pieces of a drive, 10 m each along x, each with the correction registration found for it: a
+    jump (0.6 m from the fifth piece on) and a heading error (3 degrees from the tenth, turning the
+    path about x = 95 m) are the drive's own drift and are kept; the piece matched 2.5 m off, one car
+    along a row of parked cars that changed between the two days, is the only one refused."""
+    from navgis.process.register_piecewise import _consistent
+
+    found = []
+    for j in range(16):
+        at = np.array([10.0 * j + 5.0, 0.0])
+        centre = at + np.array([0.0, 12.0])                 # its walls are beside the path
+        shift = np.array([0.0, 0.6 if j >= 5 else 0.0])
+        turn = np.radians(3.0) if j >= 10 else 0.0
+        moved = centre + shift
+        if turn:
+            d = moved - np.array([95.0, 0.6])
+            moved = np.array([95.0, 0.6]) + np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]]) @ d
+        if j == 7:
+            moved = moved + np.array([2.5, 0.0])
+        found.append((centre, np.array([*moved, turn]), at))
+    kept = _consistent(found)
+    assert [j for j, k in enumerate(kept) if not k] == [7]

@@ -12,8 +12,9 @@ the survey that saw it: a newer survey's glimpse of part of it does not cut it i
 Changes are found between each survey and the one before it that observed the same place: an
 obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
 "disappeared", each with the two surveys' indices (their dates are the caller's). One seen by a
-single survey between two that saw the ground there is a passer-by, not a change; small, low or
-thinly observed obstacles are not reported (see the thresholds).
+person-sized one seen by a single survey between two that saw the ground there is a passer-by, not a
+change (a car parked on one day only is both: it appeared, then it went); small, low or thinly
+observed obstacles are not reported (see the thresholds).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.strtree import STRtree
@@ -37,6 +39,8 @@ MIN_PIECE_M2 = 0.02      # smaller leftovers of an older obstacle are dropped
 MIN_CHANGE_M2 = 0.1      # smaller obstacles, or ones from fewer points, are not reported as changes: a person
 MIN_CHANGE_POINTS = 100  # the transient filter left behind, a fragment at the edge of what a laser saw
 MIN_CHANGE_HEIGHT_M = 0.2   # nor lower ones: a survey's terrain noise on a slope (10 cm "steps" on a grass bank)
+PASSER_BY_M = 1.0        # one survey's obstacle no longer than this, between two that saw ground there, is a
+                         # person who stood (0.5 m across in the simulator); a car's face is 1.5 m or more
 SEEN_SHARE = 0.8         # a survey "observed" an obstacle's place when it saw this much of it and around it
 SEEN_MARGIN_M = 0.2
 
@@ -155,6 +159,12 @@ def _seen(area: shapely.Geometry, polygon: Polygon) -> bool:
     return shapely.intersection(area, around).area >= SEEN_SHARE * around.area
 
 
+def _longest_side(polygon: Polygon) -> float:
+    """The longer side of its smallest enclosing rectangle at any angle."""
+    xy = shapely.get_coordinates(shapely.oriented_envelope(polygon))
+    return float(np.max(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) >= 2 else 0.0
+
+
 def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon], groups: Sequence[int] | None = None
             ) -> list[Change]:
     """Between consecutive observations of each place: what appeared and what disappeared."""
@@ -177,7 +187,7 @@ def changes(surveys: Sequence[MapLayers], observed: list[MultiPolygon], groups: 
                          None)
             came = before is not None and not stands(before, ob.polygon)
             went = after is not None and not stands(after, ob.polygon)
-            if came and went:
+            if came and went and _longest_side(ob.polygon) <= PASSER_BY_M:
                 continue   # seen by this survey alone, between two that saw the ground there: a passer-by
             if came:
                 out.append(Change(ob.polygon, "appeared", ob.kind, before, j))

@@ -3,7 +3,9 @@
 
 The later survey's keyframes are cut into pieces of SEGMENT_M of path. Each piece, as one rigid scan,
 is searched for in the earlier map near where the rigid placement put it; a piece that lands on the
-earlier map's walls (the same test as the whole survey's) anchors its keyframes there. A pose graph
+earlier map's walls (the same test as the whole survey's) anchors its keyframes there, unless its
+correction is not its neighbours' (a row of parked cars 2.5 m apart, other cars on each day: the
+piece lands one car along). A pose graph
 over all keyframes then joins the anchors with the survey's own relative motion (robust: a place
 where its own trajectory jumped may break, a piece matched wrongly is outvoted). Pieces that did
 not land (ground the earlier survey never saw) follow their neighbours.
@@ -29,6 +31,11 @@ SEGMENT_WINDOW_DEG = 3.0
 ANCHOR_SIGMA = (0.05, 0.05, math.radians(0.5))     # a piece's place on the earlier map
 STEP_SIGMA_M, STEP_SIGMA_RAD = 0.01, math.radians(0.2)   # the survey's own motion between keyframes, per step
 MIN_SEGMENT_HIT = 0.5
+# A piece's correction further than this from the median of its own and its 2 anchored neighbours' on each
+# side is a wrong match: the survey's own path cannot bend that much within 50 m and back. A median passes
+# what drift does (a jump: a step; a heading error: a ramp, 0.5 m per piece for 3 degrees) and stops a spike.
+OUTLIER_M, OUTLIER_RAD = 0.4, math.radians(1.5)
+NEIGHBOURS = 2
 
 
 @dataclass(frozen=True)
@@ -63,8 +70,7 @@ def refine(grid: Mapper, scans: list[np.ndarray], rigid: np.ndarray, landed) -> 
     along = np.concatenate([[0.0], np.cumsum(step)])
     piece = np.floor(along / SEGMENT_M).astype(int)
     level = grid.levels[1] if len(grid.levels) > 1 else grid.levels[0]
-    targets = np.full((n, 3), np.nan)
-    anchored = 0
+    found: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []    # (keyframes, centre, pose) per landed piece
     for s in range(int(piece.max()) + 1 if n else 0):
         idx = np.flatnonzero(piece == s)
         world = [_apply(rigid[i], scans[i]) for i in idx if len(scans[i])]
@@ -85,18 +91,42 @@ def refine(grid: Mapper, scans: list[np.ndarray], rigid: np.ndarray, landed) -> 
         hit, overlap = landed(rel, pose)
         if hit < MIN_SEGMENT_HIT or overlap < 0.3 or not np.all(np.isfinite(H)) or np.linalg.eigvalsh(H)[0] <= 0:
             continue
+        found.append((idx, centre, pose))
+    targets = np.full((n, 3), np.nan)
+    kept = _consistent([(centre, pose, rigid[idx, :2].mean(axis=0)) for idx, centre, pose in found])
+    for (idx, centre, pose), keep in zip(found, kept):
+        if not keep:
+            continue
         # the piece's correction: about its centre, turned by pose[2] and moved to pose[:2]
         c, sn = math.cos(pose[2]), math.sin(pose[2])
         d = rigid[idx, :2] - centre
         targets[idx, 0] = pose[0] + c * d[:, 0] - sn * d[:, 1]
         targets[idx, 1] = pose[1] + sn * d[:, 0] + c * d[:, 1]
         targets[idx, 2] = rigid[idx, 2] + pose[2]
-        anchored += 1
+    anchored = int(sum(kept))
     pieces = int(piece.max()) + 1 if n else 0
     if anchored == 0 or n < 2:
         return Piecewise(rigid.copy(), anchored, pieces, 0.0)
     poses = _solve(rigid, targets)
     return Piecewise(poses, anchored, pieces, float(np.max(np.hypot(*(poses[:, :2] - rigid[:, :2]).T))))
+
+
+def _consistent(found: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[bool]:
+    """Per landed piece, in path order, (its points' centre, its pose found there, its keyframes' mean
+    position): whether its correction agrees with the median of its window of anchored neighbours',
+    each neighbour's correction applied to this piece's place (a turn about a far centre moves a place
+    more than the centre). A window of fewer than 3 says nothing, and keeps it."""
+    out = []
+    for j, (_, _, at) in enumerate(found):
+        window = found[max(0, j - NEIGHBOURS):j + NEIGHBOURS + 1]
+        if len(window) < 3:
+            out.append(True)
+            continue
+        moved = np.array([[*(_apply(pose, (at - centre)[None])[0] - at), pose[2]] for centre, pose, _ in window])
+        me = moved[min(j, NEIGHBOURS)]
+        med = np.median(moved, axis=0)
+        out.append(bool(np.hypot(*(me[:2] - med[:2])) <= OUTLIER_M and abs(me[2] - med[2]) <= OUTLIER_RAD))
+    return out
 
 
 def _solve(rigid: np.ndarray, targets: np.ndarray) -> np.ndarray:

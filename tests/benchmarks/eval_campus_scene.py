@@ -49,6 +49,11 @@ from navgis.sim.scene import scene_named  # noqa: E402
 from navgis.sim.simulate import SimOptions, simulate  # noqa: E402
 from navgis.sim.truth import SimTruth  # noqa: E402
 
+# A survey saw a place empty when it saw this much of the footprint: a drive along a row of parking bays
+# sees the near half of an empty one (0.50-0.51 of it on campus seeds 0 and 1), so 0.5 split those drives
+# by noise, while one that saw the ground where the car's near side stands has seen it gone.
+SAW_EMPTY_SHARE = 0.3
+
 
 def plan(seed: int, n: int) -> list[tuple[str, SimOptions]]:
     """Routes 0..n-1 on days 0..n-1, then route 0 again from its other end, backwards, a bench moved and a
@@ -227,7 +232,7 @@ def true_changes(truths, opts, comes_and_goes) -> list[tuple[str, str, int, int,
             elif name in footprint:
                 where = footprint[name] if not state else state[-1][2]
                 local = geometry_to_local(where, truth.georef)
-                if truth.observed.intersection(local).area > 0.5 * local.area:
+                if truth.observed.intersection(local).area > SAW_EMPTY_SHARE * local.area:
                     state.append((k, False, where))
         for (k0, s0, w0), (k1, s1, w1) in zip(state, state[1:]):
             if s0 and not s1:
