@@ -235,3 +235,33 @@ def test_the_gps_misfit_of_a_track_grows_when_it_is_bent_and_not_with_outliers()
     clean = GpsPriors(k[1::2], np.zeros(len(k[1::2])), en[1::2] - np.where(np.arange(len(k))[1::2, None] % 17 == 0, 20.0, 0.0),
                       2.5, np.zeros(2))
     assert _gps_misfit_m(truth, clean) < 1.3 < _gps_misfit_m(bent, clean) - margin
+
+
+def _room_seen_from(pose: np.ndarray, max_range_m: float = 29.0) -> np.ndarray:
+    """The walls of an empty 44 x 44 m square (x -17..27, y -22..22) every 5 cm, as a laser at `pose`
+    sees them (in its frame, within range): every wall is more than 20 m from the middle."""
+    t = np.arange(-22.0, 22.0, 0.05)
+    walls = np.concatenate([np.column_stack([t + 5.0, np.full_like(t, -22.0)]), np.column_stack([t + 5.0, np.full_like(t, 22.0)]),
+                            np.column_stack([np.full_like(t, -17.0), t]), np.column_stack([np.full_like(t, 27.0), t])])
+    d = walls - pose[:2]
+    d = d[np.hypot(*d.T) <= max_range_m]
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]).astype(np.float32)
+
+
+def test_a_loop_closure_submap_holds_walls_beyond_20_m():
+    """A revisit found in a submap of walls 22 m from the path (a campus walkway's facades), as the
+    wide round draws it: as large as its keyframes' returns reach. Cut at 20 m, as the narrow
+    rounds' are, there is nothing left to match against."""
+    from navgis.process.scanmatch.loop_closure import LoopSettings, match_in_submap
+    from navgis.process.scanmatch.matcher import MatcherSettings
+
+    old = np.column_stack([np.arange(0.0, 10.5, 0.5), np.zeros(21), np.zeros(21)])
+    truth = np.array([5.3, 0.2, 0.01])
+    scan = _room_seen_from(truth)
+    args = ([_room_seen_from(p) for p in old], old, scan, np.array([5.0, 0.0, 0.0]), np.zeros(2), MatcherSettings(),
+            LoopSettings())
+    found = match_in_submap(*args, centre=old[10], half_m=None)
+    assert found is not None
+    assert np.hypot(*(found[0][:2] - truth[:2])) < 0.05 and abs(found[0][2] - truth[2]) < 0.003   # the finest cell
+    assert match_in_submap(*args, centre=old[10]) is None

@@ -70,6 +70,19 @@ class LoopSettings:
     agree_deg: float = 1.0
     gps_worse_m: float = 0.02
     gps_worse_share: float = 0.02
+    # Off, with what it did: a narrow round's submap is cut 20 m about the old keyframe, and a campus
+    # walkway's facades stand 21 m either side, so four of the 18 drives of two simulated campuses
+    # closed no loop at all (ATE 0.29-0.87 m). With wide_whole_submaps the wide round's submaps hold
+    # every return of their keyframes (_reach_m), and with wide_min_eigen at 300 one wide match need
+    # not be as sure as a narrow one (another must agree and the GPS not object; eight tries in a row
+    # at a block's end agreed to 0.3 m and 0.6 degrees at 300-1100): the 18 drives' aligned ATE median /
+    # p90 / worst 0.168 / 0.506 / 0.870 -> 0.163 / 0.252 / 0.462 m, nothing else changed. But the campus
+    # built from them bent more: seed 1's placement 0.34 -> 0.61 m, recall 0.989 -> 0.862 (drives now
+    # good on their own made worse when bent onto a neighbour: r6 0.10 -> 0.23 m); seed 0 alike. Every
+    # submap whole (the narrow rounds' too): campus drives 0.145 / 0.211 / 0.282 m, 30 % slower, 30
+    # random patches 6.5 / 20.0 / 50.9 -> 6.9 / 21.8 / 50.9 cm.
+    wide_whole_submaps: bool = False
+    wide_min_eigen: float = 1500.0
 
 
 def path_length(poses: np.ndarray) -> np.ndarray:
@@ -78,12 +91,15 @@ def path_length(poses: np.ndarray) -> np.ndarray:
 
 def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarray, guess: np.ndarray,
                     sensor_xy: np.ndarray, ms: MatcherSettings, ls: LoopSettings,
-                    centre: np.ndarray | None = None, half_m: float = 20.0,
+                    centre: np.ndarray | None = None, half_m: float | None = 20.0,
                     joins: list[np.ndarray] | None = None) -> tuple[np.ndarray, float] | None:
     """Where `scan` (base_link points) lies in a fresh submap of keyframe `points` at `poses`: a
     correlative search around `guess`, then Gauss-Newton. None unless most of the scan lands on
-    the submap's walls and the match constrains all three directions."""
+    the submap's walls and the match constrains all three directions. `half_m`: the submap's half
+    side about `centre`; None: as far as its keyframes' returns reach (_reach_m)."""
     cx, cy = (guess if centre is None else centre)[:2]
+    if half_m is None:
+        half_m = _reach_m(points, poses, (float(cx), float(cy)), ls)
     sub = Mapper(ms, sensor_xy, centre=(float(cx), float(cy)), half_m=half_m, grow=False)
     for k, (p, at) in enumerate(zip(points, poses)):
         sub.update(fill_surfaces(p.astype(np.float64), ms.fill_chord_m, ms.fill_step_m,
@@ -127,6 +143,20 @@ def match_in_submap(points: list[np.ndarray], poses: np.ndarray, scan: np.ndarra
     return pose, hit
 
 
+def _reach_m(points: list[np.ndarray], poses: np.ndarray, centre: tuple[float, float], ls: LoopSettings) -> float:
+    """Half the side of a square submap about `centre` that holds every return of its keyframes, and the
+    search window beyond: a fixed 20 m cut the walls of a campus walkway, 21 m either side, out of
+    it, and the scan matched its near clutter alone (four of 18 campus drives closed no loop)."""
+    far = 0.0
+    for p, (x, y, th) in zip(points, poses):
+        if len(p):
+            c, s = math.cos(th), math.sin(th)
+            dx = x + c * p[:, 0] - s * p[:, 1] - centre[0]
+            dy = y + s * p[:, 0] + c * p[:, 1] - centre[1]
+            far = max(far, float(np.max(np.abs(dx))), float(np.max(np.abs(dy))))
+    return far + ls.window_m + 1.0
+
+
 def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings = MatcherSettings(),
                        ls: LoopSettings = LoopSettings(), key_poses: np.ndarray | None = None,
                        skip: set[tuple[int, int]] | None = None, only: np.ndarray | None = None, wide: bool = False
@@ -163,12 +193,12 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         here = ls
         if wide:
             gap = s_path[b] - s_path[a]
-            here = replace(ls, window_m=ls.window_m + float(_drift_m(np.array([gap]), ls)[0]),
+            here = replace(ls, min_eigen=ls.wide_min_eigen, window_m=ls.window_m + float(_drift_m(np.array([gap]), ls)[0]),
                            window_deg=ls.window_deg + min(ls.drift_deg_per_m * (gap - ls.wide_after_m), ls.wide_max_deg))
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         near = near[::ls.submap_stride]
         found = match_in_submap([fe.key_points[k] for k in near], kp[near], fe.key_points[b], kp[b], sensor_xy, ms, here,
-                                centre=kp[a], joins=fe.joins_of(near))
+                                centre=kp[a], half_m=None if wide and ls.wide_whole_submaps else 20.0, joins=fe.joins_of(near))
         if found is None:
             continue
         pose, hit = found
