@@ -6,13 +6,14 @@ of it no newer survey looked at merged in (the same object seen from another sid
 once. An older obstacle whose place a newer survey saw (most of it, and around it) with nothing
 there is gone. One further off (up to 1.5 m) is still its other side when the car could not have
 driven between the two (a parked car seen front and back on two days: its body hid the ground
-under it), and is drawn joined to it over what of the gap nobody drew navigable. Any other older obstacle is kept whole, with the date of
-the survey that saw it: a newer survey's glimpse of part of it does not cut it in pieces.
+under it), and is drawn joined to it over what of the gap nobody drew navigable. Any other older
+obstacle is kept whole, with the date of the survey that saw it: a newer survey's glimpse of part
+of it does not cut it in pieces.
 
 Changes are found between each survey and the one before it that observed the same place: an
 obstacle that nothing stood on before is "appeared", one that the next survey to look saw through is
-"disappeared", each with the two surveys' indices (their dates are the caller's). One seen by a
-person-sized one seen by a single survey between two that saw the ground there is a passer-by, not a
+"disappeared", each with the two surveys' indices (their dates are the caller's). A person-sized
+one seen by a single survey between two that saw the ground there is a passer-by, not a
 change (a car parked on one day only is both: it appeared, then it went); small, low or thinly
 observed obstacles are not reported (see the thresholds).
 """

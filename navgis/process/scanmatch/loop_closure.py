@@ -82,7 +82,7 @@ class LoopSettings:
     # submap whole (the narrow rounds' too): campus drives 0.145 / 0.211 / 0.282 m, 30 % slower, 30
     # random patches 6.5 / 20.0 / 50.9 -> 6.9 / 21.8 / 50.9 cm.
     wide_whole_submaps: bool = False
-    wide_min_eigen: float = 1500.0
+    wide_min_eigen: float | None = None   # None: min_eigen, as the narrow rounds
 
 
 def path_length(poses: np.ndarray) -> np.ndarray:
@@ -193,7 +193,8 @@ def find_loop_closures(fe: FrontEnd, sensor_xy: np.ndarray, ms: MatcherSettings 
         here = ls
         if wide:
             gap = s_path[b] - s_path[a]
-            here = replace(ls, min_eigen=ls.wide_min_eigen, window_m=ls.window_m + float(_drift_m(np.array([gap]), ls)[0]),
+            here = replace(ls, min_eigen=ls.min_eigen if ls.wide_min_eigen is None else ls.wide_min_eigen,
+                           window_m=ls.window_m + float(_drift_m(np.array([gap]), ls)[0]),
                            window_deg=ls.window_deg + min(ls.drift_deg_per_m * (gap - ls.wide_after_m), ls.wide_max_deg))
         near = np.flatnonzero((np.abs(s_path - s_path[a]) <= ls.submap_path_m) & (kt < kt[b] - ls.min_gap_s))
         near = near[::ls.submap_stride]
