@@ -10,8 +10,8 @@ over all keyframes then joins the anchors with the survey's own relative motion 
 where its own trajectory jumped may break, a piece matched wrongly is outvoted). Pieces that did
 not land (ground the earlier survey never saw) follow their neighbours.
 
-Solved with scipy's least_squares (trust region, soft-L1 loss) on a sparse Jacobian: the graph is a
-chain with unary anchors, a few thousand variables for an hour of driving.
+Solved by the loop closures' sparse Gauss-Newton (soft-L1): the graph is a chain with unary anchors,
+a few thousand variables for an hour of driving.
 """
 
 from __future__ import annotations
@@ -20,10 +20,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
 
 from .scanmatch.matcher import Mapper, voxel_filter
+from .scanmatch.pose_graph import Edge, gauss_newton, relative
 
 SEGMENT_M = 10.0
 SEGMENT_WINDOW_M = 3.0
@@ -44,6 +43,7 @@ class Piecewise:
     anchored: int              # pieces that landed on the earlier map's walls
     pieces: int
     moved_m: float             # the most the refinement moved a keyframe from the rigid placement
+    targets: np.ndarray | None = None   # (n, 3) where each anchored keyframe belongs on the map (NaN: not anchored)
 
 
 def _se2(p: np.ndarray) -> tuple[float, float, float, float]:
@@ -55,11 +55,14 @@ def _apply(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.column_stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]])
 
 
-def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """b in a's frame, for arrays of poses (n, 3)."""
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, np.angle(np.exp(1j * (b[:, 2] - a[:, 2])))])
+def chain_edges(poses: np.ndarray, first: int = 0) -> list[Edge]:
+    """A survey's own motion between consecutive keyframes (`poses`, nodes first, first + 1, ...) as
+    graph edges, looser with each step's length: what holds its shape while anchors or ties bend it."""
+    meas = relative(poses[:-1], poses[1:])
+    grow = 1 + np.hypot(meas[:, 0], meas[:, 1])
+    return [Edge(first + k, first + k + 1, (float(m[0]), float(m[1]), float(m[2])),
+                 (STEP_SIGMA_M * g, STEP_SIGMA_M * g, STEP_SIGMA_RAD * g), "match")
+            for k, (m, g) in enumerate(zip(meas, grow))]
 
 
 def refine(grid: Mapper, scans: list[np.ndarray], rigid: np.ndarray, landed) -> Piecewise:  # noqa: ANN001 - register._landed
@@ -106,9 +109,9 @@ def refine(grid: Mapper, scans: list[np.ndarray], rigid: np.ndarray, landed) -> 
     anchored = int(sum(kept))
     pieces = int(piece.max()) + 1 if n else 0
     if anchored == 0 or n < 2:
-        return Piecewise(rigid.copy(), anchored, pieces, 0.0)
+        return Piecewise(rigid.copy(), anchored, pieces, 0.0, targets)
     poses = _solve(rigid, targets)
-    return Piecewise(poses, anchored, pieces, float(np.max(np.hypot(*(poses[:, :2] - rigid[:, :2]).T))))
+    return Piecewise(poses, anchored, pieces, float(np.max(np.hypot(*(poses[:, :2] - rigid[:, :2]).T))), targets)
 
 
 def _consistent(found: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[bool]:
@@ -130,28 +133,11 @@ def _consistent(found: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[
 
 
 def _solve(rigid: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    n = len(rigid)
-    meas = _relative(rigid[:-1], rigid[1:])
-    dist = np.hypot(meas[:, 0], meas[:, 1])
-    sig_step = np.column_stack([STEP_SIGMA_M * (1 + dist), STEP_SIGMA_M * (1 + dist), STEP_SIGMA_RAD * (1 + dist)])
-    has = np.flatnonzero(np.isfinite(targets[:, 0]))
-    sig_anchor = np.asarray(ANCHOR_SIGMA)
-
-    def residuals(v: np.ndarray) -> np.ndarray:
-        p = v.reshape(n, 3)
-        r_step = (_relative(p[:-1], p[1:]) - meas)
-        r_step[:, 2] = np.angle(np.exp(1j * r_step[:, 2]))
-        r_anchor = p[has] - targets[has]
-        r_anchor[:, 2] = np.angle(np.exp(1j * r_anchor[:, 2]))
-        return np.concatenate([(r_step / sig_step).ravel(), (r_anchor / sig_anchor).ravel()])
-
-    # each step residual touches two keyframes, each anchor one: a chain's sparsity
-    rows = 3 * (n - 1) + 3 * len(has)
-    sparsity = lil_matrix((rows, 3 * n), dtype=np.int8)
-    for k in range(n - 1):
-        sparsity[3 * k:3 * k + 3, 3 * k:3 * k + 6] = 1
-    for j, i in enumerate(has):
-        sparsity[3 * (n - 1) + 3 * j:3 * (n - 1) + 3 * j + 3, 3 * i:3 * i + 3] = 1
-    fit = least_squares(residuals, rigid.ravel(), jac_sparsity=sparsity, loss="soft_l1", f_scale=2.0, x_scale="jac",
-                        max_nfev=50)
-    return fit.x.reshape(n, 3)
+    """The chain of keyframes with its anchors: each anchor an edge from a fixed node at the map's origin
+    (node 0), so that the loop closures' sparse Gauss-Newton solves it (the same soft-L1 cost as scipy's
+    least_squares with f_scale 2, which took 1.5 s of a campus drive's 10 s registration in LSMR)."""
+    edges = chain_edges(rigid, first=1)
+    edges += [Edge(0, int(i) + 1, (float(targets[i, 0]), float(targets[i, 1]), float(targets[i, 2])),
+                   ANCHOR_SIGMA, "loop") for i in np.flatnonzero(np.isfinite(targets[:, 0]))]
+    solved = gauss_newton(np.vstack([np.zeros(3), rigid]), edges, iterations=30, f_scale=2.0).poses
+    return solved[1:]

@@ -106,7 +106,7 @@ def gate_loops(poses0: np.ndarray, edges: list[Edge], xy_per_m: float = 0.05, ra
     return kept
 
 
-def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -> GraphResult:
+def gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15, f_scale: float = 1.0) -> GraphResult:
     """Relative-pose edges only: iteratively reweighted Gauss-Newton with analytic Jacobians and a
     sparse Cholesky-like solve (scipy's splu), the same soft-L1 loss as the general path.
 
@@ -131,7 +131,7 @@ def _gauss_newton(poses0: np.ndarray, edges: list[Edge], iterations: int = 15) -
         dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
         r = np.column_stack([c * dx + s * dy - ed[:, 0], -s * dx + c * dy - ed[:, 1], wrap(b[:, 2] - a[:, 2] - ed[:, 2])])
         z = r * w_sigma
-        w = 1.0 / np.sqrt(1.0 + z ** 2)  # soft-L1: rho'(z^2)
+        w = 1.0 / np.sqrt(1.0 + (z / f_scale) ** 2)  # soft-L1: rho'(z^2), residuals past f_scale sigmas cost linearly
         # d r / d (xi_i, xi_j), per edge: 3 x 6
         jac = np.zeros((m, 3, 6))
         jac[:, 0, 0], jac[:, 0, 1], jac[:, 0, 2] = -c, -s, -s * dx + c * dy
@@ -165,7 +165,7 @@ def optimise(poses0: np.ndarray, edges: list[Edge], gps: GpsPriors | None = None
     """
     edges = gate_loops(poses0, edges)
     if gps is None and loss == "soft_l1" and edges:
-        return _gauss_newton(poses0, edges)
+        return gauss_newton(poses0, edges)
     # imported here: scipy.optimize takes 0.4 s to import, and most surveys never need it
     from scipy.optimize import least_squares
     from scipy.sparse import lil_matrix
