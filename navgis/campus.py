@@ -44,6 +44,9 @@ BEND_M = 0.05   # a survey the piecewise registration bends by more than this is
 # their GPS says: its heading came from the first survey's own fixes, and over a campus 0.3 degrees
 # is 3 m at its far side. Closer together, the fixes say nothing of the heading that survey's do not.
 TURN_MIN_SPREAD_M = 100.0
+# What a registration found to tie a survey to the others: where its anchored keyframes landed (NaN where
+# their piece did not), on which map (its CRS), drawn from which surveys (their indices)
+Tied = tuple[np.ndarray, str, list[int]]
 
 
 @dataclass(frozen=True)
@@ -216,6 +219,7 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
             placed[k] = PlacedSurvey(items[k].name, keys[k], run, Georeference(**s["georef"]), s["placed_by"],
                                      items[k].note, int(s["group"]), bool(s.get("bent")) and run is not runs[k])
     fresh = not placed
+    tied: dict[int, Tied] = {}
     with _BentMaps(jobs) as remap:
         for n, k in enumerate(order):
             if k in placed:
@@ -226,17 +230,23 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
             if not placed:
                 placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
                 continue
-            georef, onto, bent = _register(k, items, runs, placed, window_m, warnings)
+            georef, onto, bent, tie = _register(k, items, runs, placed, window_m, warnings)
             group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
             by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
             if bent is not None:   # its layers follow (registration reads only its trajectory)
                 remap.submit(k, it, bent)
                 run = replace(run, trajectory=bent)
+            if tie is not None:
+                tied[k] = tie
             placed[k] = PlacedSurvey(it.name, keys[k], run, georef, by + (", bent onto it" if bent else ""),
                                      it.note, group, bent is not None)
-        for k, layers in remap.results():
+        for k, layers in remap.results(progress):
             placed[k] = replace(placed[k], run=replace(placed[k].run, layers=layers))
-            if store is not None:
+    if fresh:   # all of them together
+        placed = _together(placed, runs, tied, order, progress)
+    if store is not None:
+        for k in order:
+            if placed[k].bent and keys[k] not in kept:
                 store.save_run(bent_key(keys[k]), placed[k].run)
     out = [placed[k] for k in order]
     if fresh:
@@ -287,9 +297,11 @@ class _BentMaps:
         else:
             self.pending.append((k, item, _bent_layers(item, trajectory)))
 
-    def results(self) -> list[tuple[int, MapLayers]]:
+    def results(self, progress: Progress | None = None) -> list[tuple[int, MapLayers]]:
         out = []
-        for k, item, job in self.pending:
+        for n, (k, item, job) in enumerate(self.pending):
+            if progress is not None:
+                progress("map the bent surveys", n / len(self.pending))
             try:
                 out.append((k, job if isinstance(job, MapLayers) else job.result()))
             except NavgisError as err:
@@ -307,10 +319,11 @@ def bent_key(key: str) -> str:
 
 def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], placed: dict[int, PlacedSurvey],
               window_m: float, warnings: list[str]
-              ) -> tuple[Georeference, PlacedSurvey | None, Trajectory | None]:
+              ) -> tuple[Georeference, PlacedSurvey | None, Trajectory | None, Tied | None]:
     """Onto the placed survey it overlaps most by GPS; if none takes it, where its own GPS puts it. A
     survey whose own trajectory drifted is bent onto the other's map piece by piece, to be mapped
-    again along its bent path (the third value; None when it did not need it)."""
+    again along its bent path (the third value; None when it did not need it). The fourth: where its
+    anchored keyframes landed, on which map, drawn from which surveys (None: not registered)."""
     from .geometry.control_points import fit_control_points
     from .process.register import bent_trajectory, register
 
@@ -330,13 +343,65 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
             tried.append(f"{other.name}: {str(err).split(': ', 1)[-1][:120]}")
             continue
         g = fit_control_points(list(reg.control_points), run.own_georef)
+        tie = None if reg.keyframes_target is None else (reg.keyframes_target, reg.map_crs,
+                                                         [j] + [i for i, _ in ordered if i != j])
         if reg.bent_m <= BEND_M:
-            return g, other, None
-        return g, other, bent_trajectory(reg, run.trajectory, g)
+            return g, other, None, tie
+        return g, other, bent_trajectory(reg, run.trajectory, g), tie
     why = "; ".join(tried) if tried else "it overlaps no other survey where their GPS put them"
     warnings.append(f"{items[k].name}: placed by its own GPS only, so where it overlaps others their obstacles may be "
                     f"drawn twice and no changes are looked for ({why})")
-    return run.own_georef, None, None
+    return run.own_georef, None, None, None
+
+
+def _together(placed: dict[int, PlacedSurvey], runs: Sequence[StoredRun], tied: dict[int, Tied], order: Sequence[int],
+              progress: Progress | None) -> dict[int, PlacedSurvey]:
+    """Each group of registered surveys solved as one pose graph (process/campus_graph.py): every survey
+    keeps its own shape as well as it can while its ties to the others hold, none is the fixed reference.
+    Solved on the first survey's plane (each survey has its own: a tangent plane at its origin). A group
+    with a survey placed by hand keeps where they were registered.
+
+    A survey the graph bends has its layers, mapped along its registration's bent path (or its own),
+    carried the rest of the way (geometry/bend_layers.py) rather than mapped a second time: what is
+    left of the bend is the graph's share-out between neighbours, smooth along the path."""
+    from .geometry.bend_layers import bend_layers
+    from .geometry.control_points import fit_control_points
+    from .process.campus_graph import solve, ties
+    from .process.register import control_points_of, keyframes_on_map, trajectory_through
+
+    out = dict(placed)
+    for group in sorted({p.group for p in placed.values()}):
+        members = [k for k in order if placed[k].group == group]
+        crs = placed[members[0]].georef.projected_crs
+        if len(members) < 2 or any(_hand_placed(placed[k]) for k in members):
+            continue
+        if progress is not None:
+            progress("campus graph", 0.0)
+        at = {k: n for n, k in enumerate(members)}
+        keys = {k: _keyframes_of(placed[k].name, runs[k]) for k in members}
+        start = [keyframes_on_map(keys[k], placed[k].run.trajectory, placed[k].georef, crs) for k in members]
+        # each tie as its registration's map drew it (a relative pose: the same on every survey's plane)
+        links = [t for k in members if k in tied
+                 for t in ties(at[k], tied[k][0], [(at[m], keyframes_on_map(keys[m], placed[m].run.trajectory,
+                                                                            placed[m].georef, tied[k][1]))
+                                                   for m in tied[k][2] if m in at])]
+        if not links:
+            continue
+        solved = solve([keys[k].poses for k in members], start, links)
+        for k, poses in zip(members, solved):
+            own = keys[k].poses
+            g = fit_control_points(list(control_points_of(own, poses, crs)), runs[k].own_georef)
+            rigid = keyframes_on_map(keys[k], runs[k].trajectory, g, crs)
+            bent = float(np.max(np.hypot(*(rigid[:, :2] - poses[:, :2]).T))) > BEND_M
+            run = runs[k]
+            if bent:   # its layers, mapped along its own or its registration's bent path, carried the rest of the way
+                trajectory = trajectory_through(keys[k].stamp_ns, own, poses, crs, run.trajectory, g,
+                                                "bent with the campus's other surveys")
+                was = placed[k].run
+                run = replace(run, trajectory=trajectory, layers=bend_layers(was.layers, was.trajectory, trajectory))
+            by = placed[k].placed_by.replace(", bent onto it", "") + (", bent with the others" if bent else "")
+            out[k] = replace(placed[k], run=run, georef=g, placed_by=by, bent=bent)
+    return out
 
 
 def _overlap(placed: StoredRun, g: Georeference, run: StoredRun) -> float:

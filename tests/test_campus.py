@@ -360,8 +360,9 @@ def test_a_campus_spread_wide_is_turned_by_all_its_gps_and_a_small_one_only_shif
 
 
 def test_a_bent_drive_mapped_in_a_worker_as_here(tmp_path, monkeypatch):
-    """A drive bent onto the earlier is mapped again along its bent path: in a spawned worker beside
-    registration when there are two jobs, in this process with one. The same layers either way."""
+    """A drive bent onto the earlier is mapped again along its bent path: in a spawned worker when there
+    are two jobs, in this process with one. The same layers either way (solved together, the earlier
+    bends too once any bend counts)."""
     import navgis.campus as campus_module
     from navgis.formats.survey_mcap import write_survey
 
@@ -372,7 +373,7 @@ def test_a_bent_drive_mapped_in_a_worker_as_here(tmp_path, monkeypatch):
     own = build_campus(items, jobs=1).surveys[1]
     monkeypatch.setattr(campus_module, "BEND_M", 0.0)   # bend whatever the registration moves
     here, there = build_campus(items, jobs=1), build_campus(items, jobs=2)
-    assert not own.bent and [p.bent for p in here.surveys] == [p.bent for p in there.surveys] == [False, True]
+    assert not own.bent and [p.bent for p in here.surveys] == [p.bent for p in there.surveys] == [True, True]
     a, b = here.surveys[1].run, there.surveys[1].run
     assert not np.array_equal(a.trajectory.xyz_m, own.run.trajectory.xyz_m)
     assert not a.layers.navigable.equals(own.run.layers.navigable)   # mapped again along the bent path

@@ -49,6 +49,7 @@ class Registration:
     map_crs: str = ""
     pieces: tuple[int, int] = (0, 0)            # pieces anchored on the earlier map, of all
     bent_m: float = 0.0                         # the most a keyframe moved from the rigid placement
+    keyframes_target: np.ndarray | None = None  # where each anchored keyframe's piece landed (NaN: did not)
 
 
 def keyframe_scans(survey: Survey, trajectory: Trajectory) -> KeyframeScans:
@@ -91,6 +92,13 @@ def _keys(source: Survey | KeyframeScans, trajectory: Trajectory) -> KeyframeSca
     return keyframe_scans(source, trajectory)
 
 
+def keyframes_on_map(keys: KeyframeScans, trajectory: Trajectory, g: Georeference, crs: str) -> np.ndarray:
+    """A survey's keyframes where `trajectory` and placement `g` put them on a map in `crs` (x, y, heading),
+    as registration draws them."""
+    poses = keys.along(trajectory).poses
+    return np.column_stack([_to_map(poses[:, :2], g, crs), poses[:, 2] + math.radians(g.gamma_deg)])
+
+
 def _world(pts: list[np.ndarray], poses: np.ndarray) -> np.ndarray:
     out = []
     for q, (x, y, th) in zip(pts, poses):
@@ -114,8 +122,6 @@ def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
     """Where `other` lies on `ref`'s map; each is (the survey or its keyframes, its trajectory, its georeference).
     `also`: more surveys already placed, whose keyframes near `other` are drawn into the same map, so
     that a survey overlapping several is bent onto all of them, not onto one and away from the rest."""
-    from ..geometry.georef import to_wgs84
-
     ms = MatcherSettings(max_range_m=REGISTER_RANGE_M)
     (sa, ta, ga), (sb, tb, gb) = ref, other
     crs = ga.projected_crs
@@ -168,32 +174,49 @@ def register(ref: tuple[Survey | KeyframeScans, Trajectory, Georeference],
     scans = [q[m] for q, m in zip(pts_b, np.split(walls, split))]
     bent = refine(grid, scans, rigid, lambda rel, p: _landed(grid, rel, p))
     # control points: the later survey's keyframe positions, and where they belong on the earlier map
-    pick = np.linspace(0, len(poses_b) - 1, min(CONTROL_POINTS, len(poses_b))).astype(int)
-    lon, lat = to_wgs84(crs).transform(bent.poses[pick, 0], bent.poses[pick, 1])
-    cps = tuple(ControlPointConfig(name=f"registered {k + 1}", x_m=float(poses_b[i, 0]), y_m=float(poses_b[i, 1]),
-                                   lon_deg=float(lo_), lat_deg=float(la_))
-                for k, (i, lo_, la_) in enumerate(zip(pick, lon, lat)))
+    cps = control_points_of(poses_b, bent.poses, crs)
     return Registration((float(pose[0] - pivot[0]), float(pose[1] - pivot[1])), math.degrees(pose[2]), hit, overlap,
-                        len(fine), cps, stamps_b, poses_b, bent.poses, crs, (bent.anchored, bent.pieces), bent.moved_m)
+                        len(fine), cps, stamps_b, poses_b, bent.poses, crs, (bent.anchored, bent.pieces), bent.moved_m,
+                        bent.targets)
 
 
 def bent_trajectory(reg: Registration, trajectory: Trajectory, g: Georeference) -> Trajectory:
     """The later survey's trajectory as the piecewise registration puts it, in its local frame under
     placement `g` (its control points' fit): each pose moved as its neighbouring keyframes were."""
+    assert reg.keyframes_map is not None and reg.keyframes_local is not None and reg.keyframes_ns is not None
+    return trajectory_through(reg.keyframes_ns, reg.keyframes_local, reg.keyframes_map, reg.map_crs, trajectory, g,
+                              "bent onto another survey's map")
+
+
+def control_points_of(local: np.ndarray, mapped: np.ndarray, crs: str) -> tuple[ControlPointConfig, ...]:
+    """CONTROL_POINTS of a survey's keyframes spread along it: where its own trajectory has them (`local`)
+    and where they belong on a map in `crs` (`mapped`)."""
+    from ..geometry.georef import to_wgs84
+
+    pick = np.linspace(0, len(local) - 1, min(CONTROL_POINTS, len(local))).astype(int)
+    lon, lat = to_wgs84(crs).transform(mapped[pick, 0], mapped[pick, 1])
+    return tuple(ControlPointConfig(name=f"registered {k + 1}", x_m=float(local[i, 0]), y_m=float(local[i, 1]),
+                                    lon_deg=float(lo_), lat_deg=float(la_))
+                 for k, (i, lo_, la_) in enumerate(zip(pick, lon, lat)))
+
+
+def trajectory_through(stamps_ns: np.ndarray, local: np.ndarray, mapped: np.ndarray, crs: str, trajectory: Trajectory,
+                       g: Georeference, why: str) -> Trajectory:
+    """`trajectory` moved, in its local frame under placement `g`, so that its keyframes (taken at
+    `stamps_ns`, where it has them: `local`) go where `mapped` (poses in `crs`) puts them; each pose
+    between keyframes moved as its neighbours were."""
     from ..geometry.georef import lonlat_to_local, to_wgs84
 
-    assert reg.keyframes_map is not None and reg.keyframes_local is not None and reg.keyframes_ns is not None
-    lon, lat = to_wgs84(reg.map_crs).transform(reg.keyframes_map[:, 0], reg.keyframes_map[:, 1])
+    lon, lat = to_wgs84(crs).transform(mapped[:, 0], mapped[:, 1])
     xy = lonlat_to_local(np.column_stack([lon, lat]), g)
-    target = np.column_stack([xy, reg.keyframes_map[:, 2] - math.radians(g.gamma_deg)])
+    target = np.column_stack([xy, mapped[:, 2] - math.radians(g.gamma_deg)])
     # each keyframe's correction, as the rigid transform from its own pose to its target, then interpolated
-    own = reg.keyframes_local
-    dth = np.unwrap(target[:, 2] - own[:, 2])
+    dth = np.unwrap(target[:, 2] - local[:, 2])
     c, s = np.cos(dth), np.sin(dth)
-    tx = target[:, 0] - (c * own[:, 0] - s * own[:, 1])
-    ty = target[:, 1] - (s * own[:, 0] + c * own[:, 1])
+    tx = target[:, 0] - (c * local[:, 0] - s * local[:, 1])
+    ty = target[:, 1] - (s * local[:, 0] + c * local[:, 1])
     t = trajectory.stamp_ns.astype(np.float64)
-    k = reg.keyframes_ns.astype(np.float64)
+    k = stamps_ns.astype(np.float64)
     a, bx, by = np.interp(t, k, dth), np.interp(t, k, tx), np.interp(t, k, ty)
     x, y = trajectory.xyz_m[:, 0], trajectory.xyz_m[:, 1]
     xyz = trajectory.xyz_m.copy()
@@ -201,7 +224,7 @@ def bent_trajectory(reg: Registration, trajectory: Trajectory, g: Georeference) 
     xyz[:, 1] = np.sin(a) * x + np.cos(a) * y + by
     rpy = trajectory.rpy_rad.copy()
     rpy[:, 2] = rpy[:, 2] + a
-    return replace(trajectory, xyz_m=xyz, rpy_rad=rpy, source=f"{trajectory.source}; bent onto another survey's map")
+    return replace(trajectory, xyz_m=xyz, rpy_rad=rpy, source=f"{trajectory.source}; {why}")
 
 
 def _map_of(sensor_xy: tuple[float, float], pts: list[np.ndarray], poses: np.ndarray, g: Georeference | None,
