@@ -70,19 +70,19 @@ class LoopSettings:
     agree_deg: float = 1.0
     gps_worse_m: float = 0.02
     gps_worse_share: float = 0.02
-    # Off, with what it did: a narrow round's submap is cut 20 m about the old keyframe, and a campus
-    # walkway's facades stand 21 m either side, so four of the 18 drives of two simulated campuses
-    # closed no loop at all (ATE 0.29-0.87 m). With wide_whole_submaps the wide round's submaps hold
-    # every return of their keyframes (_reach_m), and with wide_min_eigen at 300 one wide match need
-    # not be as sure as a narrow one (another must agree and the GPS not object; eight tries in a row
-    # at a block's end agreed to 0.3 m and 0.6 degrees at 300-1100): the 18 drives' aligned ATE median /
-    # p90 / worst 0.168 / 0.506 / 0.870 -> 0.163 / 0.252 / 0.462 m, nothing else changed. But the campus
-    # built from them bent more: seed 1's placement 0.34 -> 0.61 m, recall 0.989 -> 0.862 (drives now
-    # good on their own made worse when bent onto a neighbour: r6 0.10 -> 0.23 m); seed 0 alike. Every
-    # submap whole (the narrow rounds' too): campus drives 0.145 / 0.211 / 0.282 m, 30 % slower, 30
-    # random patches 6.5 / 20.0 / 50.9 -> 6.9 / 21.8 / 50.9 cm.
-    wide_whole_submaps: bool = False
-    wide_min_eigen: float | None = None   # None: min_eigen, as the narrow rounds
+    # A narrow round's submap is cut 20 m about the old keyframe, and a campus walkway's facades stand
+    # 21 m either side, so four of the 18 drives of two simulated campuses closed no loop at all (ATE
+    # 0.29-0.87 m). The wide round's submaps hold every return of their keyframes (_reach_m), and at
+    # wide_min_eigen 300 one wide match need not be as sure as a narrow one (another must agree and the
+    # GPS not object; eight tries in a row at a block's end agreed to 0.3 m and 0.6 degrees at 300-1100):
+    # the 18 drives' aligned ATE median / p90 / worst 0.168 / 0.506 / 0.870 -> 0.163 / 0.252 / 0.462 m,
+    # no scene or log without a wide round changed. It was off while the campus bent each drive onto the
+    # ones before it (seed 1 recall 0.989 -> 0.862: a drive good alone bent onto a worse neighbour); solved
+    # as one graph (process/campus_graph.py) the campus is as good with it. Every submap whole (the narrow
+    # rounds' too): campus drives 0.145 / 0.211 / 0.282 m, 30 % slower, 30 random patches 6.5 / 20.0 /
+    # 50.9 -> 6.9 / 21.8 / 50.9 cm.
+    wide_whole_submaps: bool = True
+    wide_min_eigen: float | None = 300.0   # None: min_eigen, as the narrow rounds
 
 
 def path_length(poses: np.ndarray) -> np.ndarray:
