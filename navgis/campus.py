@@ -108,9 +108,12 @@ class Campus:
 
 
 def run_key(item: SurveyInput) -> str:
-    """A run's identity: the recording (path, size, modification time) or the survey's content, and the config."""
+    """A run's identity: the recording (path, size, modification time) or the survey's content, and the
+    config but its georeference settings (`placed_by_config` applies them to a stored run)."""
     h = hashlib.sha256(__version__.encode())
-    h.update(json.dumps(item.config.model_dump(mode="json"), sort_keys=True).encode())
+    cfg = item.config.model_dump(mode="json")
+    cfg.pop("georef")
+    h.update(json.dumps(cfg, sort_keys=True).encode())
     if item.survey is not None:
         h.update(pipeline.survey_hash(item.survey).encode())
     else:
@@ -131,7 +134,18 @@ def stored_run(survey: Survey, config: NavgisConfig) -> StoredRun:
     except InputError:
         keys = None     # nothing to register by: it is placed by its own GPS (_register says so)
     return StoredRun(r.survey_hash, r.trajectory, r.layers, r.georef, config.model_dump(mode="json"),
-                     t0, t1, fixes, r.warnings, keys)
+                     t0, t1, fixes, r.warnings, keys, survey.gps, tuple(float(v) for v in survey.rig.gps_antenna_m))
+
+
+def placed_by_config(run: StoredRun, config: NavgisConfig) -> StoredRun:
+    """A stored run under `config`'s georeference settings: its own placement fitted again to its stored
+    fixes (or set by hand) when they differ from those it ran with; nothing else of it depends on them."""
+    want = config.model_dump(mode="json")
+    if run.config.get("georef") == want["georef"]:
+        return run
+    g = pipeline.georeference_from(run.trajectory, run.gps, np.asarray(run.antenna_m), config)
+    fixes = int(np.count_nonzero(run.gps.quality >= config.georef.min_fix_quality))
+    return replace(run, own_georef=g, config=want, usable_fixes=fixes)
 
 
 def _process(path: Path, config: NavgisConfig) -> StoredRun:
@@ -159,11 +173,15 @@ def process_all(items: Sequence[SurveyInput], keys: Sequence[str], store: Campus
         if progress is not None:
             progress("surveys", done / len(items))
 
-    def named(k: int, job: Callable[[], StoredRun]) -> None:   # a survey's error names its recording
+    def named(k: int, job: Callable[[], StoredRun]) -> StoredRun:   # a survey's error names its recording
         try:
-            finish(k, job())
+            return job()
         except NavgisError as err:
-            raise type(err)(f"{items[k].path}: {err}") from None
+            raise type(err)(f"{items[k].path or items[k].name}: {err}") from None
+
+    for k, run in enumerate(out):
+        if run is not None:
+            out[k] = named(k, lambda k=k, run=run: placed_by_config(run, items[k].config))
 
     if jobs > 1 and len(on_disk) > 1:
         import multiprocessing as mp
@@ -171,13 +189,13 @@ def process_all(items: Sequence[SurveyInput], keys: Sequence[str], store: Campus
         with ProcessPoolExecutor(min(jobs, len(on_disk)), mp_context=mp.get_context("spawn")) as pool:
             futures = {k: pool.submit(_process, items[k].path, items[k].config) for k in on_disk}
             for k, fut in futures.items():
-                named(k, fut.result)
+                finish(k, named(k, fut.result))
     else:
         for k in on_disk:
-            named(k, lambda k=k: _process(items[k].path, items[k].config))
+            finish(k, named(k, lambda k=k: _process(items[k].path, items[k].config)))
     for k in todo:
         if items[k].survey is not None:
-            finish(k, stored_run(items[k].survey, items[k].config))
+            finish(k, named(k, lambda k=k: stored_run(items[k].survey, items[k].config)))
     return out, [items[k].name for k in todo]  # type: ignore[return-value]
 
 
@@ -191,13 +209,16 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     keys = [run_key(it) for it in items]
     runs, processed = process_all(items, keys, store, jobs, progress)
     state = None if (rebuild or store is None) else store.load_state()
+    aligned = {keys[k]: runs[k].config["georef"] for k in range(len(items))}
+    if state is not None and any(state.get("georef", {}).get(key, g) != g for key, g in aligned.items()):
+        state = None    # a survey placed by hand anew, or its GPS settings changed: the campus is placed again
     placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store, jobs)
     kept_frame = state is not None and state.get("tile_m") == tile_m
     frame = Georeference(**state["frame"]) if kept_frame else campus_frame(placed[0].georef)
     docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
     fused = assemble(docs, [p.name for p in placed])
     if store is not None:
-        store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift),
+        store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift), "georef": aligned,
                           "surveys": {p.key: {"name": p.name, "georef": asdict(p.georef), "placed_by": p.placed_by,
                                               "group": p.group, "bent": p.bent} for p in placed}})
     return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), tuple(processed), tuple(rebuilt))
@@ -228,11 +249,12 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
                 progress("register", n / len(order))
             it, run = items[k], runs[k]
             if not placed:
-                placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, "the reference", it.note)
+                by = "by hand (the reference)" if _by_hand(run) else "the reference"
+                placed[k] = PlacedSurvey(it.name, keys[k], run, run.own_georef, by, it.note)
                 continue
             georef, onto, bent, tie = _register(k, items, runs, placed, window_m, warnings)
             group = onto.group if onto is not None else max(p.group for p in placed.values()) + 1
-            by = f"registered onto {onto.name}" if onto is not None else "its own GPS"
+            by = f"registered onto {onto.name}" if onto is not None else "by hand" if _by_hand(run) else "its own GPS"
             if bent is not None:   # its layers follow (registration reads only its trajectory)
                 remap.submit(k, it, bent)
                 run = replace(run, trajectory=bent)
@@ -348,8 +370,9 @@ def _register(k: int, items: Sequence[SurveyInput], runs: Sequence[StoredRun], p
         if reg.bent_m <= BEND_M:
             return g, other, None, tie
         return g, other, bent_trajectory(reg, run.trajectory, g), tie
-    why = "; ".join(tried) if tried else "it overlaps no other survey where their GPS put them"
-    warnings.append(f"{items[k].name}: placed by its own GPS only, so where it overlaps others their obstacles may be "
+    why = "; ".join(tried) if tried else "it overlaps no other survey where it is placed"
+    how = "where it was placed by hand" if _by_hand(run) else "by its own GPS only"
+    warnings.append(f"{items[k].name}: placed {how}, so where it overlaps others their obstacles may be "
                     f"drawn twice and no changes are looked for ({why})")
     return run.own_georef, None, None, None
 
@@ -413,19 +436,24 @@ def _overlap(placed: StoredRun, g: Georeference, run: StoredRun) -> float:
 
 def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[float, float]]:
     """Each group of surveys registered together moved as one by the mean of what each one's GPS says of
-    where it is: independent receiver biases average out over many drives. Returns the first group's shift."""
+    where it is: independent receiver biases average out over many drives. A group with a survey the
+    user placed (and registration left there) stays where it is; one placed by hand and registered
+    onto the others is moved with them, its GPS heard as theirs. Returns the first group's shift."""
     out, first = list(placed), (0.0, 0.0)
     for group in sorted({p.group for p in placed}):
         joined = [k for k, p in enumerate(placed) if p.group == group]
         if len(joined) < 2 or any(_hand_placed(placed[k]) for k in joined):
             continue
-        turned = _gps_rigid(placed, joined)
+        gps = {k: g for k in joined if (g := _gps_placement(placed[k].run)) is not None}
+        if not gps:
+            continue
+        turned = _gps_rigid(placed, joined, gps)
         if turned is not None:
             for k in joined:
                 out[k] = turned[k]
             shift = (0.0, 0.0)
         else:
-            shift = _gps_mean(placed, joined)
+            shift = _gps_mean(placed, gps)
             for k in joined:
                 g = placed[k].georef
                 out[k] = replace(placed[k], georef=replace(g, offset_e_m=g.offset_e_m + shift[0],
@@ -436,35 +464,36 @@ def _campus_gps(placed: list[PlacedSurvey]) -> tuple[list[PlacedSurvey], tuple[f
     return out, first
 
 
-def _gps_mean(placed: list[PlacedSurvey], joined: list[int]) -> tuple[float, float]:
-    """The mean, weighted by usable fixes, of how far each survey's own GPS puts it from where it is placed."""
+def _gps_mean(placed: list[PlacedSurvey], gps: dict[int, Georeference]) -> tuple[float, float]:
+    """The mean, weighted by usable fixes, of how far each survey's own GPS (`gps`) puts it from where it is placed."""
     from .geometry.georef import local_to_projected
 
     d, w = [], []
-    for k in joined:
+    for k in gps:
         p = placed[k]
         xy = p.run.trajectory.xyz_m[:, :2]
-        d.append(np.mean(local_to_projected(xy, p.own_georef) - local_to_projected(xy, p.georef), axis=0))
+        d.append(np.mean(local_to_projected(xy, gps[k]) - local_to_projected(xy, p.georef), axis=0))
         w.append(max(1, p.run.usable_fixes))
     shift = np.average(np.asarray(d), axis=0, weights=np.asarray(w, float))
     return float(shift[0]), float(shift[1])
 
 
-def _gps_rigid(placed: list[PlacedSurvey], joined: list[int]) -> dict[int, PlacedSurvey] | None:
-    """The group turned and moved as one by the rigid motion that best puts every survey's path where
-    its own GPS puts it (weighted by usable fixes), or None when the group is too small to turn."""
+def _gps_rigid(placed: list[PlacedSurvey], joined: list[int], gps: dict[int, Georeference]
+               ) -> dict[int, PlacedSurvey] | None:
+    """The group turned and moved as one by the rigid motion that best puts each path where its own
+    GPS puts it (`gps`, weighted by usable fixes), or None when the group is too small to turn."""
     from .geometry.align import weighted_similarity
     from .geometry.georef import local_to_lonlat, lonlat_to_local
 
     plane = Georeference(placed[joined[0]].georef.origin_lat_deg, placed[joined[0]].georef.origin_lon_deg)
     at, to, w = [], [], []
-    for k in joined:
+    for k in gps:
         p = placed[k]
         xy = p.run.trajectory.xyz_m[::10, :2]
         if not len(xy):
             continue
         at.append(lonlat_to_local(local_to_lonlat(xy, p.georef), plane))
-        to.append(lonlat_to_local(local_to_lonlat(xy, p.own_georef), plane))
+        to.append(lonlat_to_local(local_to_lonlat(xy, gps[k]), plane))
         w.append(np.full(len(xy), max(1, p.run.usable_fixes) / len(xy)))
     if not at:
         return None
@@ -498,8 +527,30 @@ def _moved_mean(before: list[PlacedSurvey], after: list[PlacedSurvey], joined: l
 
 
 def _hand_placed(p: PlacedSurvey) -> bool:
-    """A survey placed by control points or by hand: its placement is the user's, not GPS's to average."""
-    g = p.run.config.get("georef", {})
+    """A survey the campus left where the user placed it (by hand or by control points): the reference,
+    or one registration did not take. Its placement is the user's, not GPS's to average."""
+    return p.placed_by.startswith("by hand")
+
+
+def _gps_placement(run: StoredRun) -> Georeference | None:
+    """Where a run's own GPS alone puts it: its own placement, unless that is the user's (then fitted to
+    its stored fixes with the hand's keys taken out; None when its fixes cannot place it)."""
+    if not _by_hand(run):
+        return run.own_georef
+    from .config import PLACEMENT_KEYS, GeorefConfig
+
+    config = NavgisConfig.model_validate(run.config)
+    plain = {k: getattr(GeorefConfig(), k) for k in PLACEMENT_KEYS}
+    config = config.model_copy(update={"georef": config.georef.model_copy(update=plain)})
+    try:
+        return pipeline.georeference_from(run.trajectory, run.gps, np.asarray(run.antenna_m), config)
+    except NavgisError:
+        return None
+
+
+def _by_hand(run: StoredRun) -> bool:
+    """A run whose own placement is the user's (by hand or by control points), not its GPS's."""
+    g = run.config.get("georef", {})
     return bool(g.get("control_points")) or g.get("method") == "manual"
 
 

@@ -205,6 +205,13 @@ class GeorefConfig(_Section):
                              "trusted) or 'similarity' (also a scale, e.g. to match an orthophoto's).")
 
 
+# The georeference keys that say where a survey is by the user's hand (a manual origin, gamma and offsets,
+# control points) rather than by its GPS: what the campus's hand alignment sets, and what it takes away
+# to ask a survey's GPS alone where it is
+PLACEMENT_KEYS = ("method", "origin_lat_deg", "origin_lon_deg", "gamma_deg", "offset_e_m", "offset_n_m",
+                  "control_points")
+
+
 class ExportConfig(_Section):
     name: str = Field("navgis survey", description="Document name written into KML and GeoPackage metadata.")
     decimals: int = Field(7, ge=5, le=12, description="Decimal places of exported longitudes/latitudes (7 = about 1 cm).")

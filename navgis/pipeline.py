@@ -16,7 +16,7 @@ from .errors import InputError, NavgisError
 from .export.features import LayerSet, build_layer_set
 from .geometry.georef import baseline_georeference
 from .geometry.polygons import build_layers
-from .model import Georeference, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
+from .model import Georeference, GpsFixes, MapLayers, PointCloud, Survey, TerrainLabels, Trajectory
 from .process.accumulate import accumulate
 from .process.dead_reckoning import dead_reckon, from_pose_odometry
 from .process.odometry_clock import fit_clock, shifted
@@ -201,17 +201,24 @@ def without_transients(cloud: PointCloud, labels: TerrainLabels, survey: Survey,
 
 def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, warn: Warn = _ignore) -> Georeference:
     """The method's georeference, then control points (when given), then the manual offsets on top."""
+    return georeference_from(trajectory, survey.gps, np.asarray(survey.rig.gps_antenna_m), config, warn)
+
+
+def georeference_from(trajectory: Trajectory, gps: GpsFixes, antenna_m: np.ndarray, config: NavgisConfig,
+                      warn: Warn = _ignore) -> Georeference:
+    """`georeference` from what it reads of a survey: its fixes and where the antenna sits on the car (a
+    campus places a stored run again this way when only its georeference settings changed)."""
     g = config.georef
     if not g.control_points:
-        return _method_georeference(trajectory, survey, config, warn)
+        return _method_georeference(trajectory, gps, antenna_m, config, warn)
     from dataclasses import replace
 
     from .geometry.control_points import fit_control_points
 
     prior = None
-    if len(g.control_points) == 1 or len(survey.gps) or g.method == "manual":
+    if len(g.control_points) == 1 or len(gps) or g.method == "manual":
         try:
-            prior = _method_georeference(trajectory, survey, config, warn)
+            prior = _method_georeference(trajectory, gps, antenna_m, config, warn)
         except InputError as err:
             if len(g.control_points) == 1 or g.method == "manual":
                 raise
@@ -229,30 +236,31 @@ def georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, w
     return replace(fitted, offset_e_m=fitted.offset_e_m + g.offset_e_m, offset_n_m=fitted.offset_n_m + g.offset_n_m)
 
 
-def _method_georeference(trajectory: Trajectory, survey: Survey, config: NavgisConfig, warn: Warn) -> Georeference:
+def _method_georeference(trajectory: Trajectory, gps: GpsFixes, antenna_m: np.ndarray, config: NavgisConfig,
+                         warn: Warn) -> Georeference:
     g = config.georef
-    if g.method == "manual" or (len(survey.gps) == 0 and g.origin_lat_deg is not None):
+    if g.method == "manual" or (len(gps) == 0 and g.origin_lat_deg is not None):
         if g.origin_lat_deg is None or g.origin_lon_deg is None:
             raise InputError("georef.method=manual needs georef.origin_lat_deg and georef.origin_lon_deg "
                              "(where the first pose is), and optionally georef.gamma_deg")
         return Georeference(g.origin_lat_deg, g.origin_lon_deg, g.gamma_deg or 0.0, g.offset_e_m, g.offset_n_m, 1.0,
                             "manual: configured origin and gamma")
-    if len(survey.gps) == 0:
+    if len(gps) == 0:
         raise InputError("the survey has no GPS fix, so it cannot be placed on the Earth automatically; give the "
                          "first pose's position by hand: --set georef.method=manual --set georef.origin_lat_deg=LAT "
                          "--set georef.origin_lon_deg=LON [--gamma DEG]")
     from .geometry.align import align_to_gps, usable_fixes
 
-    if g.method == "auto" and len(survey.gps) and len(usable_fixes(trajectory, survey.gps, g.min_fix_quality)) < 3:
-        n = len(usable_fixes(trajectory, survey.gps, g.min_fix_quality))
+    if g.method == "auto" and len(gps) and len(usable_fixes(trajectory, gps, g.min_fix_quality)) < 3:
+        n = len(usable_fixes(trajectory, gps, g.min_fix_quality))
         warn(f"georeference: only {n} usable GPS fix(es) during the drive, and the automatic fit needs 3; "
              "placed by the first fix instead (metres off: add control points, or georef.gamma_deg)")
-        return baseline_georeference(trajectory, survey.gps, g)
+        return baseline_georeference(trajectory, gps, g)
     if g.method == "first-fix":
-        return baseline_georeference(trajectory, survey.gps, g)
+        return baseline_georeference(trajectory, gps, g)
     from dataclasses import replace
 
-    fit = align_to_gps(trajectory, survey.gps, survey.rig.gps_antenna_m, g.min_fix_quality, g.gps_latency_s,
+    fit = align_to_gps(trajectory, gps, antenna_m, g.min_fix_quality, g.gps_latency_s,
                        bias_sigma_m=g.gps_bias_sigma_m, bias_tau_s=g.gps_bias_tau_s, gamma_deg=g.gamma_deg).georef
     return replace(fit, offset_e_m=fit.offset_e_m + g.offset_e_m, offset_n_m=fit.offset_n_m + g.offset_n_m)
 

@@ -8,6 +8,7 @@ from click.testing import CliRunner
 pytest.importorskip("PySide6")
 
 from navgis.cli.main import cli  # noqa: E402
+from gui_helpers import mouse_drag  # noqa: E402
 from navgis.gui.app import MainWindow  # noqa: E402
 
 
@@ -281,31 +282,6 @@ def test_control_points_by_clicking_place_the_map_and_export_like_the_cli(window
     assert (tmp_path / "gui.kml").read_bytes() == (tmp_path / "cli.kml").read_bytes()
 
 
-def _drag(qtbot, view, item, to_xy):
-    """A real mouse drag (press, moves, release) on the plot's viewport, from `item` to scene point `to_xy`."""
-    from PySide6.QtCore import QPoint, QPointF, Qt
-    from PySide6.QtTest import QTest
-
-    vb = view.plot.getPlotItem().getViewBox()
-    gv = view.plot
-    qtbot.wait(50)  # let the scene take the handles' new places
-
-    def widget_point(xy):
-        scene_pt = vb.mapViewToScene(QPointF(*xy))
-        return gv.mapFromScene(scene_pt)
-
-    start = widget_point(tuple(item.pos()))
-    end = widget_point(to_xy)
-    vp = gv.viewport()
-    QTest.mousePress(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, start)
-    for k in range(1, 11):
-        p = QPoint(start.x() + (end.x() - start.x()) * k // 10, start.y() + (end.y() - start.y()) * k // 10)
-        QTest.mouseMove(vp, p)
-        qtbot.wait(5)
-    QTest.mouseRelease(vp, Qt.MouseButton.LeftButton, Qt.KeyboardModifier.NoModifier, end)
-    qtbot.wait(20)
-
-
 def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, shown_processed):
     from navgis.geometry.georef import local_to_projected
 
@@ -314,7 +290,7 @@ def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, shown_
     start = w.result.georef
     move = view.handles["move"]
     c0 = np.array(move.pos())
-    _drag(qtbot, view, move, (c0[0] + 6.0, c0[1] - 4.0))
+    mouse_drag(qtbot, view, move, (c0[0] + 6.0, c0[1] - 4.0))
     g = w.result.georef
     moved = np.array([g.offset_e_m - start.offset_e_m, g.offset_n_m - start.offset_n_m])
     assert np.hypot(*(moved - [6.0, -4.0])) < 0.5  # within a few screen pixels of where the mouse let go
@@ -325,7 +301,7 @@ def test_dragging_the_handles_moves_and_turns_the_survey_with_undo(qtbot, shown_
     r = np.array(rot.pos()) - c
     turn = np.deg2rad(20.0)
     target = c + [np.cos(turn) * r[0] - np.sin(turn) * r[1], np.sin(turn) * r[0] + np.cos(turn) * r[1]]
-    _drag(qtbot, view, rot, tuple(target))
+    mouse_drag(qtbot, view, rot, tuple(target))
     g2 = w.result.georef
     assert g2.gamma_deg - g.gamma_deg == pytest.approx(20.0, abs=1.5)
     centre_local = np.array([view._local_anchor()[0]])
@@ -359,7 +335,7 @@ def test_typed_gamma_turns_about_the_cross_and_a_small_drag_turns_a_little(qtbot
     r = np.array(rot.pos()) - c
     px = abs(vb.viewPixelSize()[0])
     normal = np.array([-r[1], r[0]]) / np.hypot(*r)
-    _drag(qtbot, view, rot, tuple(np.array(rot.pos()) + normal * 3 * px))
+    mouse_drag(qtbot, view, rot, tuple(np.array(rot.pos()) + normal * 3 * px))
     turned = w.result.georef.gamma_deg - g1.gamma_deg
     expect = np.rad2deg(3 * px / np.hypot(*r))
     assert 0.3 * expect < turned < 2.0 * expect and expect < 1.0   # a fraction of a degree per pixel

@@ -8,6 +8,7 @@ import pytest
 from click.testing import CliRunner
 from PySide6.QtCore import Qt
 
+from gui_helpers import mouse_drag
 from navgis.cli.main import cli
 
 
@@ -28,7 +29,12 @@ def drives(tmp_path_factory):
 
 
 def _built(qtbot, w, before=None):  # noqa: ANN001, ANN202
-    qtbot.waitUntil(lambda: w.campus is not None and w.campus is not before and w._run is None, timeout=180_000)
+    from pytestqt.exceptions import TimeoutError as QtTimeout
+
+    try:
+        qtbot.waitUntil(lambda: w.campus is not None and w.campus is not before and w._run is None, timeout=180_000)
+    except QtTimeout:
+        raise AssertionError(f"no campus built; the window says: {w.status.text()}") from None
     return w.campus
 
 
@@ -77,3 +83,65 @@ def test_a_broken_campus_project_is_said_and_the_window_stays(qtbot, tmp_path):
     qtbot.addWidget(w)
     assert not w.open_project(p)
     assert "gone.mcap is not there" in w.status.text() and w.campus is None
+
+
+def _on(campus, name):  # noqa: ANN001, ANN202
+    """A survey's path (east, north) on the first campus's map frame."""
+    from navgis.geometry.georef import local_to_lonlat, local_to_projected, lonlat_to_local
+
+    p = next(p for p in campus.surveys if p.name == name)
+    return lambda frame: local_to_projected(lonlat_to_local(local_to_lonlat(p.run.trajectory.xyz_m[:, :2], p.georef),
+                                                            frame), frame)
+
+
+def test_a_survey_aligned_by_hand_in_the_app_lands_where_it_was_dragged(qtbot, drives, tmp_path):
+    import numpy as np
+
+    from navgis.gui.app import MainWindow
+    from navgis.project import load_campus_project
+
+    d, _ = drives
+    project = tmp_path / "hand.toml"
+    r = CliRunner().invoke(cli, ["export", str(d / "mon.mcap"), str(d / "thu.mcap"), "-o", str(tmp_path / "hand.gpkg"),
+                                 "--save-project", str(project), "-q"])
+    assert r.exit_code == 0, r.output
+    w = MainWindow()
+    qtbot.addWidget(w)
+    assert w.open_project(project)
+    first = _built(qtbot, w)
+    frame, panel, view = first.georef, w.campus_panel, w.map_view
+    assert not panel.align_button.isEnabled()          # nothing selected
+
+    def drag(name, by):  # noqa: ANN001, ANN202 - survey name, (east, north) m: a real mouse drag, then placed
+        panel.select(name)
+        panel.align_button.click()
+        assert panel.aligning == name and view.handles["move"].isVisible()
+        path = view.items[f"survey:{name}"]
+        before = path.mapToScene(path.boundingRect().center()).toTuple()
+        c = np.array(view.handles["move"].pos())
+        mouse_drag(qtbot, view, view.handles["move"], (c[0] + by[0], c[1] + by[1]))
+        assert path.mapToScene(path.boundingRect().center()).toTuple() != before   # the preview moved its path
+        panel.align_button.click()
+
+    def moved(a, b, name):  # noqa: ANN001, ANN202
+        return np.mean(_on(a, name)(frame) - _on(b, name)(frame), axis=0)
+
+    # thu dragged 3 m off mon: registration puts it back onto mon, and its GPS still counts in the campus's
+    drag("thu", (3.0, 2.0))
+    second = _built(qtbot, w, first)
+    assert second.processed == ()                      # only its placement changed: nothing processed again
+    assert load_campus_project(project).surveys[1].config.georef.method == "manual"
+    assert "registered onto mon" in panel.table.item(1, 4).text()
+    assert np.hypot(*moved(second, first, "thu")) < 0.1 and np.hypot(*moved(second, first, "mon")) < 0.05
+    # its hand placement cleared: where the campus placed it, to the millimetre
+    panel.select("thu")
+    panel.unalign_button.click()
+    third = _built(qtbot, w, second)
+    assert load_campus_project(project).surveys[1].config.georef.method == "auto"
+    assert all(np.abs(_on(third, n)(frame) - _on(first, n)(frame)).max() < 1e-3 for n in ("mon", "thu"))
+    # mon, the reference, dragged 6 m east and 4 m south against the basemap: the campus follows it
+    drag("mon", (6.0, -4.0))
+    fourth = _built(qtbot, w, third)
+    assert fourth.processed == () and "by hand" in panel.table.item(0, 4).text()
+    assert np.hypot(*(moved(fourth, first, "mon") - [6.0, -4.0])) < 0.5   # within a few pixels of the mouse
+    assert np.hypot(*(moved(fourth, first, "thu") - moved(fourth, first, "mon"))) < 0.1   # registered onto it

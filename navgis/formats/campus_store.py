@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import io
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +21,13 @@ from shapely.geometry import MultiPolygon
 
 from ..errors import FormatError
 from ..export.atomic import atomic_path, atomic_write_text
-from ..model import Georeference, MapLayers, Obstacle, Trajectory
+from ..model import Georeference, GpsFixes, MapLayers, Obstacle, Trajectory
 from ..model.keyframes import KeyframeScans
 
-STORE_FORMAT = "navgis-campus-store/3"   # 3: runs keep their keyframe scans
+STORE_FORMAT = "navgis-campus-store/4"   # 3: runs keep their keyframe scans; 4: and their GPS fixes
+
+
+GPS_FIELDS = ("stamp_ns", "lat_deg", "lon_deg", "alt_m", "quality", "hdop", "satellites")
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +44,10 @@ class StoredRun:
     usable_fixes: int
     warnings: tuple[str, ...] = ()
     keyframes: KeyframeScans | None = None   # its horizontal-laser keyframes, to register it by (None: no laser)
+    # its fixes and the antenna's place on the car: enough to place it again when only its georeference
+    # settings change (a survey aligned by hand in the app is not processed again)
+    gps: GpsFixes = field(default_factory=GpsFixes.empty)
+    antenna_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def _wkb(geom: shapely.Geometry) -> str:
@@ -92,13 +99,14 @@ class CampusStore:
                 keys = None if "kf_points_xy" not in z else KeyframeScans(
                     z["kf_points_xy"], z["kf_offsets"], z["kf_stamp_ns"], z["kf_poses"], z["kf_walls"],
                     tuple(doc["keyframes"]["sensor_xy"]), doc["keyframes"]["source"])
+                gps = GpsFixes(*(z[f"gps_{f}"] for f in GPS_FIELDS)) if "gps_stamp_ns" in z else GpsFixes.empty()
         except (OSError, ValueError, KeyError) as err:
             raise FormatError(f"{meta}: a damaged campus cache entry ({err}); delete {self.root} to rebuild it") from None
         if doc.get("format") != STORE_FORMAT:
             return None     # written by another navgis: processed again
         return StoredRun(doc["survey_hash"], tr, layers_from(doc["layers"]), Georeference(**doc["own_georef"]),
                          doc["config"], int(doc["start_ns"]), int(doc["end_ns"]), int(doc["usable_fixes"]),
-                         tuple(doc["warnings"]), keys)
+                         tuple(doc["warnings"]), keys, gps, tuple(doc.get("antenna_m", (0.0, 0.0, 0.0))))
 
     def save_run(self, key: str, run: StoredRun) -> None:
         d = self._dir("runs")
@@ -107,12 +115,13 @@ class CampusStore:
         k = run.keyframes
         keys = {} if k is None else {"kf_points_xy": k.points_xy, "kf_offsets": k.offsets, "kf_stamp_ns": k.stamp_ns,
                                      "kf_poses": k.poses, "kf_walls": k.walls}
-        np.savez(buf, stamp_ns=t.stamp_ns, xyz_m=t.xyz_m, rpy_rad=t.rpy_rad, quality=t.quality, **keys)
+        fixes = {f"gps_{f}": getattr(run.gps, f) for f in GPS_FIELDS}
+        np.savez(buf, stamp_ns=t.stamp_ns, xyz_m=t.xyz_m, rpy_rad=t.rpy_rad, quality=t.quality, **keys, **fixes)
         with atomic_path(d / f"{key}.npz", overwrite=True) as tmp:
             tmp.write_bytes(buf.getvalue())
         doc = {"format": STORE_FORMAT, "survey_hash": run.survey_hash, "source": t.source, "layers": layers_doc(run.layers),
                "own_georef": asdict(run.own_georef), "config": run.config, "start_ns": run.start_ns, "end_ns": run.end_ns,
-               "usable_fixes": run.usable_fixes, "warnings": list(run.warnings),
+               "usable_fixes": run.usable_fixes, "warnings": list(run.warnings), "antenna_m": list(run.antenna_m),
                "keyframes": None if k is None else {"sensor_xy": list(k.sensor_xy), "source": k.source}}
         atomic_write_text(d / f"{key}.json", json.dumps(doc, sort_keys=True), overwrite=True)
 

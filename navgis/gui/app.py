@@ -132,7 +132,7 @@ class MainWindow(QMainWindow):
         self.alignment = AlignmentPanel()
         self.alignment.changed.connect(self._on_alignment)
         self.alignment.auto_requested.connect(self.auto_align)
-        self.map_view.handles_dragged.connect(self.alignment.propose)  # a drag is one undoable edit
+        self.map_view.handles_dragged.connect(self._on_handles)  # a drag is one undoable edit
         align_dock = QDockWidget("Alignment", self)
         align_dock.setWidget(self.alignment)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, align_dock)
@@ -164,6 +164,9 @@ class MainWindow(QMainWindow):
         self.campus_panel.visibility_changed.connect(lambda name, on: self.map_view.set_visible(f"survey:{name}", on))
         self.campus_panel.add_requested.connect(self.add_campus_survey)
         self.campus_panel.rebuild_requested.connect(lambda: self.build_campus(rebuild=True))
+        self.campus_panel.align_toggled.connect(self.align_campus_survey)
+        self.campus_panel.unalign_requested.connect(lambda name: self.place_campus_survey(name, None))
+        self._campus_drag = None     # while a campus survey is aligned by hand: where the drag put the campus
         campus_dock = QDockWidget("Campus", self)
         campus_dock.setWidget(self.campus_panel)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, campus_dock)
@@ -249,6 +252,7 @@ class MainWindow(QMainWindow):
         self.survey_path = path
         self.survey = self.result = None
         self.campus = self.campus_path = None     # one survey now, not a campus
+        self.campus_panel.end_align()
         self._set_calibration_current()
         self.add_recent(path)
         self.status.setText(f"survey: {path}")
@@ -301,6 +305,7 @@ class MainWindow(QMainWindow):
         """Build the open campus as `navgis export --project` does; `rebuild` places every survey again."""
         if self.campus_path is None or self._run is not None:
             return
+        self.campus_panel.end_align()
         self._run = PipelineRun(self.campus_path, None, campus=True, rebuild=rebuild)
         self.stages_seen = []
         self.process_button.setEnabled(False)
@@ -322,11 +327,70 @@ class MainWindow(QMainWindow):
         self.status.setText(f"added {survey.name} to {self.campus_path.name}")
         self.build_campus()
 
+    def _on_handles(self, g) -> None:  # noqa: ANN001 - a Georeference
+        if self.campus_panel.aligning:
+            # applied when the drag ends; drawn now, so that the next drag starts from here
+            self._campus_drag = g
+            self.map_view.set_georef(g)
+        else:
+            self.alignment.propose(g)
+
+    def align_campus_survey(self, name: str, on: bool) -> None:
+        """On: the handles drag survey `name`'s path alone over the others and the basemap. Off: where it
+        was dragged becomes its hand placement in the project, and the campus is built again (its runs
+        from the store: only the placement changes)."""
+        if self.campus is None:
+            return
+        if on:
+            from ..geometry.georef import projected_to_local
+
+            en = np.asarray(self._campus_paths["paths"].get(name, []), dtype=np.float64).reshape(-1, 2)
+            xy = projected_to_local(en, self.campus.georef) if len(en) else en
+            self._campus_drag = None
+            if len(xy) < 2 or not self.map_view.drag_only(f"survey:{name}", (*xy.min(axis=0), *xy.max(axis=0))):
+                self.show_error(f"{name}: no path drawn to drag")
+                self.campus_panel.end_align()
+                return
+            self.map_view.set_visible(f"survey:{name}", True)
+            self.status.setText(f"aligning {name} by hand: drag the cross to move it, the circle to turn it; "
+                                "press Align by hand again to place it there")
+            return
+        dragged, self._campus_drag = self._campus_drag, None
+        if dragged is None:      # nothing moved: the map as it was
+            self._on_campus(self.campus, self._campus_paths)
+            return
+        from ..campus_align import dragged_placement
+
+        p = next(p for p in self.campus.surveys if p.name == name)
+        try:
+            g = dragged_placement(p.run.trajectory.xyz_m[::10, :2], p.georef, self.campus.georef, dragged)
+        except NavgisError as err:
+            self.show_error(str(err))
+            self._on_campus(self.campus, self._campus_paths)
+            return
+        self.place_campus_survey(name, g)
+
+    def place_campus_survey(self, name: str, g) -> None:  # noqa: ANN001 - a Georeference, or None
+        """Survey `name` placed at `g` by hand in the project (None: as the campus places it), then rebuilt."""
+        if self.campus_path is None or not name:
+            return
+        from ..campus_align import set_hand_placement
+
+        try:
+            set_hand_placement(self.campus_path, name, g)
+        except NavgisError as err:
+            self.show_error(str(err))
+            return
+        self.status.setText(f"{name}: placed by hand (γ {g.gamma_deg:.2f}°)" if g is not None else
+                            f"{name}: placed by registration and GPS again")
+        self.build_campus()
+
     def _on_campus(self, campus, paths: dict) -> None:  # noqa: ANN001 - a navgis.campus.Campus; worker.campus_paths
         from ..campus import colour
         from ..model import GpsFixes, Trajectory
 
-        self.campus = campus
+        self.campus, self._campus_paths = campus, paths
+        self.campus_panel.end_align()
         none = Trajectory(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), "none")
         self.map_view.show_result(campus.fused.layers, none, GpsFixes.empty(), campus.georef)
         for handle in self.map_view.handles.values():   # the campus is placed by its surveys, not dragged as one

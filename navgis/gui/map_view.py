@@ -503,6 +503,24 @@ class MapView(QWidget):
                                      np.column_stack([fix_en[:, 1], pred[:, 1]]).ravel())
         self.gps_residuals_m = np.hypot(*(pred - fix_en).T)
 
+    def drag_only(self, name: str, extent: tuple[float, float, float, float]) -> bool:
+        """The handles move and turn only what is drawn under `name` (in map coordinates, as the map's
+        georeference places it): a campus's survey aligned by hand. `extent`: its bounds in the map's
+        local frame, where the handles sit. False when nothing is drawn there."""
+        item = self.items.get(name)
+        if item is None or self.georef is None:
+            return False
+        g = self.georef
+        c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
+        placed = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)
+        self._base[item] = placed.inverted()[0]     # drawn where it is: its own placement undone, the map's applied
+        self._survey_items = [item]
+        self._extent = extent
+        self.set_georef(g)
+        for h in self.handles.values():
+            h.setVisible(True)
+        return True
+
     # -- drag handles: a cross moves the survey, a circle turns it about the cross -----------------
     def _local_anchor(self) -> tuple[np.ndarray, float]:
         """The cross (the survey's middle) and the circle's distance from it: far (40 % of the survey's

@@ -234,7 +234,11 @@ class PipelineRun:
             target, args = _calibrate, (Path(survey_path), config, q, self._cancel)
         else:
             target, args = _work, (Path(survey_path), config, q, self._cancel, previous, self.from_stage)
-        self._proc = _CTX.Process(target=target, args=args, name="navgis-pipeline", daemon=True)
+        # A campus build runs its surveys and its bent maps in worker processes of its own, which a
+        # daemonic process may not have ("daemonic processes are not allowed to have children": every
+        # campus with two new recordings, or a drive bent onto another, failed in the app); the window
+        # joins it, or ends it, as it closes (closeEvent)
+        self._proc = _CTX.Process(target=target, args=args, name="navgis-pipeline", daemon=not campus)
         self.messages = _Messages(q, self._proc)
 
     def start(self) -> None:
