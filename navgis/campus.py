@@ -27,7 +27,8 @@ import numpy as np
 import shapely
 
 from . import __version__, pipeline
-from .config import NavgisConfig
+from .campus_control import campus_points, rigid_motion
+from .config import ControlPointConfig, NavgisConfig
 from .errors import InputError, NavgisError
 from .formats.campus_store import CampusStore, StoredRun
 from .geometry.campus_tiles import TileInput, assemble, campus_frame, fuse_tile, inputs_hash, survey_tiles
@@ -103,6 +104,8 @@ class Campus:
     tiles: tuple[dict, ...]             # the fused tiles, as stored
     gps_shift_m: tuple[float, float]    # what the GPS of the reference's group moved each survey of it (east, north)
     warnings: tuple[str, ...] = ()
+    control_points: tuple[ControlPointConfig, ...] = ()    # the campus's, each on its survey
+    control_residuals_m: tuple[float, ...] = ()            # how far from where it belongs the map puts each
     processed: tuple[str, ...] = ()     # surveys run through the pipeline this time (the rest came from the store)
     rebuilt: tuple[str, ...] = ()       # tiles fused this time
 
@@ -206,27 +209,34 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     names = [it.name for it in items]
     if len(set(names)) != len(names):
         raise InputError(f"two surveys are both named {next(n for n in names if names.count(n) > 1)!r}: give each its own name")
+    configs, points = campus_points([it.config for it in items], names)
+    items = [replace(it, config=c) for it, c in zip(items, configs)]
     keys = [run_key(it) for it in items]
     runs, processed = process_all(items, keys, store, jobs, progress)
     state = None if (rebuild or store is None) else store.load_state()
     aligned = {keys[k]: runs[k].config["georef"] for k in range(len(items))}
     if state is not None and any(state.get("georef", {}).get(key, g) != g for key, g in aligned.items()):
         state = None    # a survey placed by hand anew, or its GPS settings changed: the campus is placed again
-    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store, jobs)
+    pinned = [p.model_dump(mode="json") for p in points]
+    if state is not None and state.get("control_points", []) != pinned:
+        state = None    # the campus's control points changed
+    placed, shift, warnings = _place(items, keys, runs, state, window_m, progress, store, jobs, points)
     kept_frame = state is not None and state.get("tile_m") == tile_m
     frame = Georeference(**state["frame"]) if kept_frame else campus_frame(placed[0].georef)
     docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
     fused = assemble(docs, [p.name for p in placed])
     if store is not None:
         store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift), "georef": aligned,
+                          "control_points": pinned,
                           "surveys": {p.key: {"name": p.name, "georef": asdict(p.georef), "placed_by": p.placed_by,
                                               "group": p.group, "bent": p.bent} for p in placed}})
-    return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), tuple(processed), tuple(rebuilt))
+    return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), points,
+                  _residuals(placed, points), tuple(processed), tuple(rebuilt))
 
 
 def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[StoredRun], state: dict | None,
-           window_m: float, progress: Progress | None, store: CampusStore | None, jobs: int = 1
-           ) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
+           window_m: float, progress: Progress | None, store: CampusStore | None, jobs: int = 1,
+           points: Sequence[ControlPointConfig] = ()) -> tuple[list[PlacedSurvey], tuple[float, float], list[str]]:
     """Oldest first. Surveys the store has placed stay where they are (so the tiles they alone touch stay
     as they were); the others are registered onto the placed surveys they overlap."""
     order = sorted(range(len(items)), key=lambda k: (runs[k].start_ns, k))
@@ -273,6 +283,7 @@ def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[Sto
     out = [placed[k] for k in order]
     if fresh:
         out, shift = _campus_gps(out)
+        out = _pinned(out, points)
     else:
         shift = tuple((state or {}).get("gps_shift_m", (0.0, 0.0)))
     return out, (float(shift[0]), float(shift[1])), warnings
@@ -502,18 +513,56 @@ def _gps_rigid(placed: list[PlacedSurvey], joined: list[int], gps: dict[int, Geo
             < TURN_MIN_SPREAD_M:
         return None
     r, t, _ = weighted_similarity(a, b, weights)
-    turn = float(np.arctan2(r[1, 0], r[0, 0]))
-    out = {}
-    for k in joined:
-        p, g = placed[k], placed[k].georef
-        centre = p.run.trajectory.xyz_m[:, :2].mean(axis=0, keepdims=True)
-        now = lonlat_to_local(local_to_lonlat(centre, g), plane)[0]
-        want = r @ now + t
-        g1 = replace(g, gamma_deg=g.gamma_deg + float(np.rad2deg(turn)), method=f"{g.method}; GPS of {len(joined)} surveys")
-        got = lonlat_to_local(local_to_lonlat(centre, g1), plane)[0]
-        out[k] = replace(p, georef=replace(g1, offset_e_m=g1.offset_e_m + float(want[0] - got[0]),
-                                           offset_n_m=g1.offset_n_m + float(want[1] - got[1])))
+    return {k: _moved(placed[k], r, t, plane, f"GPS of {len(joined)} surveys") for k in joined}
+
+
+def _moved(p: PlacedSurvey, r: np.ndarray, t: np.ndarray, plane: Georeference, why: str) -> PlacedSurvey:
+    """A survey moved by the rigid motion (R, t) of `plane`'s local frame: turned by R's angle, and
+    shifted so that its path's centre goes where the motion takes it."""
+    from .geometry.georef import local_to_lonlat, lonlat_to_local
+
+    g = p.georef
+    centre = p.run.trajectory.xyz_m[:, :2].mean(axis=0, keepdims=True)
+    now = lonlat_to_local(local_to_lonlat(centre, g), plane)[0]
+    want = r @ now + t
+    g1 = replace(g, gamma_deg=g.gamma_deg + float(np.degrees(np.arctan2(r[1, 0], r[0, 0]))), method=f"{g.method}; {why}")
+    got = lonlat_to_local(local_to_lonlat(centre, g1), plane)[0]
+    return replace(p, georef=replace(g1, offset_e_m=g1.offset_e_m + float(want[0] - got[0]),
+                                     offset_n_m=g1.offset_n_m + float(want[1] - got[1])))
+
+
+def _on_map(placed: list[PlacedSurvey], points: Sequence[ControlPointConfig], plane: Georeference
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Where the campus draws each control point, and where it belongs, on `plane`'s local frame."""
+    from .geometry.georef import local_to_lonlat, lonlat_to_local
+
+    by_name = {p.name: p for p in placed}
+    at = [lonlat_to_local(local_to_lonlat(np.array([[c.x_m, c.y_m]]), by_name[c.survey].georef), plane)[0]
+          for c in points]
+    to = lonlat_to_local(np.array([[c.lon_deg, c.lat_deg] for c in points]), plane)
+    return np.asarray(at).reshape(-1, 2), to
+
+
+def _pinned(placed: list[PlacedSurvey], points: Sequence[ControlPointConfig]) -> list[PlacedSurvey]:
+    """Each group with control points moved as one to put them where they belong (campus_control.py)."""
+    out = list(placed)
+    for group in sorted({p.group for p in placed}):
+        joined = [k for k, p in enumerate(placed) if p.group == group]
+        mine = [c for c in points if any(placed[k].name == c.survey for k in joined)]
+        if not mine:
+            continue
+        plane = Georeference(placed[joined[0]].georef.origin_lat_deg, placed[joined[0]].georef.origin_lon_deg)
+        r, t = rigid_motion(*_on_map(placed, mine, plane))
+        for k in joined:
+            out[k] = _moved(placed[k], r, t, plane, f"{len(mine)} control point{'s' if len(mine) > 1 else ''}")
     return out
+
+
+def _residuals(placed: list[PlacedSurvey], points: Sequence[ControlPointConfig]) -> tuple[float, ...]:
+    if not points:
+        return ()
+    at, to = _on_map(placed, points, Georeference(placed[0].georef.origin_lat_deg, placed[0].georef.origin_lon_deg))
+    return tuple(float(d) for d in np.hypot(*(at - to).T))
 
 
 def _moved_mean(before: list[PlacedSurvey], after: list[PlacedSurvey], joined: list[int]) -> tuple[float, float]:

@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from shapely.geometry import LineString, MultiPolygon
+from shapely.geometry import LineString, MultiPolygon, Point
 
 from . import __version__, pipeline
 from .campus import Campus, change_dates, colour, duration_s, path_length_m
@@ -70,7 +70,12 @@ def campus_layer_set(campus: Campus, config: NavgisConfig,
     out["surveys"] = tuple(_survey_feature(campus, k, d) for k in range(len(campus.surveys))
                            if len(campus.surveys[k].run.trajectory) >= 2)
     out["edits"] = edit_features(tuple(config.edits.polygons), d)
-    out["control_points"] = ()
+    # drawn where they belong (the basemap's lon/lat); residual_m says how far off the campus put them
+    out["control_points"] = tuple(
+        Feature(Point(round(c.lon_deg, d), round(c.lat_deg, d)),
+                {"name": c.name or f"control point {k + 1}", "x_m": c.x_m, "y_m": c.y_m, "residual_m": round(r, 3),
+                 "survey": c.survey}, f"{c.name or f'control point {k + 1}'} ({c.survey})")
+        for k, (c, r) in enumerate(zip(campus.control_points, campus.control_residuals_m)))
     return LayerSet(out, g, _metadata(campus, config), CAMPUS_ORDER, CAMPUS_FIELDS)
 
 

@@ -172,6 +172,9 @@ class ControlPointConfig(_Section):
     y_m: float = Field(description="The point in the survey's local frame (metres).")
     lon_deg: float = Field(ge=-180, le=180, description="Where it belongs: longitude read off a basemap (WGS84).")
     lat_deg: float = Field(ge=-90, le=90, description="Where it belongs: latitude (WGS84).")
+    survey: str = Field("", max_length=200, description="In a campus: the survey whose local frame x_m, y_m are in "
+                                                         "(its name); the surveys registered with it move as one to "
+                                                         "put the point where it belongs. Empty: the survey's own frame.")
 
 
 class GeorefConfig(_Section):

@@ -139,6 +139,9 @@ def load_campus_project(path: str | Path, overrides: list[str] | tuple[str, ...]
     if not isinstance(table, dict) or not isinstance(data.get("surveys", []), list):
         raise ConfigError(f"{p}: 'config' must be a table and 'surveys' an array of tables ([[surveys]])")
     campus = load_config(None, list(overrides), base=table, base_source=f"{p} [config]")
+    from .campus_control import need_surveys
+
+    need_surveys(campus.georef.control_points, f"{p} [config]")
     surveys = []
     for k, entry in enumerate(data.get("surveys", [])):
         where = f"{p} [[surveys]] {k + 1}"

@@ -30,6 +30,9 @@ def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Pa
             raise click.UsageError(f"{project} does not exist; create it with --add SURVEY (or list the SURVEYs)")
         campus_cfg = load_config(config, extra, preset=preset)
         table, listed = campus_cfg.model_dump(mode="json", exclude_none=True), []
+    from ..campus_control import need_surveys
+
+    need_surveys(campus_cfg.georef.control_points, "the campus's configuration")
     have = {s.path.resolve() for s in listed}
     for path in list(surveys) + list(add):
         if not path.exists():
@@ -57,6 +60,8 @@ def export_campus(surveys: tuple[Path, ...], project: Path | None, add: tuple[Pa
         for p in campus.surveys:
             how = "processed" if p.name in campus.processed else "from the store"
             click.echo(f"{p.name}: {p.start}, {how}, placed by {p.placed_by} (moved {p.moved_m():.2f} m from its own GPS)")
+        for c, r in zip(campus.control_points, campus.control_residuals_m):
+            click.echo(f"control point {c.name or '?'} on {c.survey}: residual {r:.3f} m")
         click.echo(f"{len(campus.tiles)} tiles of {campus_cfg.export.tile_m:g} m, {len(campus.rebuilt)} fused this time")
         appeared = sum(c.change == "appeared" for c in campus.fused.changes)
         click.echo(f"{len(campus.fused.layers.obstacles)} obstacles; {appeared} appeared and "

@@ -44,6 +44,7 @@ CAMPUS_FIELDS: dict[str, tuple[tuple[str, type], ...]] = {
                 ("after_survey", str), ("area_m2", float)),
     "surveys": (("name", str), ("start", str), ("duration_s", float), ("length_m", float), ("placed_by", str),
                 ("moved_m", float), ("colour", str), ("note", str)),
+    "control_points": LAYER_FIELDS["control_points"] + (("survey", str),),
 }
 LAYER_TITLES.update({"changes": "Changes between surveys", "surveys": "Surveys"})
 

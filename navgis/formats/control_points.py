@@ -1,4 +1,5 @@
-"""Control points from a CSV file: name,x_m,y_m,lon_deg,lat_deg (a header row is required)."""
+"""Control points from a CSV file: name,x_m,y_m,lon_deg,lat_deg (a header row is required), and for a
+campus a survey column: the survey whose local frame x_m, y_m are in."""
 
 from __future__ import annotations
 
@@ -40,7 +41,8 @@ def read_control_points(path: str | Path) -> str:
             raise InputError(f"{p}, line {k}: lon_deg, lat_deg = {row['lon_deg']}, {row['lat_deg']}: expected degrees "
                              "(longitude -180..180, latitude -90..90)")
         name = json.dumps(row.get("name") or f"point {k - 1}")
-        items.append("{ name = " + name + ", " + ", ".join(f"{c} = {v!r}" for c, v in values.items()) + " }")
+        survey = f", survey = {json.dumps(row['survey'])}" if row.get("survey") else ""
+        items.append("{ name = " + name + survey + ", " + ", ".join(f"{c} = {v!r}" for c, v in values.items()) + " }")
     return "[" + ", ".join(items) + "]"
 
 
