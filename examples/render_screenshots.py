@@ -235,6 +235,20 @@ def campus_shot(project: str, out_dir: str) -> None:
         sys.exit(w.status.text())
     wait(app, lambda: w._run is not None or w.campus is None, 300)
     shot(w, app, out_dir, "gui-campus.png")
+    # one survey aligned by hand: the last selected, its handles shown, its path dragged 4 m and turned
+    name = w.campus.surveys[-1].name
+    w.campus_panel.select(name)
+    w.campus_panel.align_button.click()
+    view = w.map_view
+    c = np.array(view.handles["move"].pos())
+    view.handles["move"].setPos(float(c[0] + 4.0), float(c[1] - 3.0))
+    view._dropped()
+    c, r = np.array(view.handles["move"].pos()), np.array(view.handles["rotate"].pos()) - np.array(view.handles["move"].pos())
+    a = np.deg2rad(8.0)
+    view.handles["rotate"].setPos(*(c + [np.cos(a) * r[0] - np.sin(a) * r[1], np.sin(a) * r[0] + np.cos(a) * r[1]]).tolist())
+    view._dropped()
+    shot(w, app, out_dir, "gui-campus-align.png")
+    w.campus_panel.end_align()
 
 
 if __name__ == "__main__":
