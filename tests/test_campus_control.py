@@ -97,3 +97,28 @@ def test_a_csv_with_a_survey_column_gives_campus_points(tmp_path):
     cfg = load_config(None, [f"georef.control_points={read_control_points(csv)}"])
     assert [(p.name, p.survey) for p in cfg.georef.control_points] == [("gate", "mon"), ("bin", "")]
     assert cfg.georef.control_points[0].x_m == 1.5
+
+
+def test_the_cli_takes_campus_points_from_a_csv_and_says_their_residuals(tmp_path):
+    from click.testing import CliRunner
+
+    from navgis.cli.main import cli
+
+    run = CliRunner()
+    for name, seed in (("a", "3"), ("b", "4")):
+        r = run.invoke(cli, ["simulate", "-o", str(tmp_path / f"{name}.mcap"), "--scene", "plaza", "--duration", "30",
+                             "--seed", seed, "-q"])
+        assert r.exit_code == 0, r.output
+    bare = tmp_path / "bare.csv"
+    bare.write_text("name,x_m,y_m,lon_deg,lat_deg\ngate,0.0,0.0,-8.6589,40.6330\n")
+    args = ["export", str(tmp_path / "a.mcap"), str(tmp_path / "b.mcap"), "-o", str(tmp_path / "campus.gpkg")]
+    r = run.invoke(cli, args + ["--control-points", str(bare)])
+    assert r.exit_code != 0 and "control point 'gate' names no survey" in r.output and "Traceback" not in r.output
+    named = tmp_path / "named.csv"
+    named.write_text("name,survey,x_m,y_m,lon_deg,lat_deg\ngate,a,0.0,0.0,-8.6589,40.6330\n")
+    r = run.invoke(cli, args + ["--control-points", str(named), "--save-project", str(tmp_path / "campus.toml")])
+    assert r.exit_code == 0, r.output
+    assert "control point gate on a: residual 0.000 m" in r.output     # one point: the campus shifted onto it
+    assert load_campus_project(tmp_path / "campus.toml").config.georef.control_points[0].survey == "a"
+    with fiona.open(tmp_path / "campus.gpkg", layer="control_points") as layer:
+        assert [(f.properties["name"], f.properties["survey"]) for f in layer] == [("gate", "a")]
