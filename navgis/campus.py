@@ -112,10 +112,13 @@ class Campus:
 
 def run_key(item: SurveyInput) -> str:
     """A run's identity: the recording (path, size, modification time) or the survey's content, and the
-    config but its georeference settings (`placed_by_config` applies them to a stored run)."""
+    config but where its georeference places it (`placed_by_config` applies that to a stored run; the
+    fixes' quality gate and latency stay in: GPS priors and calibration read them)."""
+    from .config import PLACEMENT_KEYS
+
     h = hashlib.sha256(__version__.encode())
     cfg = item.config.model_dump(mode="json")
-    cfg.pop("georef")
+    cfg["georef"] = {k: v for k, v in cfg["georef"].items() if k not in (*PLACEMENT_KEYS, "control_fit")}
     h.update(json.dumps(cfg, sort_keys=True).encode())
     if item.survey is not None:
         h.update(pipeline.survey_hash(item.survey).encode())

@@ -109,3 +109,19 @@ def test_a_survey_placed_by_hand_is_not_processed_again_and_the_campus_follows_i
     again = build(NavgisConfig())
     assert again.processed == () and again.surveys[0].placed_by == "the reference"
     assert _metres(_mean_lonlat(again, "mon"), _mean_lonlat(before, "mon"), ref).max() < 1e-3
+
+
+def test_a_runs_key_leaves_out_where_it_is_placed_but_not_what_reads_its_fixes(tmp_path):
+    from navgis.campus import run_key
+
+    rec = tmp_path / "a.mcap"
+    rec.write_bytes(b"x")
+    plain = NavgisConfig()
+
+    def key(georef):  # noqa: ANN001, ANN202
+        cfg = plain.model_copy(update={"georef": plain.georef.model_copy(update=georef)})
+        return run_key(SurveyInput("a", cfg, path=rec))
+
+    hand = placement_table(Georeference(40.63, -8.66, 12.0, 1.0, 2.0))
+    assert key({}) == key(hand) == key({"gamma_deg": 3.0, "offset_e_m": 1.5, "control_fit": "similarity"})
+    assert key({}) != key({"min_fix_quality": 4}) and key({}) != key({"gps_latency_s": 0.3})
