@@ -1,6 +1,7 @@
 """One survey of a campus aligned by hand: the app drags the survey as the campus draws it, and what the
 drag means becomes that survey's own georeference (`georef.method = manual`) in the campus project, so
-`navgis export --project` and the app rebuild it alike.
+`navgis export --project` and the app rebuild it alike. Or a control point is picked on it (a place on
+the survey, and where it belongs) and joins the campus's (campus_control.py).
 
 A survey placed by hand is where registration starts from (it snaps onto the surveys it overlaps when
 the drag put it within registration's window) and where it stays when none takes it; the surveys
@@ -69,3 +70,23 @@ def set_hand_placement(project: Path, name: str, g: Georeference | None) -> None
             s = replace(s, overrides=own)
         listed.append(s)
     save_campus_project(project, proj.table or {}, listed)
+
+
+def add_campus_point(project: Path, survey: str, x_m: float, y_m: float, lon_deg: float, lat_deg: float) -> str:
+    """A control point on `survey` (its local frame, as the campus places it) joined to the campus
+    project's, written atomically; its name is returned."""
+    from .config import ControlPointConfig
+    from .project import load_campus_project, save_campus_project
+
+    proj = load_campus_project(project)
+    if survey not in [s.name for s in proj.surveys]:
+        raise InputError(f"{project}: no survey named {survey!r}")
+    table = dict(proj.table or {})
+    geo = dict(table.get("georef", {}))
+    points = list(geo.get("control_points", []))
+    name = f"point {len(points) + 1}"
+    points.append(ControlPointConfig(name=name, survey=survey, x_m=x_m, y_m=y_m, lon_deg=lon_deg,
+                                     lat_deg=lat_deg).model_dump(mode="json"))
+    table["georef"] = {**geo, "control_points": points}
+    save_campus_project(project, table, list(proj.surveys))
+    return name

@@ -94,21 +94,27 @@ def _on(campus, name):  # noqa: ANN001, ANN202
                                                             frame), frame)
 
 
-def test_a_survey_aligned_by_hand_in_the_app_lands_where_it_was_dragged(qtbot, drives, tmp_path):
-    import numpy as np
-
+def _mon_and_thu(qtbot, drives, tmp_path):  # noqa: ANN001, ANN202
+    """A window with a new campus project of mon and thu opened and built: (window, project, campus)."""
     from navgis.gui.app import MainWindow
-    from navgis.project import load_campus_project
 
     d, _ = drives
-    project = tmp_path / "hand.toml"
-    r = CliRunner().invoke(cli, ["export", str(d / "mon.mcap"), str(d / "thu.mcap"), "-o", str(tmp_path / "hand.gpkg"),
+    project = tmp_path / "two.toml"
+    r = CliRunner().invoke(cli, ["export", str(d / "mon.mcap"), str(d / "thu.mcap"), "-o", str(tmp_path / "two.gpkg"),
                                  "--save-project", str(project), "-q"])
     assert r.exit_code == 0, r.output
     w = MainWindow()
     qtbot.addWidget(w)
     assert w.open_project(project)
-    first = _built(qtbot, w)
+    return w, project, _built(qtbot, w)
+
+
+def test_a_survey_aligned_by_hand_in_the_app_lands_where_it_was_dragged(qtbot, drives, tmp_path):
+    import numpy as np
+
+    from navgis.project import load_campus_project
+
+    w, project, first = _mon_and_thu(qtbot, drives, tmp_path)
     frame, panel, view = first.georef, w.campus_panel, w.map_view
     assert not panel.align_button.isEnabled()          # nothing selected
 
@@ -145,3 +151,26 @@ def test_a_survey_aligned_by_hand_in_the_app_lands_where_it_was_dragged(qtbot, d
     assert fourth.processed == () and "by hand" in panel.table.item(0, 4).text()
     assert np.hypot(*(moved(fourth, first, "mon") - [6.0, -4.0])) < 0.5   # within a few pixels of the mouse
     assert np.hypot(*(moved(fourth, first, "thu") - moved(fourth, first, "mon"))) < 0.1   # registered onto it
+
+
+def test_a_campus_control_point_picked_in_the_app_moves_the_campus_onto_it(qtbot, drives, tmp_path):
+    import numpy as np
+
+    from navgis.project import load_campus_project
+
+    w, project, first = _mon_and_thu(qtbot, drives, tmp_path)
+    frame, panel = first.georef, w.campus_panel
+    # a place on thu, and where it belongs: 2 m east and 1 m north of where the campus draws it
+    panel.select("thu")
+    panel.point_button.click()
+    e, n = _on(first, "thu")(frame)[40]
+    w.map_clicked(e, n)
+    assert "now click where it belongs" in w.status.text()
+    w.map_clicked(e + 2.0, n + 1.0)
+    second = _built(qtbot, w, first)
+    points = load_campus_project(project).config.georef.control_points
+    assert [(p.name, p.survey) for p in points] == [("point 1", "thu")]
+    assert second.processed == () and second.control_residuals_m[0] < 0.01
+    for name in ("mon", "thu"):                       # one point: the whole campus shifted onto it
+        assert np.allclose(np.mean(_on(second, name)(frame) - _on(first, name)(frame), axis=0), [2.0, 1.0], atol=0.05)
+    assert not panel.point_button.isChecked()

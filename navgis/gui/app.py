@@ -167,6 +167,7 @@ class MainWindow(QMainWindow):
         self.campus_panel.align_toggled.connect(self.align_campus_survey)
         self.campus_panel.unalign_requested.connect(lambda name: self.place_campus_survey(name, None))
         self._campus_drag = None     # while a campus survey is aligned by hand: where the drag put the campus
+        self.campus_panel.point_button.toggled.connect(lambda _: self._drop_pick())
         campus_dock = QDockWidget("Campus", self)
         campus_dock.setWidget(self.campus_panel)
         self.addDockWidget(Qt.DockWidgetArea.RightDockWidgetArea, campus_dock)
@@ -383,6 +384,40 @@ class MainWindow(QMainWindow):
             return
         self.status.setText(f"{name}: placed by hand (γ {g.gamma_deg:.2f}°)" if g is not None else
                             f"{name}: placed by registration and GPS again")
+        self.build_campus()
+
+    def _drop_pick(self) -> None:
+        """A control point's first click forgotten (its mode pressed again, or the map rebuilt)."""
+        self._pick = None
+        self.map_view.show_pick(None)
+
+    def _campus_point_click(self, east: float, north: float) -> None:
+        """Campus control-point mode: the first click is a place on the selected survey, the second where
+        it belongs; the pair joins the campus's control points and the campus is built again."""
+        from ..geometry.georef import lonlat_to_local
+
+        lon, lat = _to_lonlat(self.campus.georef.projected_crs, east, north)
+        if self._pick is None:
+            name = self.campus_panel.selected()
+            p = next((p for p in self.campus.surveys if p.name == name), None)
+            if p is None:
+                self.status.setText("select the survey the place is on, then click it")
+                return
+            x, y = lonlat_to_local(np.array([[lon, lat]]), p.georef)[0]
+            self._pick = (name, float(x), float(y))
+            self.map_view.show_pick((east, north))
+            self.status.setText(f"a place on {name} at {x:.2f}, {y:.2f} m: now click where it belongs")
+            return
+        (name, x, y), self._pick = self._pick, None
+        self.map_view.show_pick(None)
+        from ..campus_align import add_campus_point
+
+        try:
+            point = add_campus_point(self.campus_path, name, x, y, float(lon), float(lat))
+        except NavgisError as err:
+            self.show_error(str(err))
+            return
+        self.status.setText(f"control {point} on {name} added; the campus is placed by it")
         self.build_campus()
 
     def _on_campus(self, campus, paths: dict) -> None:  # noqa: ANN001 - a navgis.campus.Campus; worker.campus_paths
@@ -647,6 +682,9 @@ class MainWindow(QMainWindow):
             self.edits.add_vertex(lon, lat)
             self.map_view.show_draft(self.edits.vertices)
             self.status.setText(f"{len(self.edits.vertices)} corner(s): click the next, or Finish (3 at least)")
+            return
+        if self.campus is not None and self.campus_panel.point_button.isChecked():
+            self._campus_point_click(east, north)
             return
         if self.result is None:
             return

@@ -48,6 +48,10 @@ class CampusPanel(QWidget):
         self.unalign_button.setToolTip("place the selected survey by registration and GPS again, and rebuild")
         self.align_button.toggled.connect(self._on_align)
         self.unalign_button.clicked.connect(lambda: self.unalign_requested.emit(self.selected()))
+        self.point_button = QPushButton("Add control point")
+        self.point_button.setCheckable(True)
+        self.point_button.setToolTip("click a place on the selected survey, then where it truly is (an orthophoto's): "
+                                     "the campus is moved to put it there, and rebuilt")
         self.table.itemSelectionChanged.connect(self._on_selection)
         row = QHBoxLayout()
         row.addWidget(self.add_button)
@@ -55,6 +59,7 @@ class CampusPanel(QWidget):
         hand = QHBoxLayout()
         hand.addWidget(self.align_button)
         hand.addWidget(self.unalign_button)
+        hand.addWidget(self.point_button)
         lay = QVBoxLayout(self)
         lay.addWidget(self.title)
         lay.addWidget(self.table, 1)
@@ -118,6 +123,7 @@ class CampusPanel(QWidget):
         some = bool(self.selected())
         self.align_button.setEnabled(some or self.align_button.isChecked())
         self.unalign_button.setEnabled(some and not self.align_button.isChecked())
+        self.point_button.setEnabled(some or self.point_button.isChecked())
 
     def _on_align(self, on: bool) -> None:
         name = self.aligning if not on else self.selected()
@@ -134,6 +140,7 @@ class CampusPanel(QWidget):
         self.align_button.blockSignals(False)
         self.aligning = ""
         self.table.setEnabled(True)
+        self.point_button.setChecked(False)
         self._on_selection()
 
     def _on_item(self, item: QTableWidgetItem) -> None:
