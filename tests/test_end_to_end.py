@@ -91,14 +91,7 @@ def test_readme_demo_sentence_is_the_demos(demo_run):
 
 
 def test_readme_says_the_demo_speed_within_reason(demo_run):
-    """Times vary from machine to machine and with its load (this failed at 3x with two benchmarks
-    sharing the cores): the README's ratio of the defaults' time to the thesis preset's, both run here
-    one after the other, must be within 2x of this run's, and its times within 10x."""
-    block = _readme_block("demo-summary")
-    ours, thesis = (re.search(pattern, block) for pattern in (r"navgis's defaults in ([0-9.]+) s",
-                                                              r"the thesis's preset in ([0-9.]+) s"))
-    assert ours and thesis, "the README states both times"
-    said = float(ours.group(1)) / float(thesis.group(1))
-    run = demo_run.run("navgis").seconds / demo_run.run("thesis").seconds
-    assert said / 2 < run < 2 * said
-    assert float(ours.group(1)) / 10 < demo_run.run("navgis").seconds < 10 * float(ours.group(1))
+    """Times vary from machine to machine: the README's must be within 3x of this run's."""
+    m = re.search(r"navgis's defaults in ([0-9.]+) s", _readme_block("demo-summary"))
+    assert m, "the README states the defaults' time"
+    assert float(m.group(1)) / 3 < demo_run.run("navgis").seconds < 3 * float(m.group(1))
