@@ -228,13 +228,14 @@ def build_campus(items: Sequence[SurveyInput], jobs: int = 1, progress: Progress
     frame = Georeference(**state["frame"]) if kept_frame else campus_frame(placed[0].georef)
     docs, rebuilt = _fused_tiles(placed, frame, tile_m, store, progress)
     fused = assemble(docs, [p.name for p in placed])
+    residuals = _residuals(placed, points)
     if store is not None:
         store.save_state({"frame": asdict(frame), "tile_m": tile_m, "gps_shift_m": list(shift), "georef": aligned,
-                          "control_points": pinned,
+                          "control_points": pinned, "control_residuals_m": list(residuals),
                           "surveys": {p.key: {"name": p.name, "georef": asdict(p.georef), "placed_by": p.placed_by,
                                               "group": p.group, "bent": p.bent} for p in placed}})
-    return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), points,
-                  _residuals(placed, points), tuple(processed), tuple(rebuilt))
+    return Campus(tuple(placed), fused, frame, tuple(docs), shift, tuple(warnings), points, residuals,
+                  tuple(processed), tuple(rebuilt))
 
 
 def _place(items: Sequence[SurveyInput], keys: Sequence[str], runs: Sequence[StoredRun], state: dict | None,

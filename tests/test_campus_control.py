@@ -122,3 +122,13 @@ def test_the_cli_takes_campus_points_from_a_csv_and_says_their_residuals(tmp_pat
     assert load_campus_project(tmp_path / "campus.toml").config.georef.control_points[0].survey == "a"
     with fiona.open(tmp_path / "campus.gpkg", layer="control_points") as layer:
         assert [(f.properties["name"], f.properties["survey"]) for f in layer] == [("gate", "a")]
+    # navgis info on the project: its surveys as the last build placed them, its point's residual
+    r = run.invoke(cli, ["info", str(tmp_path / "campus.toml")])
+    assert r.exit_code == 0, r.output
+    assert "a: " in r.output and "run stored; placed by the reference" in r.output
+    assert "placed by registered onto a" in r.output and "control point gate on a: residual 0.000 m" in r.output
+    import json
+
+    report = json.loads(run.invoke(cli, ["info", str(tmp_path / "campus.toml"), "--json"]).output)
+    assert [s["name"] for s in report["surveys"]] == ["a", "b"] and all(s["stored"] for s in report["surveys"])
+    assert report["control_points"][0]["residual_m"] == pytest.approx(0.0, abs=1e-3)

@@ -95,3 +95,14 @@ def test_the_command_leaves_with_its_exit_code_and_all_its_output():
     assert dump.stdout == CliRunner().invoke(cli, ["config", "dump"]).output
     assert subprocess.run([sys.executable, "-m", "navgis", "no-such-command"], capture_output=True).returncode == 2
     assert subprocess.run([sys.executable, "-m", "navgis", "--help"], capture_output=True).returncode == 0
+
+
+def test_info_on_a_one_survey_project_reports_its_recording(short_survey_file, tmp_path):
+    from navgis.config import NavgisConfig
+    from navgis.project import save_project
+
+    project = save_project(tmp_path / "one.toml", short_survey_file, NavgisConfig())
+    direct = CliRunner().invoke(cli, ["info", str(short_survey_file)])
+    r = CliRunner().invoke(cli, ["info", str(project)])
+    assert r.exit_code == 0, r.output
+    assert r.output == direct.output and "duration" in r.output

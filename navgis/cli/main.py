@@ -427,12 +427,25 @@ def evaluate_cmd(result: Path, truth: Path, as_json: bool) -> None:
 @role_options
 @report_errors
 def info(survey: Path, as_json: bool, config: Path | None, overrides: tuple[str, ...], **roles: str | None) -> None:
-    """Health report of a recording: streams, rates, gaps, GPS quality, clocks, warnings."""
+    """Health report of a recording: streams, rates, gaps, GPS quality, clocks, warnings. Of a campus
+    project: its surveys, how each was placed, its control points' residuals, its tiles."""
     from ..formats.detect import open_survey
     from ..health import format_report, health_report
 
-    report = health_report(open_survey(survey, _config(config, tuple(overrides) + tuple(_role_overrides(roles)))))
-    click.echo(json.dumps(report, indent=2) if as_json else format_report(report))
+    roles_set = tuple(overrides) + tuple(_role_overrides(roles))
+    if survey.suffix == ".toml":
+        from ..project import is_campus_project, load_project
+
+        if is_campus_project(survey):
+            from ..campus_info import campus_report, format_campus_report
+
+            report, fmt = campus_report(survey), format_campus_report
+        else:   # a one-survey project: its recording, read as the project reads it
+            proj = load_project(survey, list(roles_set))
+            report, fmt = health_report(open_survey(proj.survey, proj.config)), format_report
+    else:
+        report, fmt = health_report(open_survey(survey, _config(config, roles_set))), format_report
+    click.echo(json.dumps(report, indent=2) if as_json else fmt(report))
 
 
 @cli.group()
