@@ -603,8 +603,9 @@ def _gps_placement(run: StoredRun) -> Georeference | None:
 
 def _by_hand(run: StoredRun) -> bool:
     """A run whose own placement is the user's (by hand or by control points), not its GPS's."""
-    g = run.config.get("georef", {})
-    return bool(g.get("control_points")) or g.get("method") == "manual"
+    from .config import GeorefConfig
+
+    return GeorefConfig.model_validate(run.config.get("georef", {})).by_hand()
 
 
 def carried(geom: shapely.Geometry, g: Georeference, frame: Georeference) -> shapely.Geometry:

@@ -22,7 +22,6 @@ from .geometry.georef import from_wgs84, local_to_lonlat, lonlat_to_local
 from .model import Georeference
 
 
-
 def dragged_placement(path_xy: np.ndarray, placed: Georeference, frame: Georeference,
                       dragged: Georeference) -> Georeference:
     """Where a survey goes when the campus, drawn on `frame`, is dragged to `dragged` for it alone: the

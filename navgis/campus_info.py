@@ -21,19 +21,18 @@ def campus_report(project: Path) -> dict[str, Any]:
     surveys = []
     for s in proj.surveys:
         key = run_key(SurveyInput(s.name, s.config, path=s.path))
-        g = s.config.georef
         entry = placed.get(key, {})
         surveys.append({
             "name": s.name, "path": str(s.path), "size_mb": round(s.path.stat().st_size / 1e6, 2), "note": s.note,
-            "by_hand": g.method == "manual" or any(not p.survey for p in g.control_points),
+            "by_hand": s.config.georef.by_hand(),
             "stored": (store.root / "runs" / f"{key}.json").exists(),
             "placed_by": entry.get("placed_by"), "bent": entry.get("bent"),
         })
     points = [{"name": p.name, "survey": p.survey, "x_m": p.x_m, "y_m": p.y_m, "lon_deg": p.lon_deg, "lat_deg": p.lat_deg,
                "residual_m": residuals.get(p.name)} for p in proj.config.georef.control_points]
-    tiles = sorted(p.stem for p in (store.root / "tiles").glob("*.json")) if (store.root / "tiles").exists() else []
+    tiles = sum(1 for _ in (store.root / "tiles").glob("*.json"))
     return {"project": str(project), "working_folder": str(store.root), "built": bool(state), "surveys": surveys,
-            "control_points": points, "tile_m": state.get("tile_m"), "tiles": len(tiles),
+            "control_points": points, "tile_m": state.get("tile_m"), "tiles": tiles,
             "gps_shift_m": state.get("gps_shift_m")}
 
 

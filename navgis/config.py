@@ -207,6 +207,11 @@ class GeorefConfig(_Section):
         "rigid", description="Fit to two or more control points: 'rigid' (rotation + shift, the laser's scale is "
                              "trusted) or 'similarity' (also a scale, e.g. to match an orthophoto's).")
 
+    def by_hand(self) -> bool:
+        """Placed by the user (a manual origin, or the survey's own control points), not by its GPS; a
+        campus's points (those that name their survey) place the campus, not this survey."""
+        return self.method == "manual" or any(not p.survey for p in self.control_points)
+
 
 # The georeference keys that say where a survey is by the user's hand (a manual origin, gamma and offsets,
 # control points) rather than by its GPS: what the campus's hand alignment sets, and what it takes away

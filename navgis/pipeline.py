@@ -251,8 +251,8 @@ def _method_georeference(trajectory: Trajectory, gps: GpsFixes, antenna_m: np.nd
                          "--set georef.origin_lon_deg=LON [--gamma DEG]")
     from .geometry.align import align_to_gps, usable_fixes
 
-    if g.method == "auto" and len(gps) and len(usable_fixes(trajectory, gps, g.min_fix_quality)) < 3:
-        n = len(usable_fixes(trajectory, gps, g.min_fix_quality))
+    n = len(usable_fixes(trajectory, gps, g.min_fix_quality)) if g.method == "auto" and len(gps) else 3
+    if n < 3:
         warn(f"georeference: only {n} usable GPS fix(es) during the drive, and the automatic fit needs 3; "
              "placed by the first fix instead (metres off: add control points, or georef.gamma_deg)")
         return baseline_georeference(trajectory, gps, g)

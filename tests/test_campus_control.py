@@ -24,7 +24,8 @@ def test_one_point_shifts_two_turn_and_points_together_only_shift():
     assert np.allclose(r @ at.T + t[:, None], to.T, atol=1e-9)
     r, t = rigid_motion(at[:1], to[:1])
     assert np.allclose(r, np.eye(2)) and np.allclose(t, to[0] - at[0])
-    r, _ = rigid_motion(at[:1] + [[0.0, 0.0], [0.3, 0.2]][:1], to[:1])
+    close = np.array([[0.0, 0.0], [0.3, 0.2]])          # 0.36 m apart: they say nothing of a turn
+    r, _ = rigid_motion(close, close @ np.array([[c, -s], [s, c]]).T)
     assert np.allclose(r, np.eye(2))
 
 

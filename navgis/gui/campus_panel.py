@@ -102,11 +102,15 @@ class CampusPanel(QWidget):
             out[item.data(Qt.ItemDataRole.UserRole)] = item.checkState() == Qt.CheckState.Checked
         return out
 
+    def _row(self, name: str) -> int | None:
+        """The row of survey `name` (None: not listed)."""
+        return next((k for k in range(self.table.rowCount())
+                     if self.table.item(k, 0).data(Qt.ItemDataRole.UserRole) == name), None)
+
     def set_shown(self, name: str, on: bool) -> None:
-        for k in range(self.table.rowCount()):
-            item = self.table.item(k, 0)
-            if item.data(Qt.ItemDataRole.UserRole) == name:
-                item.setCheckState(Qt.CheckState.Checked if on else Qt.CheckState.Unchecked)
+        k = self._row(name)
+        if k is not None:
+            self.table.item(k, 0).setCheckState(Qt.CheckState.Checked if on else Qt.CheckState.Unchecked)
 
     def selected(self) -> str:
         """The selected survey's name ("" when none is)."""
@@ -115,9 +119,9 @@ class CampusPanel(QWidget):
         return item.data(Qt.ItemDataRole.UserRole) if item is not None else ""
 
     def select(self, name: str) -> None:
-        for k in range(self.table.rowCount()):
-            if self.table.item(k, 0).data(Qt.ItemDataRole.UserRole) == name:
-                self.table.selectRow(k)
+        k = self._row(name)
+        if k is not None:
+            self.table.selectRow(k)
 
     def _on_selection(self) -> None:
         some = bool(self.selected())

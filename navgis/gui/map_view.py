@@ -32,6 +32,12 @@ def _legend_html() -> str:
     return f"<table cellspacing='2'>{rows}</table>"
 
 
+def _placement(g: Georeference) -> QTransform:
+    """Local frame -> map, as `g` places it: (x, y) -> (c x - s y + e, s x + c y + n)."""
+    c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
+    return QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)
+
+
 def _path(geoms: list[shapely.Geometry]) -> QPainterPath:
     """The polygons in the survey's local frame; the georeference is the item's transform."""
     path = QPainterPath()
@@ -481,8 +487,7 @@ class MapView(QWidget):
         """Place the survey's layers by `g`: only their transform changes, so a preview is instant."""
         if not preview:
             self._show_north(g)
-        c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
-        t = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)  # (x, y) -> (c x - s y + e, s x + c y + n)
+        t = _placement(g)
         base = getattr(self, "_base", {})
         for item in getattr(self, "_survey_items", []):
             item.setTransform(base[item] * t if item in base else t)  # Qt: a * b applies a, then b
@@ -510,13 +515,10 @@ class MapView(QWidget):
         item = self.items.get(name)
         if item is None or self.georef is None:
             return False
-        g = self.georef
-        c, s = np.cos(np.deg2rad(g.gamma_deg)) * g.scale, np.sin(np.deg2rad(g.gamma_deg)) * g.scale
-        placed = QTransform(c, s, -s, c, g.offset_e_m, g.offset_n_m)
-        self._base[item] = placed.inverted()[0]     # drawn where it is: its own placement undone, the map's applied
+        self._base[item] = _placement(self.georef).inverted()[0]   # drawn where it is: its placement undone, the map's applied
         self._survey_items = [item]
         self._extent = extent
-        self.set_georef(g)
+        self.set_georef(self.georef)
         for h in self.handles.values():
             h.setVisible(True)
         return True
