@@ -151,3 +151,36 @@ def test_a_parked_car_s_side_seen_along_it_stays():
     on = shapely.contains_xy(car.buffer(0.05), cloud.xyz_m[:, 0], cloud.xyz_m[:, 1])
     assert on.sum() > 500 and (labels.labels[on] == TerrainClass.TRANSIENT).sum() < 30
     assert overlay("intersection", layers.navigable, car).area < 0.02
+
+
+def test_a_car_behind_a_dark_car_stays_and_a_person_who_left_into_open_space_goes():
+    """random-7's car 4 stood 1 m behind another parked car. Dark paint returns 70 % of a real
+    Hokuyo's beams and nothing for the rest; each beam that returned nothing was taken for a view
+    through the car behind (free out to 15 m), and 0.26 m² of it was drawn navigable. A beam that
+    returned nothing between beams that ended short of the cell fell on the front car. Where a
+    person stood and left, the beams go on into open space (+inf) on both sides: still free."""
+    rng = np.random.default_rng(3)
+    n_scans = 320  # 8 s of a 40 Hz UTM-30LX, standing still
+    a = UTM_30LX.angles_rad
+    at = rng.uniform(-0.08, 0.08, 200)  # the car behind: its face 5 m away, seen by the inclined laser
+    behind = np.column_stack([5.02 * np.cos(at), 5.02 * np.sin(at), rng.uniform(0.2, 1.2, 200)])
+    at = rng.uniform(0.66, 0.70, 150)  # the person, 5.4 m away at 39 degrees, seen in the first second
+    person = np.column_stack([5.385 * np.cos(at), 5.385 * np.sin(at), rng.uniform(0.2, 1.0, 150)])
+    ground = np.column_stack([rng.uniform(0, 10, 2000), rng.uniform(-3, 3, 2000), np.zeros(2000)])
+    xyz = np.vstack([behind, person, ground])
+    lab = np.r_[np.full(350, TerrainClass.OBSTACLE), np.full(2000, TerrainClass.GROUND)].astype(np.uint8)
+    labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
+    r = np.tile(np.where(np.abs(a) < np.deg2rad(30), 10.0 / np.cos(a), np.inf), (n_scans, 1))  # open beyond 30°
+    front = np.abs(np.tan(a)) * 4.0 < 0.9  # the dark car in front: its face 4 m away, 1.8 m wide
+    r[:, front] = np.where(rng.random((n_scans, front.sum())) < 0.3, np.inf, 4.0 / np.cos(a[front]))
+    to_person = (a > 0.65) & (a < 0.71)
+    r[:40, to_person] = 5.385  # the first second; then she walks off and the beams go on into the open
+    scans = LaserScans("horizontal", UTM_30LX, np.arange(n_scans, dtype=np.int64) * 25_000_000, r.astype(np.float32))
+    mount = LaserMount("horizontal", UTM_30LX, mount_matrix((0.0, 0.0, 0.45), (0.0, 0.0, 0.0)))
+    still = Trajectory(np.array([0, 9_000_000_000], dtype=np.int64), np.zeros((2, 3)), np.zeros((2, 3)), np.ones(2))
+
+    out = remove_transients(_cloud(xyz), labels, [(scans, mount, 8)], still, max_step_m=0.15)
+    # the car behind stays (a cell that no beam reached but a run of three dropouts may still leak)
+    assert (out.labels[:200] == TerrainClass.OBSTACLE).mean() > 0.97
+    assert (out.labels[200:350] == TerrainClass.TRANSIENT).mean() > 0.95  # the person goes
+    assert (out.labels[350:] == TerrainClass.GROUND).all()

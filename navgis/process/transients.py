@@ -21,8 +21,9 @@ met something there in that moment and saw the place free after, what stood ther
 The test runs backwards, like a z-buffer. Each obstacle cell is projected into each scan's polar
 frame, and the beam aimed at it says whether it ended short of, in, or beyond the cell. That
 costs scans × obstacle cells, not beams × cells walked, and a no-return beam (+inf) is free
-space with no special case. Written by hand (numba): open3d and OctoMap ray-cast into full 3D
-voxel maps, which is far more work than this question needs.
+space, unless the beams on both sides of it ended short of the cell: then it fell on a surface
+that swallowed it (dark paint), and says nothing (`_absorbed`). Written by hand (numba): open3d
+and OctoMap ray-cast into full 3D voxel maps, which is far more work than this question needs.
 """
 
 from __future__ import annotations
@@ -51,6 +52,30 @@ GLIMPSE_S = 1.0
 GLIMPSE_MARGIN_S = 0.5
 BODY_M = 2.0
 GLIMPSE_FREE_RATIO = 5.0  # 2 took 0.9 % of real obstacles' points over 8 scenes, 5 took 0.5 %
+
+
+@njit(cache=True, nogil=True)
+def _absorbed(ranges, b, at_m):  # pragma: no cover
+    """A beam that returned nothing between beams that ended at or short of `at_m` (range along
+    the beam) on both sides fell on a surface that swallowed it (dark paint, glass at an angle),
+    not on free space: a car's paint drops 30 % of a real Hokuyo's beams, and a car parked 1 m in
+    front of another made the one behind look seen through. A beam past an object's edge has a
+    side that went on, and stays a view through."""
+    for step in (-1, 1):
+        found = False
+        for k in range(1, 3):  # the nearest beam that returned on this side, within two
+            nb = b + step * k
+            if nb < 0 or nb >= ranges.shape[0]:
+                break
+            q = ranges[nb]
+            if np.isfinite(q) and q >= 0:
+                if q > at_m:
+                    return False
+                found = True
+                break
+        if not found:
+            return False
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -98,6 +123,8 @@ def _visibility(cell_xy, band_lo, band_hi, win_lo, win_hi, half, origins, rots, 
                 continue
             z = oz + rho * wz / wxy
             if z <= band_lo[c] or z >= band_hi[c] + TOP_MARGIN_M:
+                continue
+            if np.isinf(r) and _absorbed(ranges[s], b, (rho + 1.5 * half) / wxy):
                 continue
             reach = np.inf if np.isinf(r) else r * wxy
             seen = -1
