@@ -90,8 +90,30 @@ def test_readme_demo_sentence_is_the_demos(demo_run):
     assert georeference_note(demo_run) in block
 
 
+def _readme_speed() -> dict[str, float]:
+    block = _readme_block("demo-summary")
+    m = re.search(r"navgis's defaults in ([0-9.]+) s \(([0-9]+)× real time\), the thesis's preset in ([0-9.]+) s "
+                  r"\(([0-9]+)×\), for ([0-9]+) s of survey", block)
+    assert m, "the README states both times, their real-time factors and the survey's length"
+    return dict(zip(("navgis", "navgis_x", "thesis", "thesis_x", "survey"), map(float, m.groups())))
+
+
+def test_readme_demo_speed_is_consistent_and_meets_the_bar(demo_run):
+    """What the README says of the demo's speed: the survey it timed is the demo's, each real-time
+    factor is that survey's length over its time, and the defaults meet the brief's 20x. Not a
+    timing of this run: times vary with the machine and its load (3x of an absolute time failed
+    whenever benchmarks shared the cores); `make bench` compares them (the slow test below)."""
+    r = _readme_speed()
+    assert r["survey"] == round(demo_run.survey.duration_s)
+    for k in ("navgis", "thesis"):  # the printed values are rounded: the factor within its rounding
+        lo, hi = r["survey"] - 0.5, r["survey"] + 0.5
+        assert lo / (r[k] + 0.005) - 0.5 <= r[f"{k}_x"] <= hi / (r[k] - 0.005) + 0.5, k
+    assert r["navgis_x"] >= 20
+
+
+@pytest.mark.slow
 def test_readme_says_the_demo_speed_within_reason(demo_run):
-    """Times vary from machine to machine: the README's must be within 3x of this run's."""
-    m = re.search(r"navgis's defaults in ([0-9.]+) s", _readme_block("demo-summary"))
-    assert m, "the README states the defaults' time"
-    assert float(m.group(1)) / 3 < demo_run.run("navgis").seconds < 3 * float(m.group(1))
+    """Times vary from machine to machine: the README's must be within 3x of this run's (in
+    `make bench`, which runs alone; in the suite it failed whenever other work shared the cores)."""
+    said = _readme_speed()["navgis"]
+    assert said / 3 < demo_run.run("navgis").seconds < 3 * said
