@@ -357,3 +357,25 @@ def test_the_reachable_truth_leaves_out_ground_behind_a_wall_the_path_never_cros
     assert not reach.contains(shapely.Point(10, 8))                 # beyond the wall
     assert reach.contains(shapely.Point(10, 1)) and reach.contains(shapely.Point(10, 4.5))
     assert reach.area == pytest.approx(20 * 6 - 20 * 0.25 - np.pi * 0.35 ** 2, rel=0.02)
+
+
+def test_a_strip_of_pavement_between_a_pit_and_the_edge_of_what_was_seen_is_ground():
+    """random-7: a pit's floor 0.6 m down, then 0.6 m of pavement, then nothing seen. Every window
+    over the strip reached into the pit, so its opening lay 0.3 m under the pavement, and the
+    pavement, capped a step above that, was drawn as a 0.9 m² obstacle. A pit does not hold up
+    the ground around it: with the pits filled to their rim, the strip is ground."""
+    from navgis.process.terrain_grid import label_grid
+
+    rng = np.random.default_rng(7)
+    n = 40000
+    x, y = rng.uniform(0, 12, n), rng.uniform(0, 3.6, n)
+    pit = (x > 5) & (x < 6.8) & (y > 1.8) & (y < 3.0)  # 1.8 m by 1.2 m
+    keep = ~pit | (rng.random(n) < 0.3)  # the pit's floor seen in part, as an inclined laser sees it
+    x, y, pit = x[keep], y[keep], pit[keep]
+    z = np.where(pit, -0.6, 0.0) + rng.normal(0, 0.01, len(x))
+    labels = label_grid(_cloud(np.column_stack([x, y, z])), 0.15, 15.0).labels
+    strip = (x > 5) & (x < 6.8) & (y > 3.05)
+    assert strip.sum() > 500
+    assert np.mean(labels[strip] == TerrainClass.GROUND) > 0.98
+    assert np.mean(labels[pit] == TerrainClass.NEGATIVE) > 0.8
+    assert np.mean(labels[~pit & ~strip & (y < 1.7)] == TerrainClass.GROUND) > 0.98

@@ -4,10 +4,11 @@ A 2.5D grid holds the lowest return in each cell. The ground is the grey opening
 surface (SMRF-style, progressive windows), which keeps planes and ramps intact and removes
 anything narrower than the window. A point more than `max_step_m` above the ground is a
 positive obstacle. A cell whose ground lies more than `max_step_m` below the closing of the
-ground (a pit floor, a step down, a drop-off) is negative. A cell whose ground is steeper than
-`max_slope_deg` is an obstacle too. A return higher above the ground than the vehicle is tall is
-overhead (a canopy, a roof over a walkway): the vehicle passes under it, and only what is below
-that height stops it (a barrier arm at 1 m does).
+ground (a pit floor, a step down, a drop-off) is negative; the ground around the pits is then
+found again with them filled to their rim, so that no window reaches into one. A cell whose
+ground is steeper than `max_slope_deg` is an obstacle too. A return higher above the ground than
+the vehicle is tall is overhead (a canopy, a roof over a walkway): the vehicle passes under it,
+and only what is below that height stops it (a barrier arm at 1 m does).
 """
 
 from __future__ import annotations
@@ -146,21 +147,37 @@ def label_grid(cloud: PointCloud, max_step_m: float, max_slope_deg: float, cell_
         return TerrainLabels(np.zeros(len(cloud), np.uint8), "grid", np.full(len(cloud), np.nan, np.float32))
     observed = np.isfinite(zmin)
     surface = morphology.fill_nearest(np.where(observed, zmin.astype(np.float64), 0.0), observed)
-    ground = surface.copy()
-    nonground = np.zeros_like(observed)
-    for w in windows_m:
-        k = max(3, int(round(w / cell_m)) | 1)
-        opened = morphology.opening(ground, k)
-        nonground |= (surface - opened) > (max_step_m + SLOPE_ALLOWANCE * w / 2)
-        ground = opened
-    # Where an object was removed, the ground is the opening; elsewhere it is the lowest return.
-    ground = np.where(nonground, ground, np.minimum(surface, ground + max_step_m))
-    closing = morphology.closing(ground, int(round(CLOSING_M / cell_m)) | 1)
+    ground = _ground(surface, max_step_m, windows_m, cell_m)
+    k_close = int(round(CLOSING_M / cell_m)) | 1
+    closing = morphology.closing(ground, k_close)
+    # A pit does not hold up the ground around it. The windows' minimum reached into it, and a strip
+    # of pavement between a pit and the edge of what was seen was drawn as an obstacle (its ground
+    # pulled 0.3 m down: random-7). So the ground is found again with the pits filled to their rim,
+    # and in them it is their floor. A pit's lowest returns lie a step below the rim too, not only
+    # its ground (the pulled-down strip's do not). Unseen cells count too: they are filled from the
+    # nearest return, which in a pit is the pit's.
+    pit = (closing - ground > max_step_m) & (closing - surface > max_step_m)
+    if pit.any():
+        ground = np.where(pit, ground, _ground(np.where(pit, closing, surface), max_step_m, windows_m, cell_m))
+        closing = morphology.closing(ground, k_close)
     code = _cell_classes(ground, closing, observed, float(max_step_m), float(np.tan(np.deg2rad(max_slope_deg))),
                          float(cell_m))
     labels, height = _classify(cloud.xyz_m, cells, ground.ravel(), (ground - closing).ravel(),
                                code.ravel(), float(max_step_m), float(vehicle_height_m))
     return TerrainLabels(labels, "grid", height)
+
+
+def _ground(surface: np.ndarray, max_step_m: float, windows_m: tuple[float, ...], cell_m: float) -> np.ndarray:
+    """The grey opening of the lowest returns over progressive windows: where an object was removed,
+    the opening; elsewhere the lowest return, at most a step above the opening."""
+    ground = surface.copy()
+    nonground = np.zeros(surface.shape, np.bool_)
+    for w in windows_m:
+        k = max(3, int(round(w / cell_m)) | 1)
+        opened = morphology.opening(ground, k)
+        nonground |= (surface - opened) > (max_step_m + SLOPE_ALLOWANCE * w / 2)
+        ground = opened
+    return np.where(nonground, ground, np.minimum(surface, ground + max_step_m))
 
 
 def consistent_in_time(cloud: PointCloud, labels: TerrainLabels, max_step_m: float, max_slope_deg: float,
