@@ -162,7 +162,8 @@ class PolygonConfig(_Section):
                              "'convex', their convex hull (the thesis's: it fills an L-shaped wall's corner and "
                              "joins a passer-by to a planter); 'concave', shapely's concave hull at concave_ratio.")
     concave_ratio: float = Field(0.3, gt=0, le=1, description="shapely concave_hull ratio when hull = 'concave'.")
-    coverage_cell_m: float = Field(0.25, ge=0.01, le=5, description="Cell size of the laser-coverage raster.")
+    coverage_cell_m: float = Field(0.25, ge=0.01, le=5, description="Cell size of the laser-coverage raster "
+                                                                   "(halved beside returns that are not ground).")
     simplify_m: float = Field(0.05, ge=0, le=5, description="Douglas-Peucker tolerance applied to exported polygons.")
 
 

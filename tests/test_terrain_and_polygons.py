@@ -379,3 +379,31 @@ def test_a_strip_of_pavement_between_a_pit_and_the_edge_of_what_was_seen_is_grou
     assert np.mean(labels[strip] == TerrainClass.GROUND) > 0.98
     assert np.mean(labels[pit] == TerrainClass.NEGATIVE) > 0.8
     assert np.mean(labels[~pit & ~strip & (y < 1.7)] == TerrainClass.GROUND) > 0.98
+
+
+def test_coverage_beside_an_obstacle_reaches_only_where_returns_fell():
+    """random-25's planter 11: ground returns up to a few centimetres from its unseen side made
+    whole 0.25 m cells covered, and 0.11 m² of the planter was drawn navigable. Beside anything that
+    is not ground the cells are split in four, and a quarter cell counts only where returns fell;
+    elsewhere the coverage is the whole cells' as before."""
+    from navgis.geometry.polygons import coverage_polygon
+    from navgis.model import TerrainLabels
+
+    rng = np.random.default_rng(25)
+    # ground all round a 0.94 m planter at (5.03..5.97, 5.03..5.97), its returns up to 2 cm from it;
+    # its top seen only on the half towards the car (y < 5.5)
+    g = np.column_stack([rng.uniform(0, 12, 60000), rng.uniform(0, 12, 60000), np.zeros(60000)])
+    g = g[~((g[:, 0] > 5.01) & (g[:, 0] < 5.99) & (g[:, 1] > 5.01) & (g[:, 1] < 5.99))]
+    top = np.column_stack([rng.uniform(5.03, 5.97, 400), rng.uniform(5.03, 5.5, 400), np.full(400, 0.6)])
+    xyz = np.concatenate([g, top])
+    lab = np.r_[np.full(len(g), TerrainClass.GROUND), np.full(len(top), TerrainClass.OBSTACLE)].astype(np.uint8)
+    labels = TerrainLabels(lab, "grid", xyz[:, 2].astype(np.float32))
+    planter = shapely.box(5.03, 5.5, 5.97, 5.97)  # its unseen half
+    split = coverage_polygon(_cloud(xyz), 0.25, labels)
+    whole = coverage_polygon(_cloud(g), 0.25)  # no labels: the whole cells
+    # cells of 0.25 m reach 0.22 m into it round its unseen half (0.32 m²); quarter cells 0.1 m
+    assert whole.intersection(planter).area > 0.3
+    assert split.intersection(planter).area < 0.55 * whole.intersection(planter).area
+    assert split.intersection(shapely.box(5.15, 5.5, 5.85, 5.85)).area == 0  # nothing deeper in
+    far = shapely.box(0, 0, 3, 12)                       # away from it: the same coverage
+    assert abs(split.intersection(far).area - whole.intersection(far).area) < 1e-6

@@ -123,13 +123,59 @@ def coverage_cell(xy: np.ndarray, cell_m: float) -> float:
 
 def coverage_polygon(cloud: PointCloud, cell_m: float, labels: TerrainLabels | None = None) -> MultiPolygon:
     """Cells where the laser returned at least one point; not counting overhead returns (a canopy
-    seen from below says nothing of the ground under it)."""
+    seen from below says nothing of the ground under it).
+
+    Beside anything that is not ground the cells are split in four: a cell is as large as the
+    beams' spacing needs, but one ground return a few centimetres from a planter's unseen side
+    made a whole cell of it covered, and up to 0.25 m of the planter was drawn navigable. There
+    a quarter cell counts only where returns fell (its one-cell gaps closed, as between scan lines)."""
     xy = cloud.xyz_m[:, :2].astype(np.float64)
+    keep = np.all(np.isfinite(xy), axis=1)
+    near = np.zeros(len(xy), dtype=bool)
     if labels is not None and len(labels.labels) == len(xy):
-        xy = xy[labels.labels != TerrainClass.OVERHEAD]
-    xy = xy[np.all(np.isfinite(xy), axis=1)]
-    grid = Grid.covering(xy, coverage_cell(xy, cell_m))
-    return mask_to_polygon(grid.count(xy) > 0, grid)
+        keep &= labels.labels != TerrainClass.OVERHEAD
+        near = ~np.isin(labels.labels, (TerrainClass.GROUND, TerrainClass.UNKNOWN))
+    xy, near = xy[keep], near[keep]
+    cell = coverage_cell(xy, cell_m)
+    grid = Grid.covering(xy, cell, margin_cells=1 + NEAR_CELLS)
+    coarse = grid.count(xy) > 0
+    # nothing beside; a sparse (airborne) cloud; or a grid whose quarter cells would not fit in memory
+    if not near.any() or cell > cell_m or 4 * grid.nx * grid.ny > FINE_MAX_CELLS:
+        return mask_to_polygon(coarse, grid)
+    fine = Grid(grid.x0, grid.y0, cell / 2, 2 * grid.nx, 2 * grid.ny)
+    seen = _closed(fine.count(xy) > 0)
+    beside = _spread(fine.count(xy[near]) > 0, 2 * NEAR_CELLS, any_of=True)
+    mask = np.where(beside, seen, np.repeat(np.repeat(coarse, 2, axis=0), 2, axis=1))
+    return mask_to_polygon(mask, fine)
+
+
+NEAR_CELLS = 2  # coverage cells about a return that is not ground drawn at a quarter cell
+FINE_MAX_CELLS = 50_000_000  # a few hundred MB of masks at most
+
+
+def _spread(mask: np.ndarray, r: int, any_of: bool) -> np.ndarray:
+    """A square binary dilation (any_of) or erosion of `mask` by r cells, one axis after the other;
+    beyond the grid counts as unset for a dilation and set for an erosion. By hand: scipy.ndimage
+    costs every command 0.12 s to import."""
+    out = mask
+    for axis in (0, 1):
+        acc = out.copy()
+        n = out.shape[axis]
+        for d in range(1, r + 1):
+            for lo, hi, src in ((d, n, slice(0, n - d)), (0, n - d, slice(d, n))):
+                sl = [slice(None)] * 2
+                sl[axis] = slice(lo, hi)
+                sr = [slice(None)] * 2
+                sr[axis] = src
+                part = acc[tuple(sl)]
+                acc[tuple(sl)] = (part | out[tuple(sr)]) if any_of else (part & out[tuple(sr)])
+        out = acc
+    return out
+
+
+def _closed(mask: np.ndarray) -> np.ndarray:
+    """One-cell gaps between returns closed (a 3x3 closing)."""
+    return _spread(_spread(mask, 1, any_of=True), 1, any_of=False)
 
 
 def build_layers(cloud: PointCloud, labels: TerrainLabels, cfg: PolygonConfig,
