@@ -1,6 +1,7 @@
 """Terrain scores over random campus patches (and the three named scenes): distributions, not a best run.
 
     python tests/benchmarks/eval_random_scenes.py [--scenes 30] [--named-seeds 1,2,3] [--readme] [--json out.json]
+                                                  [--diagnose]
 
 Each random patch (`random-SEED`, navgis/sim/generator.py) is simulated with the real Hokuyos' ways
 on (mixed pixels, glass, dark paint, foliage, range-dependent noise) and scored twice with
@@ -48,7 +49,38 @@ def scores_of(sc, truth, people: int) -> dict[str, float]:
             "navigable IoU, reachable ground": sc.aligned_reachable_iou}
 
 
-def one(scene: str, seed: int, tmp: Path) -> dict:
+def breakdown(gpkg: Path, truth) -> dict:
+    """What makes a survey's scores (terrain alone is where to look): each true obstacle drawn
+    navigable (m² of it, largest first) and each phantom piece (m², where, the nearest true obstacle
+    and how far), as the scores count them."""
+    import shapely
+
+    from navgis.evaluate import MATCH_TOLERANCE_M, _read_layer
+    from navgis.geometry.georef import geometry_to_local
+    from navgis.geometry.raster import overlay
+
+    def layer(name: str):
+        geoms, _ = _read_layer(gpkg, name)
+        return shapely.union_all([geometry_to_local(g, truth.georef) for g in geoms]) if len(geoms) else shapely.Polygon()
+
+    nav, pred, obs = layer("navigable"), layer("obstacles"), truth.observed
+    inside = [(round(a, 3), o.name) for o in truth.obstacles
+              if (a := overlay("intersection", overlay("intersection", o.polygon, obs), nav).area) >= 0.01]
+    true_ob = overlay("intersection", shapely.union_all([o.polygon for o in truth.obstacles]), obs)
+    rest = overlay("difference", obs, overlay("union", truth.navigable, true_ob))
+    steep = [g.buffer(MATCH_TOLERANCE_M) for g in getattr(rest, "geoms", [rest]) if g.area > 0.01]
+    false = overlay("difference", pred, shapely.union_all([o.polygon.buffer(MATCH_TOLERANCE_M)
+                                                           for o in truth.obstacles] + steep))
+    pieces = []
+    for g in getattr(false, "geoms", [false]):
+        if g.area >= 0.05:
+            c = g.centroid
+            d, name = min((o.polygon.distance(c), o.name) for o in truth.obstacles)
+            pieces.append((round(g.area, 2), round(c.x, 1), round(c.y, 1), name, round(d, 2)))
+    return {"obstacles drawn navigable": sorted(inside, reverse=True)[:8], "phantom pieces": sorted(pieces, reverse=True)[:8]}
+
+
+def one(scene: str, seed: int, tmp: Path, diagnose: bool = False) -> dict:
     from navgis import pipeline
     from navgis.config import NavgisConfig
     from navgis.evaluate import evaluate
@@ -64,6 +96,9 @@ def one(scene: str, seed: int, tmp: Path) -> dict:
     alone = pipeline.Result(truth.trajectory, cloud, labels, layers, truth.georef, cfg, "truth")
     pipeline.export(alone, survey, [tmp / f"{scene}-alone.gpkg"])
     out["terrain alone"] = scores_of(evaluate(tmp / f"{scene}-alone.gpkg", truth), truth, people)
+    if diagnose:
+        out["terrain alone, what makes it"] = breakdown(tmp / f"{scene}-alone.gpkg", truth)
+        print(f"{scene} (seed {seed}), terrain alone: {out['terrain alone, what makes it']}", file=sys.stderr, flush=True)
     result = pipeline.run(survey, cfg)
     pipeline.export(result, survey, [tmp / f"{scene}-e2e.gpkg"])
     out["end to end"] = scores_of(evaluate(tmp / f"{scene}-e2e.gpkg", truth), truth, people)
@@ -128,6 +163,8 @@ def main() -> None:
     ap.add_argument("--readme", action="store_true", help="Write the table and the plot into the README.")
     ap.add_argument("--json", type=Path, default=None, help="Also write every survey's scores here.")
     ap.add_argument("--from-json", type=Path, default=None, help="Tabulate (and draw) a run saved with --json.")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="Also list, terrain alone, each survey's true obstacles drawn navigable and its phantom pieces.")
     a = ap.parse_args()
     named = ["plaza", "ramp", "open"]
     surveys = [(f"random-{k}", k) for k in range(a.scenes)] + [(n, a.scenes + k) for k, n in enumerate(named)]
@@ -135,7 +172,7 @@ def main() -> None:
     runs = json.loads(a.from_json.read_text()) if a.from_json else []
     with tempfile.TemporaryDirectory() as tmp:
         for scene, seed in surveys if not a.from_json else []:
-            runs.append(one(scene, seed, Path(tmp)))
+            runs.append(one(scene, seed, Path(tmp), a.diagnose))
             e = runs[-1]["end to end"]
             print(f"{scene} (seed {seed}): recall {e['obstacle recall']:.2f}, phantom {e['phantom m² per 1000 m²']:.2f}/1000 m², "
                   f"IoU {e['navigable IoU']:.3f}", file=sys.stderr, flush=True)
