@@ -310,3 +310,32 @@ def test_what_a_killed_writer_left_beside_its_temporary_file_goes_too(tmp_path):
         tmp.write_bytes(b"new")
     assert (tmp_path / "m.gpkg").read_bytes() == b"new"
     assert not any(p.exists() for p in left) and live.exists()
+
+
+def test_a_stop_as_the_command_finishes_ends_it_without_a_traceback(tmp_path):
+    """A SIGTERM in the last moments of an export, while the exit handlers ran, unwound inside one:
+    "Exception ignored in atexit callback" and a traceback (seen once in the killed-export test).
+    Once every output is in place a stop ends the process at once, with the signal's exit code."""
+    import signal
+    import time
+
+    ready = tmp_path / "exiting"
+    code = ("import atexit, sys, time\n"
+            "from pathlib import Path\n"
+            "def slow():\n"
+            f"    Path({str(ready)!r}).write_text('now')\n"
+            "    time.sleep(20)\n"
+            "atexit.register(slow)\n"
+            "sys.argv = ['navgis', '--version']\n"
+            "from navgis.cli.main import main\n"
+            "main()\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while not ready.exists() and time.monotonic() - t0 < 60:
+        time.sleep(0.05)
+    assert ready.exists(), "the exit handlers never ran"
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert b"Traceback" not in err and b"Exception ignored" not in err
+    assert b"stopped by SIGTERM" in err and b"navgis" in out   # what it had printed is kept

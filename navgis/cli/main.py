@@ -493,6 +493,18 @@ def _stop_cleanly(signum: int, _frame) -> None:  # noqa: ANN001 - a signal handl
     raise SystemExit(128 + signum)
 
 
+def _stop_at_exit(signum: int, _frame) -> None:  # noqa: ANN001 - a signal handler
+    import os
+    import signal
+
+    try:
+        sys.stderr.write(f"navgis: stopped by {signal.Signals(signum).name} as it finished; its outputs were complete\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    os._exit(128 + signum)
+
+
 def main() -> None:
     import signal
 
@@ -517,8 +529,14 @@ def _exit(code: int) -> None:
     (logging, tqdm), and every output is already closed and renamed into place."""
     import atexit
     import os
+    import signal
     import threading
 
+    # From here every output is in place: a stop now ends the process at once. Unwinding (the
+    # handler above) inside an exit handler printed "Exception ignored in atexit callback" and a
+    # traceback, when a SIGTERM came in the last moments of an export.
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop_at_exit)
     for t in threading.enumerate():   # as the interpreter would: wait for the non-daemon threads
         if t is not threading.current_thread() and not t.daemon:
             t.join()
